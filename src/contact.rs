@@ -1,0 +1,168 @@
+//! The Cundall–Strack contact law (paper eqs. fn, fs, tq), as pure functions.
+//!
+//! One law serves particle–particle and particle–plate contacts: the caller reduces the geometry
+//! to an overlap, a normal relative velocity, a slip rate at the contact point, an effective mass
+//! and the shear displacement carried from the previous step. CGS units: forces in dyn, lengths
+//! in cm, times in s.
+
+use crate::config::ContactParams;
+
+/// The law's constants, copied from the validated [`ContactParams`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CundallStrack {
+    /// Normal spring k_n, dyn/cm.
+    pub k_n: f64,
+    /// Tangential spring k_s, dyn/cm.
+    pub k_s: f64,
+    /// Normal damping γ_n, 1/s.
+    pub gamma_n: f64,
+    /// Coulomb coefficient μ.
+    pub mu: f64,
+    /// Cap the stored δs at μ|F_n|/k_s while sliding (Cundall & Strack 1979).
+    pub shear_truncation: bool,
+}
+
+impl From<&ContactParams> for CundallStrack {
+    fn from(c: &ContactParams) -> Self {
+        CundallStrack {
+            k_n: c.k_n,
+            k_s: c.k_s,
+            gamma_n: c.gamma_n,
+            mu: c.mu,
+            shear_truncation: c.shear_truncation,
+        }
+    }
+}
+
+/// What the law returns for one contact.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactForce {
+    /// Normal force on i along n̂ (positive = repulsive), dyn.
+    pub f_n: f64,
+    /// Shear force on i along ŝ, dyn.
+    pub f_s: f64,
+    /// Shear displacement to carry to the next step, cm.
+    pub shear: f64,
+}
+
+impl CundallStrack {
+    /// Forces of one contact.
+    ///
+    /// * `overlap` = a_i + a_j − |r| > 0, cm;
+    /// * `v_n` = v·n̂ with v = d(R_i − R_j)/dt, cm/s (negative while approaching);
+    /// * `slip` = ds/dt = (V_i − V_j)·ŝ + a_i ω_i + a_j ω_j, cm/s (ŝ = n̂ turned clockwise);
+    /// * `m_e` = m_i m_j/(m_i + m_j) (m_i for a plate), g;
+    /// * `shear` = δs accumulated since the contact began, cm; `dt` the step, s.
+    ///
+    /// The torque on i (and on j) is `a · f_s` (eq. tq with r_c = −a_i n̂, so r_c × ŝ = a_i).
+    #[inline(always)]
+    pub fn force(
+        &self,
+        overlap: f64,
+        v_n: f64,
+        slip: f64,
+        m_e: f64,
+        shear: f64,
+        dt: f64,
+    ) -> ContactForce {
+        // eq. (fn): linear spring plus dashpot on the normal relative velocity, unclipped.
+        let f_n = self.k_n * overlap - self.gamma_n * m_e * v_n;
+        // δs is the total shear displacement of the contact: integrate the slip rate.
+        let mut shear = shear + slip * dt;
+        // eq. (fs): F_s = −sign(δs) min(k_s|δs|, μ|F_n|).
+        let cap = self.mu * f_n.abs();
+        let spring = self.k_s * shear.abs();
+        let f_s = -shear.signum() * spring.min(cap);
+        if self.shear_truncation && spring > cap {
+            // Sliding: the spring stretches no further than the Coulomb limit.
+            shear = shear.signum() * cap / self.k_s;
+        }
+        ContactForce {
+            f_n,
+            f_s: if shear == 0.0 { 0.0 } else { f_s },
+            shear,
+        }
+    }
+}
+
+/// Linear spring–dashpot analytics (physics_reference §1.3): contact time and restitution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Collision {
+    /// Undamped angular frequency √(k_n/m_e), 1/s.
+    pub omega0: f64,
+    /// Contact duration π/ω_d, s (infinite when overdamped).
+    pub contact_time: f64,
+    /// Normal coefficient of restitution exp(−γ_n t_c/2).
+    pub restitution: f64,
+}
+
+impl Collision {
+    /// Analytic head-on collision of effective mass `m_e` (g) under the law.
+    pub fn of(law: &CundallStrack, m_e: f64) -> Collision {
+        let omega0 = (law.k_n / m_e).sqrt();
+        let wd2 = omega0 * omega0 - 0.25 * law.gamma_n * law.gamma_n;
+        if wd2 <= 0.0 {
+            return Collision {
+                omega0,
+                contact_time: f64::INFINITY,
+                restitution: 0.0,
+            };
+        }
+        let contact_time = std::f64::consts::PI / wd2.sqrt();
+        Collision {
+            omega0,
+            contact_time,
+            restitution: (-0.5 * law.gamma_n * contact_time).exp(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn law(trunc: bool) -> CundallStrack {
+        CundallStrack {
+            k_n: 1e5,
+            k_s: 1e5,
+            gamma_n: 200.0,
+            mu: 0.2,
+            shear_truncation: trunc,
+        }
+    }
+
+    #[test]
+    fn normal_force_is_spring_plus_dashpot() {
+        let c = law(true).force(1e-3, -2.0, 0.0, 0.5, 0.0, 1e-6);
+        assert!((c.f_n - (100.0 + 200.0 * 0.5 * 2.0)).abs() < 1e-9);
+        assert_eq!(c.f_s, 0.0);
+    }
+
+    #[test]
+    fn shear_opposes_slip_and_is_capped() {
+        let l = law(true);
+        // Small δs: elastic, F_s = −k_s δs.
+        let c = l.force(1e-3, 0.0, 0.0, 1.0, 1e-5, 1e-6);
+        assert!((c.f_s + 1.0).abs() < 1e-9);
+        // Large δs: capped at μ|F_n| = 20 dyn and truncated to μ|F_n|/k_s.
+        let c = l.force(1e-3, 0.0, 0.0, 1.0, -1e-2, 1e-6);
+        assert!((c.f_s - 20.0).abs() < 1e-9);
+        assert!((c.shear + 2e-4).abs() < 1e-15);
+        // Without truncation the force is still capped but δs is kept.
+        let c = law(false).force(1e-3, 0.0, 0.0, 1.0, -1e-2, 1e-6);
+        assert!((c.f_s - 20.0).abs() < 1e-9);
+        assert_eq!(c.shear, -1e-2);
+    }
+
+    #[test]
+    fn paper_restitution_values() {
+        // physics_reference §1.3: e = 0.961 (pp, m_e = m/2), e_w = 0.946 (wall, m_e = m), a = 0.1.
+        let m = 0.1 * std::f64::consts::PI * 0.01;
+        let pp = Collision::of(&law(true), m / 2.0);
+        let pw = Collision::of(&law(true), m);
+        assert!((pp.restitution - 0.961).abs() < 1e-3);
+        assert!((pw.restitution - 0.946).abs() < 1e-3);
+        assert!((pp.contact_time - 3.94e-4).abs() < 1e-6);
+        assert!((pw.contact_time - 5.57e-4).abs() < 1e-6);
+    }
+}

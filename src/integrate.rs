@@ -1,0 +1,123 @@
+//! Fifth-order Gear predictor–corrector (six-value Nordsieck form) for second-order equations.
+//!
+//! Each coordinate q keeps the scaled derivatives `r_k = dt^k/k! · d^k q/dt^k`, k = 0..5. The
+//! predictor is the Taylor (Pascal-triangle) update; after the force evaluation the corrector adds
+//! `c_k Δ` with `Δ = a dt²/2 − r_2,predicted`. The coefficients are those for velocity-dependent
+//! forces (Gear 1971; Allen & Tildesley App. E): c₀ = 3/16 instead of 3/20 for position-only forces.
+
+/// Corrector coefficients for second-order equations with velocity-dependent forces.
+pub const GEAR5_CORRECTOR: [f64; 6] = [
+    3.0 / 16.0,
+    251.0 / 360.0,
+    1.0,
+    11.0 / 18.0,
+    1.0 / 6.0,
+    1.0 / 60.0,
+];
+
+/// The six scaled derivative arrays of one coordinate for all particles.
+///
+/// Structure of arrays: the predictor and corrector stream through each order as a flat slice,
+/// which the compiler vectorises; the force loop reads only `r[0]` and `r[1]`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Gear {
+    /// `r[k][i]` = dt^k/k! · (d/dt)^k q_i.
+    pub r: [Vec<f64>; 6],
+}
+
+impl Gear {
+    /// `n` coordinates at rest at zero.
+    pub fn zeros(n: usize) -> Gear {
+        Gear {
+            r: std::array::from_fn(|_| vec![0.0; n]),
+        }
+    }
+
+    /// Number of coordinates.
+    pub fn len(&self) -> usize {
+        self.r[0].len()
+    }
+
+    /// True when there are no coordinates.
+    pub fn is_empty(&self) -> bool {
+        self.r[0].is_empty()
+    }
+
+    /// Set coordinate `i` to value `q`, rate `v` and acceleration `a` (higher derivatives zero).
+    pub fn set(&mut self, i: usize, q: f64, v: f64, a: f64, dt: f64) {
+        self.r[0][i] = q;
+        self.r[1][i] = v * dt;
+        self.r[2][i] = a * dt * dt / 2.0;
+        for k in 3..6 {
+            self.r[k][i] = 0.0;
+        }
+    }
+
+    /// Value of coordinate `i`.
+    #[inline(always)]
+    pub fn value(&self, i: usize) -> f64 {
+        self.r[0][i]
+    }
+
+    /// Rate of coordinate `i` (`r_1/dt`).
+    #[inline(always)]
+    pub fn rate(&self, i: usize, dt: f64) -> f64 {
+        self.r[1][i] / dt
+    }
+
+    /// Taylor predictor, all coordinates.
+    pub fn predict(&mut self) {
+        let [r0, r1, r2, r3, r4, r5] = &mut self.r;
+        for i in 0..r0.len() {
+            let (b1, b2, b3, b4, b5) = (r1[i], r2[i], r3[i], r4[i], r5[i]);
+            r0[i] += b1 + b2 + b3 + b4 + b5;
+            r1[i] = b1 + 2.0 * b2 + 3.0 * b3 + 4.0 * b4 + 5.0 * b5;
+            r2[i] = b2 + 3.0 * b3 + 6.0 * b4 + 10.0 * b5;
+            r3[i] = b3 + 4.0 * b4 + 10.0 * b5;
+            r4[i] = b4 + 5.0 * b5;
+        }
+    }
+
+    /// Corrector, all coordinates: `force[i] * inv_mass[i]` is the acceleration at the predicted
+    /// state (s⁻² times the coordinate's unit).
+    pub fn correct(&mut self, force: &[f64], inv_mass: &[f64], dt: f64) {
+        let h = 0.5 * dt * dt;
+        let c = GEAR5_CORRECTOR;
+        let [r0, r1, r2, r3, r4, r5] = &mut self.r;
+        for i in 0..r0.len() {
+            let delta = force[i] * inv_mass[i] * h - r2[i];
+            r0[i] += c[0] * delta;
+            r1[i] += c[1] * delta;
+            r2[i] += c[2] * delta;
+            r3[i] += c[3] * delta;
+            r4[i] += c[4] * delta;
+            r5[i] += c[5] * delta;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Harmonic oscillator q'' = −q: exact q = cos t. Error falls by ≥ 2^4 per halving of dt.
+    #[test]
+    fn harmonic_oscillator_converges_at_high_order() {
+        let err = |dt: f64| {
+            let mut g = Gear::zeros(1);
+            g.set(0, 1.0, 0.0, -1.0, dt);
+            // Exact higher derivatives: q''' = 0 at t = 0, q'''' = 1.
+            g.r[4][0] = dt.powi(4) / 24.0;
+            let steps = (10.0 / dt).round() as usize;
+            for _ in 0..steps {
+                g.predict();
+                let f = [-g.r[0][0]];
+                g.correct(&f, &[1.0], dt);
+            }
+            (g.value(0) - (steps as f64 * dt).cos()).abs()
+        };
+        let (e1, e2) = (err(0.02), err(0.01));
+        assert!(e1 / e2 > 16.0, "order too low: {e1} / {e2}");
+        assert!(e2 < 1e-7);
+    }
+}

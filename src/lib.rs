@@ -1,0 +1,25 @@
+//! grainbox: 2D discrete-element simulation of polydisperse disks in a vertically vibrated box,
+//! after J. Lee, "Time dependent behavior of granular material in a vibrating box" (Physica A
+//! 238, 1997). CGS units throughout: cm, g, s, dyn.
+//!
+//! Data flow: TOML → [`config::Scene`] → [`protocol::build`] → [`simulation::Simulation`] stepped by
+//! [`protocol::run`] → [`observe`] samples and fields → a [`protocol::Sink`] such as
+//! [`output::H5Writer`].
+
+pub mod config;
+pub mod contact;
+pub mod integrate;
+pub mod neighbor;
+pub mod observe;
+pub mod output;
+pub mod protocol;
+pub mod rng;
+pub mod simulation;
+pub mod state;
+pub mod wall;
+
+/// Program version, stored in every output file.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// Git revision of the build, when it was built from a git checkout.
+pub const GIT_REV: Option<&str> = option_env!("GRAINBOX_GIT_REV");

@@ -1,0 +1,237 @@
+//! `grainbox`: the command-line interface, a thin layer over the library.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+use grainbox::config::Scene;
+use grainbox::output::H5Writer;
+use grainbox::protocol::{self, Phase, Progress};
+
+#[derive(Parser)]
+#[command(
+    name = "grainbox",
+    version,
+    about = "2D granular DEM of a vertically vibrated box (J. Lee 1997), CGS units"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(clap::Args)]
+struct SceneArgs {
+    /// Scene description (TOML).
+    config: PathBuf,
+    /// Override a key by its dotted path, e.g. --set drive.amplitude=0.03 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Validate a scene and print the numbers to check before spending CPU.
+    Check {
+        #[command(flatten)]
+        scene: SceneArgs,
+    },
+    /// Run the protocol (insert, relax, warm up, measure) and write the HDF5 file.
+    Run {
+        #[command(flatten)]
+        scene: SceneArgs,
+        /// Output file (overrides output.path).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+}
+
+/// Exit code for bad input (config, usage).
+const EXIT_INPUT: u8 = 2;
+/// Exit code for a failure while running (output, I/O).
+const EXIT_RUNTIME: u8 = 1;
+
+fn load(args: &SceneArgs) -> Result<Scene, ExitCode> {
+    Scene::load(&args.config, &args.sets).map_err(|e| {
+        eprintln!("grainbox: {e}");
+        ExitCode::from(EXIT_INPUT)
+    })
+}
+
+fn check(scene: &Scene) {
+    let d = protocol::derive(scene);
+    let c = &scene.contact;
+    println!("scene                      {}", scene.output.path.display());
+    println!("N                          {}", d.count);
+    println!(
+        "total mass M               {:.6e} g   (expected N rho pi <a^2> = {:.6e} g)",
+        d.seeded_mass, d.total_mass
+    );
+    println!(
+        "weight per width Mg/W      {:.4} dyn/cm",
+        d.weight_per_width
+    );
+    println!("Gamma = A w^2/g            {:.4}", d.gamma);
+    println!("v_w = 2 pi A f             {:.4} cm/s", d.v_w);
+    println!(
+        "k_n, k_s, gamma_n, mu      {:e} dyn/cm, {:e} dyn/cm, {} 1/s, {}",
+        c.k_n, c.k_s, c.gamma_n, c.mu
+    );
+    println!(
+        "particle-particle t_c, e   {:.4e} s, {:.5}   (mean disk, m_e = m/2)",
+        d.pp.contact_time, d.pp.restitution
+    );
+    println!(
+        "particle-wall     t_c, e_w {:.4e} s, {:.5}   (mean disk, m_e = m)",
+        d.pw.contact_time, d.pw.restitution
+    );
+    println!("steps per contact t_c/dt   {:.1}", d.steps_per_contact);
+    println!("total steps                {}", d.total_steps);
+    for w in &d.warnings {
+        println!("warning: {w}");
+    }
+}
+
+struct Bar {
+    bar: ProgressBar,
+}
+
+impl Progress for Bar {
+    fn phase(&mut self, phase: Phase, total: u64) {
+        self.bar.set_length(total);
+        self.bar.set_position(0);
+        self.bar.reset_eta();
+        let unit = if phase == Phase::Relax {
+            "steps"
+        } else {
+            "cycles"
+        };
+        self.bar.set_message(format!("{:<8} {unit}", phase.name()));
+    }
+    fn advance(&mut self, done: u64) {
+        self.bar.set_position(done);
+    }
+}
+
+fn run(scene: Scene, quiet: bool) -> ExitCode {
+    let path = scene.output.path.clone();
+    let t0 = Instant::now();
+    // Insertion first: a bed that cannot be inserted is bad input and leaves no file behind.
+    let sim = match protocol::build(&scene) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("grainbox: {}: {e}", path.display());
+            return ExitCode::from(EXIT_INPUT);
+        }
+    };
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        if let Err(e) = std::fs::create_dir_all(dir) {
+            eprintln!(
+                "grainbox: output.path = {}: cannot create directory {}: {e}",
+                path.display(),
+                dir.display()
+            );
+            return ExitCode::from(EXIT_RUNTIME);
+        }
+    }
+    let mut writer = match H5Writer::create(&path, &scene) {
+        Ok(w) => w,
+        Err(e) => {
+            eprintln!("grainbox: {e}");
+            return ExitCode::from(EXIT_RUNTIME);
+        }
+    };
+    let bar = ProgressBar::new(1);
+    if quiet {
+        bar.set_draw_target(ProgressDrawTarget::hidden());
+    }
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{msg} [{bar:40}] {pos}/{len} elapsed {elapsed_precise} eta {eta_precise}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    let mut progress = Bar { bar };
+    let outcome = match protocol::run(&scene, sim, &mut writer, &mut progress) {
+        Ok(o) => o,
+        Err(e) => {
+            progress.bar.abandon();
+            eprintln!("grainbox: {e} (the file is left with complete = false)");
+            return ExitCode::from(EXIT_RUNTIME);
+        }
+    };
+    progress.bar.finish_and_clear();
+    let wall = t0.elapsed().as_secs_f64();
+    let phase_edges = outcome.fields.phase_edges();
+    if let Err(e) = writer.finish(
+        &outcome.field_values,
+        &outcome.fields.bins,
+        &phase_edges,
+        &outcome.summary,
+        outcome.steps,
+        wall,
+    ) {
+        eprintln!("grainbox: {e} (the file is left with complete = false)");
+        return ExitCode::from(EXIT_RUNTIME);
+    }
+    let s = &outcome.summary;
+    println!("wrote {}", path.display());
+    println!(
+        "steps {}  wall {:.2} s  ({:.3e} particle-steps/s)",
+        outcome.steps,
+        wall,
+        outcome.steps as f64 * scene.particles.count as f64 / wall
+    );
+    println!(
+        "y_rest {:.5} cm  M {:.5e} g  Mg/W {:.3} dyn/cm  Gamma {:.3}",
+        s.y_rest, s.total_mass, s.weight_per_width, s.gamma
+    );
+    for (name, mean, std) in &s.stats {
+        println!("{name:<9} mean {mean:>12.5e}  fluctuation {std:>12.5e}");
+    }
+    ExitCode::SUCCESS
+}
+
+fn main() -> ExitCode {
+    // A bug must still end in one line, not a backtrace.
+    std::panic::set_hook(Box::new(|info| {
+        let msg = info
+            .payload()
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| info.payload().downcast_ref::<String>().cloned())
+            .unwrap_or_default();
+        let loc = info
+            .location()
+            .map(|l| format!(" at {}:{}", l.file(), l.line()))
+            .unwrap_or_default();
+        eprintln!("grainbox: internal error{loc}: {msg} (please report it)");
+    }));
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Check { scene } => match load(&scene) {
+            Ok(s) => {
+                check(&s);
+                ExitCode::SUCCESS
+            }
+            Err(code) => code,
+        },
+        Command::Run { scene, out, quiet } => match load(&scene) {
+            Ok(s) => run(
+                if let Some(o) = out {
+                    s.with_output_path(o)
+                } else {
+                    s
+                },
+                quiet,
+            ),
+            Err(code) => code,
+        },
+    }
+}

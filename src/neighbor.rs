@@ -1,0 +1,281 @@
+//! Neighbour search: a cell list (periodic in x, spanning only the height the particles occupy)
+//! feeds a Verlet table with a skin; the table carries the contact table — the shear displacement
+//! δs of each pair actually in contact — which survives rebuilds.
+//!
+//! The Verlet table is a half list in compressed rows (`start`, `nbr`, row i holds j > i, sorted)
+//! so the force loop streams through one flat array. `shear[k]` belongs to pair `k`: between
+//! rebuilds the contact table lives in the same order as the Verlet table (an O(1) lookup in the
+//! force loop); at a rebuild it is taken out as a sorted list of `(i, j, δs)` — the paper's second
+//! table — and merged into the new rows.
+
+/// One contact of the contact table.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Contact {
+    /// First particle (i < j).
+    pub i: u32,
+    /// Second particle.
+    pub j: u32,
+    /// Accumulated shear displacement δs, cm.
+    pub shear: f64,
+}
+
+/// Verlet table with skin, plate candidate lists and the contact history.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Neighbors {
+    /// Skin thickness, cm.
+    pub skin: f64,
+    /// Row starts: pairs of i are `nbr[start[i]..start[i+1]]`.
+    pub start: Vec<u32>,
+    /// Partner indices j > i.
+    pub nbr: Vec<u32>,
+    /// δs of each listed pair (0 when not in contact), cm.
+    pub shear: Vec<f64>,
+    /// Positions at the last build, cm (the displacement test's reference).
+    pub x_ref: Vec<f64>,
+    /// See `x_ref`.
+    pub y_ref: Vec<f64>,
+    /// Particles that may touch the bottom plate before the next rebuild.
+    pub bottom: Vec<u32>,
+    /// Particles that may touch the top plate before the next rebuild (usually none).
+    pub top: Vec<u32>,
+    /// δs of each particle against the bottom plate, cm.
+    pub bottom_shear: Vec<f64>,
+    /// δs of each particle against the top plate, cm.
+    pub top_shear: Vec<f64>,
+    /// Number of builds so far.
+    pub builds: u64,
+}
+
+/// Geometry the search needs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Domain {
+    /// Periodic width W, cm.
+    pub width: f64,
+    /// Lowest and highest bottom-plate position, cm.
+    pub bottom_range: (f64, f64),
+    /// Lowest top-plate position, cm.
+    pub top_lowest: f64,
+}
+
+/// Minimum-image separation in x for coordinates in [0, W).
+#[inline(always)]
+pub fn min_image(dx: f64, width: f64) -> f64 {
+    if dx > 0.5 * width {
+        dx - width
+    } else if dx < -0.5 * width {
+        dx + width
+    } else {
+        dx
+    }
+}
+
+impl Neighbors {
+    /// An empty table for `n` particles with the given skin (cm); call [`Neighbors::build`] next.
+    pub fn new(n: usize, skin: f64) -> Neighbors {
+        Neighbors {
+            skin,
+            start: vec![0; n + 1],
+            bottom_shear: vec![0.0; n],
+            top_shear: vec![0.0; n],
+            ..Default::default()
+        }
+    }
+
+    /// True when some particle has moved more than half the skin since the last build.
+    pub fn needs_rebuild(&self, x: &[f64], y: &[f64], width: f64) -> bool {
+        if self.x_ref.len() != x.len() {
+            return true;
+        }
+        let lim = 0.25 * self.skin * self.skin;
+        x.iter()
+            .zip(y)
+            .zip(self.x_ref.iter().zip(&self.y_ref))
+            .any(|((&x, &y), (&x0, &y0))| {
+                let dx = min_image(x - x0, width);
+                let dy = y - y0;
+                dx * dx + dy * dy > lim
+            })
+    }
+
+    /// The contact table: every listed pair with a non-zero δs, sorted by (i, j).
+    pub fn contacts(&self) -> Vec<Contact> {
+        let mut out = Vec::new();
+        for i in 0..self.start.len().saturating_sub(1) {
+            for k in self.start[i] as usize..self.start[i + 1] as usize {
+                if self.shear[k] != 0.0 {
+                    out.push(Contact {
+                        i: i as u32,
+                        j: self.nbr[k],
+                        shear: self.shear[k],
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    /// Rebuild the Verlet table and the plate candidate lists from positions `x` (in [0, W)), `y`
+    /// and radii `a`, carrying every contact's δs over.
+    pub fn build(&mut self, x: &[f64], y: &[f64], a: &[f64], dom: &Domain) {
+        let n = x.len();
+        let history = self.contacts();
+        let a_max = a.iter().cloned().fold(0.0, f64::max);
+        let reach = 2.0 * a_max + self.skin;
+
+        // Cell list over x ∈ [0, W) and y ∈ [y_min, y_max] of the particles only.
+        let y_min = y.iter().cloned().fold(f64::INFINITY, f64::min);
+        let y_max = y.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        let mut nx = (dom.width / reach).floor().max(1.0) as usize;
+        if nx < 3 {
+            nx = 1; // fewer than 3 columns would visit a column twice: search all of x instead
+        }
+        let ny = (((y_max - y_min) / reach).floor() as usize + 1).max(1);
+        let cw = dom.width / nx as f64;
+        let cell_of = |i: usize| -> usize {
+            let cx = ((x[i] / cw) as usize).min(nx - 1);
+            let cy = (((y[i] - y_min) / reach) as usize).min(ny - 1);
+            cy * nx + cx
+        };
+        let ncell = nx * ny;
+        let mut count = vec![0u32; ncell + 1];
+        let cells: Vec<usize> = (0..n).map(cell_of).collect();
+        for &c in &cells {
+            count[c + 1] += 1;
+        }
+        for c in 0..ncell {
+            count[c + 1] += count[c];
+        }
+        let mut fill = count.clone();
+        let mut sorted = vec![0u32; n];
+        for (i, &c) in cells.iter().enumerate() {
+            sorted[fill[c] as usize] = i as u32;
+            fill[c] += 1;
+        }
+
+        self.start.clear();
+        self.nbr.clear();
+        self.start.push(0);
+        let skin = self.skin;
+        let mut row: Vec<u32> = Vec::with_capacity(32);
+        for i in 0..n {
+            row.clear();
+            let c = cells[i];
+            let (cx, cy) = ((c % nx) as isize, (c / nx) as isize);
+            for oy in -1..=1isize {
+                let yy = cy + oy;
+                if yy < 0 || yy >= ny as isize {
+                    continue;
+                }
+                let xs: &[isize] = if nx == 1 { &[0] } else { &[-1, 0, 1] };
+                for &ox in xs {
+                    let xx = (cx + ox).rem_euclid(nx as isize);
+                    let cell = yy as usize * nx + xx as usize;
+                    for &j in &sorted[count[cell] as usize..count[cell + 1] as usize] {
+                        let j = j as usize;
+                        if j <= i {
+                            continue;
+                        }
+                        let dx = min_image(x[i] - x[j], dom.width);
+                        let dy = y[i] - y[j];
+                        let cut = a[i] + a[j] + skin;
+                        if dx * dx + dy * dy < cut * cut {
+                            row.push(j as u32);
+                        }
+                    }
+                }
+            }
+            row.sort_unstable();
+            self.nbr.extend_from_slice(&row);
+            self.start.push(self.nbr.len() as u32);
+        }
+
+        // Merge the old contact table into the new rows (both sorted by (i, j)).
+        self.shear.clear();
+        self.shear.resize(self.nbr.len(), 0.0);
+        let mut h = history.iter().peekable();
+        for i in 0..n {
+            for k in self.start[i] as usize..self.start[i + 1] as usize {
+                let j = self.nbr[k];
+                while let Some(c) = h.peek() {
+                    if (c.i as usize, c.j) < (i, j) {
+                        h.next(); // the pair left the skin: it cannot still be in contact
+                    } else {
+                        break;
+                    }
+                }
+                if let Some(c) = h.peek() {
+                    if c.i as usize == i && c.j == j {
+                        self.shear[k] = c.shear;
+                        h.next();
+                    }
+                }
+            }
+        }
+
+        // Plate candidates: within reach of the plate's extreme position before the next rebuild.
+        let margin = 0.5 * skin;
+        self.bottom.clear();
+        self.top.clear();
+        for i in 0..n {
+            if y[i] - a[i] - margin < dom.bottom_range.1 {
+                self.bottom.push(i as u32);
+            } else {
+                self.bottom_shear[i] = 0.0;
+            }
+            if y[i] + a[i] + margin > dom.top_lowest {
+                self.top.push(i as u32);
+            } else {
+                self.top_shear[i] = 0.0;
+            }
+        }
+
+        self.x_ref.clear();
+        self.x_ref.extend_from_slice(x);
+        self.y_ref.clear();
+        self.y_ref.extend_from_slice(y);
+        self.builds += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    /// The Verlet table holds exactly the pairs a brute-force search finds.
+    #[test]
+    fn matches_brute_force() {
+        let mut r = Rng::new(3);
+        let n = 400;
+        let width = 4.0;
+        let x: Vec<f64> = (0..n).map(|_| r.uniform() * width).collect();
+        let y: Vec<f64> = (0..n).map(|_| r.uniform() * 6.0).collect();
+        let a: Vec<f64> = (0..n).map(|_| 0.05 + 0.1 * r.uniform()).collect();
+        let dom = Domain {
+            width,
+            bottom_range: (0.0, 0.0),
+            top_lowest: 100.0,
+        };
+        let mut nb = Neighbors::new(n, 0.02);
+        nb.build(&x, &y, &a, &dom);
+        let mut brute = Vec::new();
+        for i in 0..n {
+            for j in i + 1..n {
+                let dx = min_image(x[i] - x[j], width);
+                let dy = y[i] - y[j];
+                let c = a[i] + a[j] + 0.02;
+                if dx * dx + dy * dy < c * c {
+                    brute.push((i as u32, j));
+                }
+            }
+        }
+        let mut listed = Vec::new();
+        for i in 0..n {
+            for k in nb.start[i] as usize..nb.start[i + 1] as usize {
+                listed.push((i as u32, nb.nbr[k] as usize));
+            }
+        }
+        assert_eq!(listed, brute);
+        assert!(!listed.is_empty());
+    }
+}

@@ -1,0 +1,314 @@
+//! Measurements (design.md §4): the sampled time series and the phase-averaged fields.
+//!
+//! Observers read the simulation and never change it. All particle averages are mass-weighted
+//! (paper: ⟨A⟩ = ∫Aρ / ∫ρ). The local granular temperature is T = ⟨|v − u|²⟩ with u the mean
+//! velocity of the particle's horizontal slab (both components: Haff's ½ρT is the fluctuation
+//! energy density); slabs are the height bins of the field grid, with one extra slab below it and
+//! one above it.
+
+use crate::simulation::Simulation;
+
+/// One sample of the time series.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Sample {
+    /// Time since the drive started, s.
+    pub t: f64,
+    /// Bottom plate position, cm.
+    pub wall_y: f64,
+    /// Expansion y(t) − y_rest of the centre of mass, cm.
+    pub y_exp: f64,
+    /// Mass-weighted mean vertical velocity (centre-of-mass velocity), cm/s.
+    pub v_y: f64,
+    /// Mass-weighted mean local granular temperature τ, cm²/s².
+    pub tau: f64,
+    /// Bottom pressure: impulse of the bottom plate on the particles over the sampling interval
+    /// divided by the interval and the width, dyn/cm.
+    pub p_o: f64,
+    /// Bottom pressure at the sample step, dyn/cm.
+    pub p_o_inst: f64,
+}
+
+/// The names of [`Sample`]'s series with their units, in storage order.
+pub const SERIES: [(&str, &str); 7] = [
+    ("t", "s"),
+    ("wall_y", "cm"),
+    ("y_exp", "cm"),
+    ("v_y", "cm/s"),
+    ("tau", "cm^2/s^2"),
+    ("p_o", "dyn/cm"),
+    ("p_o_inst", "dyn/cm"),
+];
+
+impl Sample {
+    /// The values in the order of [`SERIES`].
+    pub fn values(&self) -> [f64; 7] {
+        [
+            self.t,
+            self.wall_y,
+            self.y_exp,
+            self.v_y,
+            self.tau,
+            self.p_o,
+            self.p_o_inst,
+        ]
+    }
+}
+
+/// Centre-of-mass height of the particles, cm.
+pub fn center_of_mass_y(sim: &Simulation) -> f64 {
+    let p = &sim.p;
+    let m: f64 = p.total_mass();
+    p.mass
+        .iter()
+        .zip(&p.y.r[0])
+        .map(|(m, y)| m * y)
+        .sum::<f64>()
+        / m
+}
+
+/// Height of the highest disk top, cm.
+pub fn bed_top(sim: &Simulation) -> f64 {
+    let p = &sim.p;
+    (0..p.len())
+        .map(|i| p.y.value(i) + p.radius[i])
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+/// Height bins (slabs) of the fields and of the temperature.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bins {
+    /// Bottom edge, cm.
+    pub y0: f64,
+    /// Bin height, cm.
+    pub dy: f64,
+    /// Number of bins.
+    pub n: usize,
+}
+
+impl Bins {
+    /// `n` bins of equal height from `y0` to `y1` (cm).
+    pub fn new(y0: f64, y1: f64, n: usize) -> Bins {
+        Bins {
+            y0,
+            dy: (y1 - y0) / n as f64,
+            n,
+        }
+    }
+
+    /// Slab index: 0 below the grid, 1..=n inside, n+1 above.
+    #[inline]
+    pub fn slab(&self, y: f64) -> usize {
+        let s = (y - self.y0) / self.dy;
+        if s < 0.0 {
+            0
+        } else {
+            (s as usize).min(self.n) + 1
+        }
+    }
+
+    /// The n+1 bin edges, cm.
+    pub fn edges(&self) -> Vec<f64> {
+        (0..=self.n).map(|k| self.y0 + k as f64 * self.dy).collect()
+    }
+}
+
+/// Phase-averaged fields on a `[phase_bins, y_bins]` grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fields {
+    /// Height bins.
+    pub bins: Bins,
+    /// Number of phase bins over one cycle.
+    pub phase_bins: usize,
+    /// Samples that fell into each phase bin.
+    pub samples: Vec<u64>,
+    /// Σ m per cell, g.
+    pub mass: Vec<f64>,
+    /// Σ m v_y per cell, g·cm/s.
+    pub momentum_y: Vec<f64>,
+    /// Σ m |v − u|² per cell, erg·2.
+    pub fluct: Vec<f64>,
+    /// Σ disk area per cell, cm².
+    pub area: Vec<f64>,
+}
+
+/// Field values derived from the accumulators.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FieldValues {
+    /// Area fraction, `[phase, y]` row-major.
+    pub density: Vec<f64>,
+    /// Mass-weighted v_y, cm/s (NaN where no particle was seen).
+    pub v_y: Vec<f64>,
+    /// Mass-weighted T = ⟨|v − u|²⟩, cm²/s² (NaN where no particle was seen).
+    pub temperature: Vec<f64>,
+}
+
+impl Fields {
+    /// Empty accumulators.
+    pub fn new(bins: Bins, phase_bins: usize) -> Fields {
+        let cells = bins.n * phase_bins;
+        Fields {
+            bins,
+            phase_bins,
+            samples: vec![0; phase_bins],
+            mass: vec![0.0; cells],
+            momentum_y: vec![0.0; cells],
+            fluct: vec![0.0; cells],
+            area: vec![0.0; cells],
+        }
+    }
+
+    /// The phase bin edges, rad.
+    pub fn phase_edges(&self) -> Vec<f64> {
+        (0..=self.phase_bins)
+            .map(|k| std::f64::consts::TAU * k as f64 / self.phase_bins as f64)
+            .collect()
+    }
+
+    /// Averages: density per cell = mean area fraction over the samples of its phase bin.
+    pub fn values(&self, width: f64) -> FieldValues {
+        let ny = self.bins.n;
+        let cell_area = width * self.bins.dy;
+        let mut out = FieldValues {
+            density: vec![0.0; self.mass.len()],
+            v_y: vec![f64::NAN; self.mass.len()],
+            temperature: vec![f64::NAN; self.mass.len()],
+        };
+        for ph in 0..self.phase_bins {
+            for b in 0..ny {
+                let c = ph * ny + b;
+                if self.samples[ph] > 0 {
+                    out.density[c] = self.area[c] / (self.samples[ph] as f64 * cell_area);
+                }
+                if self.mass[c] > 0.0 {
+                    out.v_y[c] = self.momentum_y[c] / self.mass[c];
+                    out.temperature[c] = self.fluct[c] / self.mass[c];
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Computes samples and accumulates fields during the measured cycles.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observer {
+    /// Rest centre-of-mass height y_rest, cm.
+    pub y_rest: f64,
+    /// Field accumulators.
+    pub fields: Fields,
+    /// Simulation time of the previous sample, s.
+    pub last_time: f64,
+    /// Bottom impulse counter at the previous sample, dyn·s.
+    pub last_impulse: f64,
+    // Per-slab scratch (mass, momentum x, momentum y), reused between samples.
+    scratch: Vec<[f64; 3]>,
+}
+
+impl Observer {
+    /// Start observing now (the next sample's p_o covers the time from here).
+    pub fn new(sim: &Simulation, y_rest: f64, bins: Bins, phase_bins: usize) -> Observer {
+        let slabs = bins.n + 2;
+        Observer {
+            y_rest,
+            fields: Fields::new(bins, phase_bins),
+            last_time: sim.time,
+            last_impulse: sim.bottom_impulse,
+            scratch: vec![[0.0; 3]; slabs],
+        }
+    }
+
+    /// Take one sample at the simulation's current time and add it to the fields.
+    pub fn sample(&mut self, sim: &Simulation) -> Sample {
+        let p = &sim.p;
+        let n = p.len();
+        let bins = &self.fields.bins;
+        for s in self.scratch.iter_mut() {
+            *s = [0.0; 3];
+        }
+        let (mut m_tot, mut my, mut mvy) = (0.0, 0.0, 0.0);
+        for i in 0..n {
+            let (vx, vy) = sim.velocity(i);
+            let m = p.mass[i];
+            let s = &mut self.scratch[bins.slab(p.y.value(i))];
+            s[0] += m;
+            s[1] += m * vx;
+            s[2] += m * vy;
+            m_tot += m;
+            my += m * p.y.value(i);
+            mvy += m * vy;
+        }
+        let phase = sim.plates.phase(sim.time);
+        let ph = ((phase / std::f64::consts::TAU * self.fields.phase_bins as f64) as usize)
+            .min(self.fields.phase_bins - 1);
+        self.fields.samples[ph] += 1;
+        let ny = bins.n;
+        let mut fluct_tot = 0.0;
+        for i in 0..n {
+            let (vx, vy) = sim.velocity(i);
+            let m = p.mass[i];
+            let slab = bins.slab(p.y.value(i));
+            let s = self.scratch[slab];
+            let (ux, uy) = (s[1] / s[0], s[2] / s[0]);
+            let f = m * ((vx - ux).powi(2) + (vy - uy).powi(2));
+            fluct_tot += f;
+            if (1..=ny).contains(&slab) {
+                let c = ph * ny + slab - 1;
+                self.fields.mass[c] += m;
+                self.fields.momentum_y[c] += m * vy;
+                self.fields.fluct[c] += f;
+                self.fields.area[c] += std::f64::consts::PI * p.radius[i] * p.radius[i];
+            }
+        }
+        let interval = sim.time - self.last_time;
+        let impulse = sim.bottom_impulse - self.last_impulse;
+        self.last_time = sim.time;
+        self.last_impulse = sim.bottom_impulse;
+        let t0 = sim.plates.drive_start.unwrap_or(0.0);
+        Sample {
+            t: sim.time - t0,
+            wall_y: sim.plates.bottom(sim.time).0,
+            y_exp: my / m_tot - self.y_rest,
+            v_y: mvy / m_tot,
+            tau: fluct_tot / m_tot,
+            p_o: if interval > 0.0 {
+                impulse / interval / sim.width
+            } else {
+                sim.bottom_force / sim.width
+            },
+            p_o_inst: sim.bottom_force / sim.width,
+        }
+    }
+}
+
+/// Mean and fluctuation δX = √(⟨X²⟩ − ⟨X⟩²) of a series (two-pass, so it is exact for long runs).
+pub fn mean_std(x: &[f64]) -> (f64, f64) {
+    if x.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = x.len() as f64;
+    let mean = x.iter().sum::<f64>() / n;
+    let var = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mean_std_of_known_series() {
+        let (m, s) = mean_std(&[1.0, 2.0, 3.0, 4.0]);
+        assert_eq!(m, 2.5);
+        assert!((s - 1.25f64.sqrt()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn slabs_cover_below_inside_above() {
+        let b = Bins::new(0.0, 1.0, 4);
+        assert_eq!(b.slab(-0.1), 0);
+        assert_eq!(b.slab(0.1), 1);
+        assert_eq!(b.slab(0.99), 4);
+        assert_eq!(b.slab(3.0), 5);
+        assert_eq!(b.edges().len(), 5);
+    }
+}

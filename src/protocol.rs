@@ -1,0 +1,435 @@
+//! The paper's protocol (L97 §2): random insertion, relaxation with fixed plates, `y_rest`,
+//! warm-up cycles, measured cycles; and the derived numbers `grainbox check` prints.
+
+use crate::config::{RadiusDist, Scene};
+use crate::contact::{Collision, CundallStrack};
+use crate::observe::{
+    bed_top, center_of_mass_y, mean_std, Bins, FieldValues, Fields, Observer, Sample,
+};
+use crate::rng::Rng;
+use crate::simulation::Simulation;
+use crate::state::Particles;
+use crate::wall::Plates;
+
+/// Area fraction of the loose insertion band (random sequential insertion jams near 0.55).
+pub const INSERTION_PACKING: f64 = 0.3;
+
+/// Lowest centre height of an inserted disk above the plate, in units of its radius.
+const INSERTION_FLOOR: f64 = 1.5;
+
+/// Height (cm) of the insertion band for `count` disks in width `width`: the band holds the disks
+/// at area fraction [`INSERTION_PACKING`], so it scales with N/W.
+pub fn insertion_band_height(count: usize, r: &RadiusDist, width: f64) -> f64 {
+    let mean_a2 = r.mean * r.mean + r.std * r.std; // ⟨a²⟩ of the untruncated Gaussian
+    count as f64 * std::f64::consts::PI * mean_a2 / (width * INSERTION_PACKING) + 2.0 * r.max
+}
+
+/// Draw `n` radii from the truncated Gaussian (draws outside [min, max] are redrawn).
+pub fn draw_radii(rng: &mut Rng, r: &RadiusDist, n: usize) -> Vec<f64> {
+    (0..n)
+        .map(|_| loop {
+            let a = r.mean + r.std * rng.normal();
+            if a >= r.min && a <= r.max {
+                break a;
+            }
+        })
+        .collect()
+}
+
+/// Why the protocol stopped early.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// Random insertion found no free place.
+    #[error("particles.count = {count}: the bed cannot be inserted: no free place for disk {index} after {tries} tries in a band {band:.3} cm tall")]
+    Insertion {
+        /// N requested.
+        count: usize,
+        /// Disk that could not be placed.
+        index: usize,
+        /// Attempts made for it.
+        tries: usize,
+        /// Band height, cm.
+        band: f64,
+    },
+    /// The output sink failed (disk full, unwritable file, ...).
+    #[error("output: {0}")]
+    Output(String),
+}
+
+/// Insert N disks at random non-overlapping positions in the band above the bottom plate.
+pub fn insert(scene: &Scene, rng: &mut Rng) -> Result<Particles, RunError> {
+    let n = scene.particles.count;
+    let rd = &scene.particles.radius;
+    let w = scene.geometry.width;
+    let radii = draw_radii(rng, rd, n);
+    let band = insertion_band_height(n, rd, w);
+    let y_lo = INSERTION_FLOOR * rd.max + scene.drive.amplitude;
+    // A grid of cells one max-diameter wide: overlap checks look at 3×3 cells only.
+    let cell = 2.0 * rd.max;
+    let nx = ((w / cell).floor() as usize).max(1);
+    let ny = ((band / cell).ceil() as usize).max(1) + 1;
+    let cw = w / nx as f64;
+    let mut grid: Vec<Vec<u32>> = vec![Vec::new(); nx * ny];
+    let (mut xs, mut ys) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    const TRIES: usize = 10_000;
+    for (i, &a) in radii.iter().enumerate() {
+        let mut placed = false;
+        for _ in 0..TRIES {
+            let x = rng.uniform() * w;
+            let y = y_lo + rng.uniform() * band;
+            let cx = ((x / cw) as usize).min(nx - 1);
+            let cy = (((y - y_lo) / cell) as usize).min(ny - 1);
+            let mut free = true;
+            'search: for oy in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
+                for ox in [cx + nx - 1, cx, cx + 1] {
+                    for &j in &grid[oy * nx + ox % nx] {
+                        let j = j as usize;
+                        let dx = crate::neighbor::min_image(x - xs[j], w);
+                        let dy = y - ys[j];
+                        let s = a + radii[j];
+                        if dx * dx + dy * dy < s * s {
+                            free = false;
+                            break 'search;
+                        }
+                    }
+                }
+            }
+            if free {
+                grid[cy * nx + cx].push(i as u32);
+                xs.push(x);
+                ys.push(y);
+                placed = true;
+                break;
+            }
+        }
+        if !placed {
+            return Err(RunError::Insertion {
+                count: n,
+                index: i,
+                tries: TRIES,
+                band,
+            });
+        }
+    }
+    Ok(Particles::disks(
+        scene.particles.density,
+        radii,
+        &xs,
+        &ys,
+        scene.run.dt,
+    ))
+}
+
+/// Build the simulation of a scene: insertion with the scene's seed, plates fixed.
+pub fn build(scene: &Scene) -> Result<Simulation, RunError> {
+    let mut rng = Rng::new(scene.run.seed);
+    let p = insert(scene, &mut rng)?;
+    Ok(Simulation::new(
+        p,
+        plates(scene),
+        CundallStrack::from(&scene.contact),
+        scene.geometry.width,
+        scene.geometry.gravity,
+        scene.run.dt,
+        scene.run.skin,
+    ))
+}
+
+/// The scene's plates, not yet driven.
+pub fn plates(scene: &Scene) -> Plates {
+    Plates {
+        amplitude: scene.drive.amplitude,
+        omega: std::f64::consts::TAU * scene.drive.frequency,
+        height: scene.geometry.height,
+        drive_start: None,
+    }
+}
+
+/// The protocol's phases, for progress reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    /// Plates fixed, the bed settles.
+    Relax,
+    /// Plates vibrate; nothing is recorded.
+    Warmup,
+    /// Plates vibrate; samples and fields are recorded.
+    Measure,
+}
+
+impl Phase {
+    /// Lower-case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Phase::Relax => "relax",
+            Phase::Warmup => "warm-up",
+            Phase::Measure => "measure",
+        }
+    }
+}
+
+/// Where the protocol reports what it does; the CLI draws a progress bar from it.
+pub trait Progress {
+    /// A phase begins; `total` units (steps while relaxing, cycles while vibrating).
+    fn phase(&mut self, phase: Phase, total: u64);
+    /// `done` units of the current phase are finished.
+    fn advance(&mut self, done: u64);
+}
+
+/// No progress output.
+pub struct Silent;
+
+impl Progress for Silent {
+    fn phase(&mut self, _: Phase, _: u64) {}
+    fn advance(&mut self, _: u64) {}
+}
+
+/// Receives the measurements as they are made (the HDF5 writer is one).
+pub trait Sink {
+    /// Relaxation is over: the rest height and the field grid are known.
+    fn start(&mut self, y_rest: f64, bins: &Bins, phase_bins: usize) -> Result<(), String>;
+    /// One cycle's samples, in time order.
+    fn samples(&mut self, block: &[Sample]) -> Result<(), String>;
+}
+
+/// A sink that keeps everything in memory.
+#[derive(Debug, Default, Clone)]
+pub struct Memory {
+    /// All samples.
+    pub samples: Vec<Sample>,
+}
+
+impl Sink for Memory {
+    fn start(&mut self, _: f64, _: &Bins, _: usize) -> Result<(), String> {
+        Ok(())
+    }
+    fn samples(&mut self, block: &[Sample]) -> Result<(), String> {
+        self.samples.extend_from_slice(block);
+        Ok(())
+    }
+}
+
+/// Mean and fluctuation of each series over the measured samples.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Summary {
+    /// (name, mean, std) for y_exp, v_y, tau, p_o, p_o_inst.
+    pub stats: Vec<(&'static str, f64, f64)>,
+    /// Rest centre-of-mass height, cm.
+    pub y_rest: f64,
+    /// Total particle mass M, g.
+    pub total_mass: f64,
+    /// M g / W, dyn/cm.
+    pub weight_per_width: f64,
+    /// Γ = A ω² / g.
+    pub gamma: f64,
+}
+
+/// Everything a finished run produced.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// All measured samples.
+    pub samples: Vec<Sample>,
+    /// Field accumulators.
+    pub fields: Fields,
+    /// Derived field values.
+    pub field_values: FieldValues,
+    /// Summary statistics.
+    pub summary: Summary,
+    /// Steps taken in all.
+    pub steps: u64,
+    /// The final state.
+    pub sim: Simulation,
+}
+
+/// Summary of a measured series.
+pub fn summarize(scene: &Scene, sim: &Simulation, y_rest: f64, samples: &[Sample]) -> Summary {
+    let col = |f: fn(&Sample) -> f64| samples.iter().map(f).collect::<Vec<f64>>();
+    let mut stats = Vec::new();
+    for (name, f) in [
+        ("y_exp", (|s: &Sample| s.y_exp) as fn(&Sample) -> f64),
+        ("v_y", |s| s.v_y),
+        ("tau", |s| s.tau),
+        ("p_o", |s| s.p_o),
+        ("p_o_inst", |s| s.p_o_inst),
+    ] {
+        let (m, sd) = mean_std(&col(f));
+        stats.push((name, m, sd));
+    }
+    let total_mass = sim.p.total_mass();
+    Summary {
+        stats,
+        y_rest,
+        total_mass,
+        weight_per_width: total_mass * scene.geometry.gravity / scene.geometry.width,
+        gamma: derived_gamma(scene),
+    }
+}
+
+fn derived_gamma(scene: &Scene) -> f64 {
+    let w = std::f64::consts::TAU * scene.drive.frequency;
+    if scene.geometry.gravity > 0.0 {
+        scene.drive.amplitude * w * w / scene.geometry.gravity
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// Step indices (counted from the drive start) at which the measured samples are taken: sample k
+/// is the step nearest to t = (warm-up + (k+1)/S) periods.
+pub fn sample_steps(scene: &Scene) -> impl Iterator<Item = u64> + '_ {
+    let period = 1.0 / scene.drive.frequency;
+    let s = scene.run.samples_per_cycle;
+    let total = scene.run.measure_cycles * s;
+    let dt = scene.run.dt;
+    let w = scene.run.warmup_cycles as f64;
+    (0..total).map(move |k| ((w + (k + 1) as f64 / s as f64) * period / dt).round() as u64)
+}
+
+/// Run the whole protocol on a freshly [`build`]-ed simulation, feeding `sink` one cycle of
+/// samples at a time.
+pub fn run(
+    scene: &Scene,
+    mut sim: Simulation,
+    sink: &mut dyn Sink,
+    progress: &mut dyn Progress,
+) -> Result<Outcome, RunError> {
+    let relax = scene.run.relax_steps;
+    progress.phase(Phase::Relax, relax);
+    let chunk = 1000;
+    let mut done = 0;
+    while done < relax {
+        let n = chunk.min(relax - done);
+        for _ in 0..n {
+            sim.step();
+        }
+        done += n;
+        progress.advance(done);
+    }
+    let y_rest = center_of_mass_y(&sim);
+    let y_max = scene
+        .output
+        .y_max
+        .unwrap_or_else(|| 2.0 * bed_top(&sim).max(scene.particles.radius.max));
+    let bins = Bins::new(-scene.drive.amplitude, y_max, scene.output.y_bins);
+    sink.start(y_rest, &bins, scene.output.phase_bins)
+        .map_err(RunError::Output)?;
+
+    sim.start_drive();
+    let steps_per_cycle = 1.0 / (scene.drive.frequency * scene.run.dt);
+    let warm_steps = (scene.run.warmup_cycles as f64 * steps_per_cycle).round() as u64;
+    progress.phase(Phase::Warmup, scene.run.warmup_cycles);
+    let mut k = 0u64;
+    while k < warm_steps {
+        sim.step();
+        k += 1;
+        if k % 1000 == 0 || k == warm_steps {
+            progress.advance((k as f64 / steps_per_cycle) as u64);
+        }
+    }
+
+    let mut obs = Observer::new(&sim, y_rest, bins, scene.output.phase_bins);
+    progress.phase(Phase::Measure, scene.run.measure_cycles);
+    let spc = scene.run.samples_per_cycle as usize;
+    let mut all = Vec::with_capacity(spc * scene.run.measure_cycles as usize);
+    let mut block = Vec::with_capacity(spc);
+    for target in sample_steps(scene) {
+        while k < target {
+            sim.step();
+            k += 1;
+        }
+        block.push(obs.sample(&sim));
+        if block.len() == spc {
+            sink.samples(&block).map_err(RunError::Output)?;
+            all.extend_from_slice(&block);
+            block.clear();
+            progress.advance((all.len() / spc) as u64);
+        }
+    }
+    if !block.is_empty() {
+        sink.samples(&block).map_err(RunError::Output)?;
+        all.extend_from_slice(&block);
+    }
+    let summary = summarize(scene, &sim, y_rest, &all);
+    let field_values = obs.fields.values(scene.geometry.width);
+    Ok(Outcome {
+        samples: all,
+        fields: obs.fields,
+        field_values,
+        summary,
+        steps: sim.steps,
+        sim,
+    })
+}
+
+/// Numbers a physicist checks before spending CPU (`grainbox check`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Derived {
+    /// N.
+    pub count: usize,
+    /// Expected total mass N ρ π ⟨a²⟩, g (exact for the drawn radii with `seeded_mass`).
+    pub total_mass: f64,
+    /// Total mass of the radii the seed actually draws, g.
+    pub seeded_mass: f64,
+    /// M g / W, dyn/cm (drawn radii).
+    pub weight_per_width: f64,
+    /// Γ = A ω²/g.
+    pub gamma: f64,
+    /// Plate velocity amplitude v_w = 2π A f, cm/s.
+    pub v_w: f64,
+    /// Particle–particle collision of two mean disks.
+    pub pp: Collision,
+    /// Particle–plate collision of a mean disk.
+    pub pw: Collision,
+    /// Steps per particle–particle contact t_c/dt.
+    pub steps_per_contact: f64,
+    /// Total steps of the protocol.
+    pub total_steps: u64,
+    /// Warnings.
+    pub warnings: Vec<String>,
+}
+
+/// Derived numbers of a scene.
+pub fn derive(scene: &Scene) -> Derived {
+    let r = &scene.particles.radius;
+    let rho = scene.particles.density;
+    let pi = std::f64::consts::PI;
+    let mut rng = Rng::new(scene.run.seed);
+    let radii = draw_radii(&mut rng, r, scene.particles.count);
+    let seeded_mass: f64 = radii.iter().map(|a| rho * pi * a * a).sum();
+    let mean_mass = seeded_mass / scene.particles.count as f64;
+    let law = CundallStrack::from(&scene.contact);
+    let pp = Collision::of(&law, mean_mass / 2.0);
+    let pw = Collision::of(&law, mean_mass);
+    let steps_per_contact = pp.contact_time.min(pw.contact_time) / scene.run.dt;
+    let steps_per_cycle = 1.0 / (scene.drive.frequency * scene.run.dt);
+    let total_steps = scene.run.relax_steps
+        + ((scene.run.warmup_cycles + scene.run.measure_cycles) as f64 * steps_per_cycle).round()
+            as u64;
+    let mut warnings = Vec::new();
+    if steps_per_contact < 20.0 {
+        warnings.push(format!(
+            "t_c/dt = {steps_per_contact:.1} < 20: contacts are under-resolved (lower run.dt)"
+        ));
+    }
+    let band = insertion_band_height(scene.particles.count, r, scene.geometry.width);
+    if band + 2.0 * scene.drive.amplitude + 2.0 * r.max > scene.geometry.height {
+        warnings.push(format!(
+            "the top plate (H - A = {:.3} cm) is within reach of the inserted bed (top {:.3} cm)",
+            scene.geometry.height - scene.drive.amplitude,
+            band + r.max
+        ));
+    }
+    let w = 2.0 * pi * scene.drive.frequency;
+    Derived {
+        count: scene.particles.count,
+        total_mass: scene.particles.count as f64 * rho * pi * (r.mean * r.mean + r.std * r.std),
+        seeded_mass,
+        weight_per_width: seeded_mass * scene.geometry.gravity / scene.geometry.width,
+        gamma: derived_gamma(scene),
+        v_w: scene.drive.amplitude * w,
+        pp,
+        pw,
+        steps_per_contact,
+        total_steps,
+        warnings,
+    }
+}

@@ -1,0 +1,92 @@
+//! The two rigid plates and the particle–plate contact (paper: eqs. fn–tq with a_j = 0, m_e = m_i).
+
+use crate::contact::{ContactForce, CundallStrack};
+
+/// Bottom plate at y_b(t) = A sin(ω (t − t_0)) once the drive has started (y_b = 0 before);
+/// top plate at H + y_b(t). Rigid: collisions do not move them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plates {
+    /// Amplitude A, cm.
+    pub amplitude: f64,
+    /// Angular frequency ω = 2π f, rad/s.
+    pub omega: f64,
+    /// Plate separation H, cm.
+    pub height: f64,
+    /// Simulation time at which the drive started, s (`None`: plates fixed at y_b = 0).
+    pub drive_start: Option<f64>,
+}
+
+impl Plates {
+    /// Bottom plate position (cm) and velocity (cm/s) at simulation time `t` (s).
+    #[inline]
+    pub fn bottom(&self, t: f64) -> (f64, f64) {
+        match self.drive_start {
+            None => (0.0, 0.0),
+            Some(t0) => {
+                let (s, c) = (self.omega * (t - t0)).sin_cos();
+                (self.amplitude * s, self.amplitude * self.omega * c)
+            }
+        }
+    }
+
+    /// Drive phase φ = ω(t − t_0) mod 2π at time `t`, rad (0 before the drive starts).
+    pub fn phase(&self, t: f64) -> f64 {
+        match self.drive_start {
+            None => 0.0,
+            Some(t0) => (self.omega * (t - t0)).rem_euclid(std::f64::consts::TAU),
+        }
+    }
+
+    /// Lowest and highest position the bottom plate can take, cm.
+    pub fn bottom_range(&self) -> (f64, f64) {
+        (-self.amplitude, self.amplitude)
+    }
+}
+
+/// Force and torque of a plate on a disk.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlateForce {
+    /// Force on the disk, x component, dyn.
+    pub fx: f64,
+    /// Force on the disk, y component, dyn.
+    pub fy: f64,
+    /// Torque on the disk, dyn·cm.
+    pub torque: f64,
+    /// Shear displacement to carry to the next step, cm.
+    pub shear: f64,
+}
+
+/// Contact of a disk (centre height `y`, velocity `(vx, vy)`, spin `omega`, radius `a`, mass `m`)
+/// with a horizontal plate at height `plate_y` moving with `plate_v`. `up` = +1 for the bottom
+/// plate (n̂ = +ŷ, from plate to disk), −1 for the top plate. Returns `None` without overlap.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+pub fn plate_contact(
+    law: &CundallStrack,
+    up: f64,
+    y: f64,
+    vx: f64,
+    vy: f64,
+    omega: f64,
+    a: f64,
+    m: f64,
+    plate_y: f64,
+    plate_v: f64,
+    shear: f64,
+    dt: f64,
+) -> Option<PlateForce> {
+    let overlap = a - up * (y - plate_y);
+    if overlap <= 0.0 {
+        return None;
+    }
+    // n̂ = (0, up); ŝ = n̂ turned clockwise = (up, 0); the plate has no horizontal motion.
+    let v_n = up * (vy - plate_v);
+    let slip = up * vx + a * omega;
+    let ContactForce { f_n, f_s, shear } = law.force(overlap, v_n, slip, m, shear, dt);
+    Some(PlateForce {
+        fx: up * f_s,
+        fy: up * f_n,
+        torque: a * f_s,
+        shear,
+    })
+}
