@@ -28,6 +28,8 @@ pub struct Simulation {
     pub steps: u64,
     /// Vertical force of the bottom plate on the particles in the last step, dyn.
     pub bottom_force: f64,
+    /// Vertical force of the top plate on the particles in the last step, dyn (≤ 0).
+    pub top_force: f64,
     /// Σ over steps of `bottom_force · dt` since the start, dyn·s (observers difference it).
     pub bottom_impulse: f64,
 }
@@ -55,6 +57,7 @@ impl Simulation {
             time: 0.0,
             steps: 0,
             bottom_force: 0.0,
+            top_force: 0.0,
             bottom_impulse: 0.0,
         };
         sim.wrap_x();
@@ -206,6 +209,7 @@ impl Simulation {
         }
         self.bottom_force = bottom_force;
         let yt = self.plates.height + yb;
+        let mut top_force = 0.0;
         for &i in &nb.top {
             let i = i as usize;
             let f = plate_contact(
@@ -228,10 +232,12 @@ impl Simulation {
                     p.fy[i] += f.fy;
                     p.torque[i] += f.torque;
                     nb.top_shear[i] = f.shear;
+                    top_force += f.fy;
                 }
                 None => nb.top_shear[i] = 0.0,
             }
         }
+        self.top_force = top_force;
     }
 
     /// Velocity of particle `i`, cm/s.

@@ -1,0 +1,293 @@
+//! End-to-end tests of the `grainbox` binary: bad input, the HDF5 layout, reproducibility.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_grainbox"))
+}
+
+fn config(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("configs")
+        .join(name)
+}
+
+fn run(args: &[&str]) -> Output {
+    bin().args(args).output().expect("grainbox starts")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A short protocol of the paper's physics: enough to exercise every output, quick in CI.
+const SHORT: [&str; 6] = [
+    "--set",
+    "run.relax_steps=10000",
+    "--set",
+    "run.warmup_cycles=1",
+    "--set",
+    "run.measure_cycles=4",
+];
+
+#[test]
+fn bad_configs_exit_2_naming_the_key_and_leave_no_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("bad.h5");
+    let out_s = out.to_str().unwrap();
+    // (override, key the message must name)
+    let cases: &[(&str, &str)] = &[
+        ("contact.k_nn=1e5", "contact.k_nn"),            // unknown key
+        ("nosuch.key=1", "nosuch.key"),                  // unknown section
+        ("run.dt=\"fast\"", "run.dt"),                   // wrong type
+        ("particles.count=1.5", "particles.count"),      // wrong type (not an integer)
+        ("contact.k_n=0", "contact.k_n"),                // non-positive stiffness
+        ("contact.k_n=-1e5", "contact.k_n"),             // non-positive stiffness
+        ("particles.density=-0.1", "particles.density"), // non-positive density
+        ("run.dt=0", "run.dt"),                          // non-positive dt
+        ("box.width=-1", "box.width"),                   // non-positive width
+        ("drive.frequency=0", "drive.frequency"),        // non-positive frequency
+        ("drive.amplitude=-0.01", "drive.amplitude"),    // negative amplitude
+        ("particles.radius.min=0.2", "particles.radius.min"), // min > max
+        ("box.height=2", "box.height"),                  // bed cannot be inserted
+        ("run.dt=nan", "run.dt"),                        // not finite
+        ("particles.radius.mean=5", "particles.radius.mean"), // no mass inside [min, max]
+        ("run.samples_per_cycle=1000000", "run.samples_per_cycle"), // sample interval < dt
+        ("contact.shear_truncation=1", "contact.shear_truncation"), // wrong type
+    ];
+    for (set, key) in cases {
+        let o = run(&[
+            "run",
+            config("quick.toml").to_str().unwrap(),
+            "--quiet",
+            "--out",
+            out_s,
+            "--set",
+            set,
+        ]);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "--set {set}: {err}");
+        assert!(
+            err.contains(key),
+            "--set {set}: message does not name {key}: {err}"
+        );
+        assert!(
+            err.contains("--set"),
+            "--set {set}: message does not name its origin: {err}"
+        );
+        assert_eq!(
+            err.trim_end().lines().count(),
+            1,
+            "--set {set}: not one line: {err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+        assert!(!out.exists(), "--set {set}: output file left behind");
+    }
+
+    // The same classes from a file: the message names the file.
+    let bad = dir.path().join("bad.toml");
+    let text = std::fs::read_to_string(config("quick.toml"))
+        .unwrap()
+        .replace("k_n = 1.0e5", "k_n = -3.0");
+    std::fs::write(&bad, text).unwrap();
+    let o = run(&["check", bad.to_str().unwrap()]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("bad.toml") && err.contains("contact.k_n = -3.0"),
+        "{err}"
+    );
+
+    let typo = dir.path().join("typo.toml");
+    let text = std::fs::read_to_string(config("quick.toml"))
+        .unwrap()
+        .replace("gamma_n =", "gama_n =");
+    std::fs::write(&typo, text).unwrap();
+    let o = run(&["check", typo.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("contact.gama_n"), "{}", stderr(&o));
+
+    let o = run(&["check", "/nonexistent/scene.toml"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("/nonexistent/scene.toml"));
+
+    let garbage = dir.path().join("garbage.toml");
+    std::fs::write(&garbage, "[particles\ncount = ").unwrap();
+    let o = run(&["check", garbage.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("not valid TOML"), "{}", stderr(&o));
+    assert_eq!(stderr(&o).trim_end().lines().count(), 1, "{}", stderr(&o));
+}
+
+#[test]
+fn check_prints_the_derived_numbers() {
+    let o = run(&["check", config("lee_A0.01_f100.toml").to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    for needle in [
+        "N ",
+        "Mg/W",
+        "Gamma",
+        "v_w",
+        "t_c",
+        "e_w",
+        "t_c/dt",
+        "total steps",
+    ] {
+        assert!(text.contains(needle), "missing {needle}:\n{text}");
+    }
+    // Γ = A(2πf)²/g = 0.01·(200π)²/981 = 4.0243 (physics_reference §2.1).
+    assert!(text.contains("4.0243"), "{text}");
+    // Under-resolved contacts are warned about.
+    let o = run(&[
+        "check",
+        config("lee_A0.01_f100.toml").to_str().unwrap(),
+        "--set",
+        "run.dt=5e-5",
+    ]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("warning: t_c/dt"));
+}
+
+fn read_series(file: &hdf5::File, name: &str) -> Vec<f64> {
+    file.dataset(&format!("series/{name}"))
+        .unwrap()
+        .read_raw::<f64>()
+        .unwrap()
+}
+
+#[test]
+fn quick_run_writes_the_whole_layout() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("quick.h5");
+    let cfg = config("quick.toml");
+    let mut args = vec![
+        "run",
+        cfg.to_str().unwrap(),
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(&SHORT);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let f = hdf5::File::open(&out).unwrap();
+    let complete: bool = f.attr("complete").unwrap().read_scalar().unwrap();
+    assert!(complete);
+    let config_text: hdf5::types::VarLenUnicode = f.attr("config").unwrap().read_scalar().unwrap();
+    // The stored config is the effective one: overrides and --out applied, and it parses back.
+    assert!(config_text.as_str().contains("measure_cycles = 4"));
+    assert!(config_text.as_str().contains(out.to_str().unwrap()));
+    grainbox::config::Scene::from_toml(
+        config_text.as_str(),
+        grainbox::config::Origin::Default,
+        &[],
+    )
+    .unwrap();
+    for a in [
+        "seed",
+        "version",
+        "git_rev",
+        "steps",
+        "wall_seconds",
+        "complete",
+    ] {
+        assert!(f.attr(a).is_ok(), "missing root attribute {a}");
+    }
+    let n = 4 * 100;
+    for (name, _) in grainbox::observe::SERIES {
+        let ds = f.dataset(&format!("series/{name}")).unwrap();
+        assert_eq!(ds.shape(), vec![n], "series/{name}");
+        assert!(ds.attr("units").is_ok(), "series/{name} has no units");
+    }
+    let fields = f.group("fields").unwrap();
+    for name in ["density", "v_y", "temperature"] {
+        let ds = fields.dataset(name).unwrap();
+        assert_eq!(ds.shape(), vec![100, 40], "fields/{name}");
+        assert!(ds.attr("units").is_ok());
+    }
+    assert_eq!(fields.dataset("y_edges").unwrap().shape(), vec![41]);
+    assert_eq!(fields.dataset("phase_edges").unwrap().shape(), vec![101]);
+    assert!(fields.dataset("y_edges").unwrap().attr("units").is_ok());
+    let summary = f.group("summary").unwrap();
+    for q in ["y_exp", "v_y", "tau", "p_o"] {
+        for s in ["mean", "std"] {
+            assert!(summary.attr(&format!("{q}_{s}")).is_ok(), "summary {q}_{s}");
+        }
+    }
+    for a in ["y_rest", "total_mass", "weight_per_width", "gamma"] {
+        assert!(summary.attr(a).is_ok(), "summary {a}");
+    }
+
+    // Physics of the file, against identities rather than stored numbers.
+    let t = read_series(&f, "t");
+    let dt_s = 1.0 / (100.0 * 100.0);
+    for (k, w) in t.windows(2).enumerate() {
+        assert!(
+            (w[1] - w[0] - dt_s).abs() < 1e-9,
+            "sample {k}: interval {}",
+            w[1] - w[0]
+        );
+    }
+    // The plate follows A sin(2π f t).
+    let wall = read_series(&f, "wall_y");
+    for (ti, wi) in t.iter().zip(&wall) {
+        assert!((wi - 0.01 * (std::f64::consts::TAU * 100.0 * ti).sin()).abs() < 1e-12);
+    }
+    // Momentum balance: the mean impulse-averaged bottom pressure is Mg/W up to M ΔV_y/(W T),
+    // and |ΔV_y| is bounded by twice the largest |V_y| seen.
+    let p_o = read_series(&f, "p_o");
+    let v_y = read_series(&f, "v_y");
+    let m: f64 = summary.attr("total_mass").unwrap().read_scalar().unwrap();
+    let mg_w: f64 = summary
+        .attr("weight_per_width")
+        .unwrap()
+        .read_scalar()
+        .unwrap();
+    let mean_p = p_o.iter().sum::<f64>() / p_o.len() as f64;
+    let vmax = v_y.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    let bound = m * 2.0 * vmax / (1.0 * n as f64 * dt_s);
+    assert!(
+        (mean_p - mg_w).abs() <= bound,
+        "mean p_o {mean_p} vs Mg/W {mg_w} (bound {bound})"
+    );
+}
+
+#[test]
+fn same_seed_same_series_other_seed_differs() {
+    let dir = tempfile::tempdir().unwrap();
+    let go = |name: &str, seed: &str| {
+        let out = dir.path().join(name);
+        let seed_set = format!("run.seed={seed}");
+        let cfg = config("quick.toml");
+        let mut args = vec![
+            "run",
+            cfg.to_str().unwrap(),
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+            "--set",
+            &seed_set,
+        ];
+        args.extend_from_slice(&SHORT);
+        let o = run(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let f = hdf5::File::open(&out).unwrap();
+        grainbox::observe::SERIES
+            .iter()
+            .map(|(n, _)| read_series(&f, n))
+            .collect::<Vec<_>>()
+    };
+    let a = go("a.h5", "5");
+    let b = go("b.h5", "5");
+    let c = go("c.h5", "6");
+    for (k, (sa, sb)) in a.iter().zip(&b).enumerate() {
+        let same = sa.iter().zip(sb).all(|(x, y)| x.to_bits() == y.to_bits());
+        assert!(
+            same,
+            "series {} differs between identical runs",
+            grainbox::observe::SERIES[k].0
+        );
+    }
+    assert_ne!(a[2], c[2], "a different seed gave the same y_exp");
+}
