@@ -83,5 +83,25 @@ fn rebuild(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, contact_law, full_step, rebuild);
+fn gear(c: &mut Criterion) {
+    let mut g = c.benchmark_group("gear5");
+    for n in [100usize, 10_000] {
+        let mut q = grainbox::integrate::Gear::zeros(n);
+        for i in 0..n {
+            q.set(i, i as f64, 1.0, -981.0, 5e-6);
+        }
+        let f: Vec<f64> = (0..n).map(|i| -(i as f64) * 1e-3).collect();
+        let inv_m = vec![300.0; n];
+        g.throughput(Throughput::Elements(n as u64));
+        g.bench_with_input(BenchmarkId::new("predict_correct", n), &n, |b, _| {
+            b.iter(|| {
+                q.predict();
+                q.correct(black_box(&f), &inv_m, 5e-6);
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, contact_law, gear, full_step, rebuild);
 criterion_main!(benches);
