@@ -188,6 +188,17 @@ fn run(scene: Scene, quiet: bool) -> ExitCode {
         wall,
         outcome.steps as f64 * scene.particles.count as f64 / wall
     );
+    for (name, ph) in ["relax", "warm-up", "measure"].iter().zip(&outcome.phases) {
+        let rate = if ph.seconds > 0.0 {
+            ph.steps as f64 * scene.particles.count as f64 / ph.seconds
+        } else {
+            0.0
+        };
+        println!(
+            "phase {name:<8} {:>10} steps {:>9.3} s  {rate:.3e} particle-steps/s",
+            ph.steps, ph.seconds
+        );
+    }
     println!(
         "y_rest {:.5} cm  M {:.5e} g  Mg/W {:.3} dyn/cm  Gamma {:.3}",
         s.y_rest, s.total_mass, s.weight_per_width, s.gamma

@@ -236,8 +236,19 @@ pub struct Outcome {
     pub summary: Summary,
     /// Steps taken in all.
     pub steps: u64,
+    /// Steps and wall-clock seconds of each phase (relax, warm-up, measure).
+    pub phases: [PhaseTime; 3],
     /// The final state.
     pub sim: Simulation,
+}
+
+/// Steps and wall time of one protocol phase.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PhaseTime {
+    /// Steps taken in the phase.
+    pub steps: u64,
+    /// Wall-clock time, s.
+    pub seconds: f64,
 }
 
 /// Summary of a measured series.
@@ -293,6 +304,17 @@ pub fn run(
     progress: &mut dyn Progress,
 ) -> Result<Outcome, RunError> {
     let relax = scene.run.relax_steps;
+    let mut phases = [PhaseTime::default(); 3];
+    let mut clock = std::time::Instant::now();
+    let mut lap = |sim: &Simulation, k: usize, before: u64| {
+        phases[k] = PhaseTime {
+            steps: sim.steps - before,
+            seconds: clock.elapsed().as_secs_f64(),
+        };
+        clock = std::time::Instant::now();
+        sim.steps
+    };
+    let mut mark = sim.steps;
     progress.phase(Phase::Relax, relax);
     let chunk = 1000;
     let mut done = 0;
@@ -304,6 +326,7 @@ pub fn run(
         done += n;
         progress.advance(done);
     }
+    mark = lap(&sim, 0, mark);
     let y_rest = center_of_mass_y(&sim);
     let y_max = scene
         .output
@@ -326,6 +349,7 @@ pub fn run(
         }
     }
 
+    mark = lap(&sim, 1, mark);
     let mut obs = Observer::new(&sim, y_rest, bins, scene.output.phase_bins);
     progress.phase(Phase::Measure, scene.run.measure_cycles);
     let spc = scene.run.samples_per_cycle as usize;
@@ -348,6 +372,7 @@ pub fn run(
         sink.samples(&block).map_err(RunError::Output)?;
         all.extend_from_slice(&block);
     }
+    lap(&sim, 2, mark);
     let summary = summarize(scene, &sim, y_rest, &all);
     let field_values = obs.fields.values(scene.geometry.width);
     Ok(Outcome {
@@ -356,6 +381,7 @@ pub fn run(
         field_values,
         summary,
         steps: sim.steps,
+        phases,
         sim,
     })
 }
