@@ -48,6 +48,9 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Print where a step's time goes (predict / neighbours / forces / correct / observe).
+        #[arg(long)]
+        profile: bool,
     },
 }
 
@@ -118,17 +121,20 @@ impl Progress for Bar {
     }
 }
 
-fn run(scene: Scene, quiet: bool) -> ExitCode {
+fn run(scene: Scene, quiet: bool, profile: bool) -> ExitCode {
     let path = scene.output.path.clone();
     let t0 = Instant::now();
     // Insertion first: a bed that cannot be inserted is bad input and leaves no file behind.
-    let sim = match protocol::build(&scene) {
+    let mut sim = match protocol::build(&scene) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("grainbox: {}: {e}", path.display());
             return ExitCode::from(EXIT_INPUT);
         }
     };
+    if profile {
+        sim.profile = Some(Default::default());
+    }
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         if let Err(e) = std::fs::create_dir_all(dir) {
             eprintln!(
@@ -203,6 +209,24 @@ fn run(scene: Scene, quiet: bool) -> ExitCode {
         "y_rest {:.5} cm  M {:.5e} g  Mg/W {:.3} dyn/cm  Gamma {:.3}",
         s.y_rest, s.total_mass, s.weight_per_width, s.gamma
     );
+    if let Some(p) = &outcome.sim.profile {
+        let steps = outcome.steps.max(1) as f64;
+        let mut parts: Vec<(&str, f64)> = grainbox::simulation::Profile::SECTIONS
+            .iter()
+            .copied()
+            .zip(p.seconds)
+            .collect();
+        parts.push(("observe+output", outcome.observe_seconds));
+        let total: f64 = parts.iter().map(|(_, s)| s).sum();
+        println!("profile (whole run, {} steps):", outcome.steps);
+        for (name, sec) in parts {
+            println!(
+                "  {name:<15} {sec:>9.3} s  {:>7.3} us/step  {:>5.1} %",
+                sec / steps * 1e6,
+                100.0 * sec / total
+            );
+        }
+    }
     for (name, mean, std) in &s.stats {
         println!("{name:<9} mean {mean:>12.5e}  fluctuation {std:>12.5e}");
     }
@@ -233,7 +257,12 @@ fn main() -> ExitCode {
             }
             Err(code) => code,
         },
-        Command::Run { scene, out, quiet } => match load(&scene) {
+        Command::Run {
+            scene,
+            out,
+            quiet,
+            profile,
+        } => match load(&scene) {
             Ok(s) => run(
                 if let Some(o) = out {
                     s.with_output_path(o)
@@ -241,6 +270,7 @@ fn main() -> ExitCode {
                     s
                 },
                 quiet,
+                profile,
             ),
             Err(code) => code,
         },

@@ -236,6 +236,8 @@ pub struct Outcome {
     pub summary: Summary,
     /// Steps taken in all.
     pub steps: u64,
+    /// Wall-clock seconds spent sampling and handing samples to the sink, s.
+    pub observe_seconds: f64,
     /// Steps and wall-clock seconds of each phase (relax, warm-up, measure).
     pub phases: [PhaseTime; 3],
     /// The final state.
@@ -355,11 +357,13 @@ pub fn run(
     let spc = scene.run.samples_per_cycle as usize;
     let mut all = Vec::with_capacity(spc * scene.run.measure_cycles as usize);
     let mut block = Vec::with_capacity(spc);
+    let mut observe_seconds = 0.0;
     for target in sample_steps(scene) {
         while k < target {
             sim.step();
             k += 1;
         }
+        let t_obs = std::time::Instant::now();
         block.push(obs.sample(&sim));
         if block.len() == spc {
             sink.samples(&block).map_err(RunError::Output)?;
@@ -367,6 +371,7 @@ pub fn run(
             block.clear();
             progress.advance((all.len() / spc) as u64);
         }
+        observe_seconds += t_obs.elapsed().as_secs_f64();
     }
     if !block.is_empty() {
         sink.samples(&block).map_err(RunError::Output)?;
@@ -382,6 +387,7 @@ pub fn run(
         summary,
         steps: sim.steps,
         phases,
+        observe_seconds,
         sim,
     })
 }

@@ -4,6 +4,7 @@ use crate::contact::CundallStrack;
 use crate::neighbor::{min_image, Domain, Neighbors};
 use crate::state::Particles;
 use crate::wall::{plate_contact, Plates};
+use std::time::Instant;
 
 /// A running simulation: particles, plates, the law, the neighbour tables and the clock.
 #[derive(Debug, Clone, PartialEq)]
@@ -32,6 +33,20 @@ pub struct Simulation {
     pub top_force: f64,
     /// Σ over steps of `bottom_force · dt` since the start, dyn·s (observers difference it).
     pub bottom_impulse: f64,
+    /// Where step time goes, when profiling is switched on (`grainbox run --profile`).
+    pub profile: Option<Profile>,
+}
+
+/// Wall-clock seconds spent in each section of the step.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Profile {
+    /// predict, neighbours (check and rebuild), forces, correct; s.
+    pub seconds: [f64; 4],
+}
+
+impl Profile {
+    /// Section names, in the order of `seconds`.
+    pub const SECTIONS: [&'static str; 4] = ["predict", "neighbours", "forces", "correct"];
 }
 
 impl Simulation {
@@ -59,6 +74,7 @@ impl Simulation {
             bottom_force: 0.0,
             top_force: 0.0,
             bottom_impulse: 0.0,
+            profile: None,
         };
         sim.wrap_x();
         sim.rebuild();
@@ -103,10 +119,12 @@ impl Simulation {
     /// Advance one time step.
     pub fn step(&mut self) {
         let dt = self.dt;
+        let mut clock = self.profile.as_ref().map(|_| Instant::now());
         self.p.x.predict();
         self.p.y.predict();
         self.p.theta.predict();
         self.wrap_x();
+        self.lap(&mut clock, 0);
         let t_new = self.time + dt;
         if self
             .nb
@@ -114,15 +132,27 @@ impl Simulation {
         {
             self.rebuild();
         }
+        self.lap(&mut clock, 1);
         self.forces(t_new);
+        self.lap(&mut clock, 2);
         let p = &mut self.p;
         p.x.correct(&p.fx, &p.inv_mass, dt);
         p.y.correct(&p.fy, &p.inv_mass, dt);
         p.theta.correct(&p.torque, &p.inv_inertia, dt);
         self.wrap_x();
+        self.lap(&mut clock, 3);
         self.time = t_new;
         self.steps += 1;
         self.bottom_impulse += self.bottom_force * dt;
+    }
+
+    #[inline]
+    fn lap(&mut self, clock: &mut Option<Instant>, section: usize) {
+        if let (Some(c), Some(p)) = (clock.as_mut(), self.profile.as_mut()) {
+            let now = Instant::now();
+            p.seconds[section] += (now - *c).as_secs_f64();
+            *c = now;
+        }
     }
 
     /// Forces and torques at the predicted state (time `t`), into `p.fx`, `p.fy`, `p.torque`.
