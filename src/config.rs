@@ -120,6 +120,10 @@ pub struct RunParams {
     pub samples_per_cycle: u64,
     /// Verlet skin, cm (pairs closer than a_i + a_j + skin are listed).
     pub skin: f64,
+    /// Time integrator (`"gear5"`, the paper's, or `"verlet"`).
+    pub integrator: crate::simulation::Integrator,
+    /// Overlap, as a fraction of the smaller radius, at which the run stops as unphysical.
+    pub max_overlap: f64,
 }
 
 /// `[output]`.
@@ -179,6 +183,8 @@ const SCHEMA: &[(&str, Kind, Option<&str>)] = &[
     ("run.measure_cycles", Kind::Int, None),
     ("run.samples_per_cycle", Kind::Int, Some("100")),
     ("run.skin", Kind::Float, Some("0.02")),
+    ("run.integrator", Kind::Str, Some("\"gear5\"")),
+    ("run.max_overlap", Kind::Float, Some("0.5")),
     ("output.path", Kind::Str, None),
     ("output.y_bins", Kind::Int, Some("40")),
     ("output.phase_bins", Kind::Int, Some("100")),
@@ -551,6 +557,15 @@ impl Scene {
             measure_cycles: r.int("run.measure_cycles", 1, 1 << 30)?,
             samples_per_cycle: r.int("run.samples_per_cycle", 1, 1 << 20)?,
             skin: r.positive("run.skin")?,
+            integrator: match r.string("run.integrator")?.as_str() {
+                "gear5" => crate::simulation::Integrator::Gear5,
+                "verlet" => crate::simulation::Integrator::VelocityVerlet,
+                _ => {
+                    let (v, o) = r.raw("run.integrator")?;
+                    return Err(r.bad("run.integrator", &v, o, "expected \"gear5\" or \"verlet\""));
+                }
+            },
+            max_overlap: r.positive("run.max_overlap")?,
         };
         let y_max = r.non_negative("output.y_max")?;
         let output = OutputParams {

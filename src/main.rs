@@ -168,7 +168,12 @@ fn run(scene: Scene, quiet: bool, profile: bool) -> ExitCode {
         Ok(o) => o,
         Err(e) => {
             progress.bar.abandon();
-            eprintln!("grainbox: {e} (the file is left with complete = false)");
+            let msg = e.to_string();
+            let _ = writer.abort(&msg);
+            eprintln!(
+                "grainbox: {msg} ({} keeps the samples up to here, complete = false)",
+                path.display()
+            );
             return ExitCode::from(EXIT_RUNTIME);
         }
     };

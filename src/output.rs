@@ -173,6 +173,18 @@ impl H5Writer {
     }
 }
 
+impl H5Writer {
+    /// The run failed: record why in the `error` attribute, flush, and leave `complete = false`.
+    pub fn abort(self, message: &str) -> Result<(), String> {
+        let path = self.path.clone();
+        (|| -> hdf5::Result<()> {
+            str_attr(&self.file, "error", message)?;
+            self.file.flush()
+        })()
+        .map_err(|e| err(e, "cannot write", &path))
+    }
+}
+
 impl Sink for H5Writer {
     fn start(&mut self, y_rest: f64, _bins: &Bins, _phase_bins: usize) -> Result<(), String> {
         let path = self.path.clone();

@@ -7,7 +7,7 @@ use crate::observe::{
     bed_top, center_of_mass_y, mean_std, Bins, FieldValues, Fields, Observer, Sample,
 };
 use crate::rng::Rng;
-use crate::simulation::Simulation;
+use crate::simulation::{Simulation, Trouble, TroubleKind};
 use crate::state::Particles;
 use crate::wall::Plates;
 
@@ -51,9 +51,54 @@ pub enum RunError {
         /// Band height, cm.
         band: f64,
     },
+    /// The engine's health check stopped the run.
+    #[error("numerical trouble: {0}")]
+    Trouble(String),
     /// The output sink failed (disk full, unwritable file, ...).
     #[error("output: {0}")]
     Output(String),
+}
+
+/// The error for the engine's health check, with a suggestion for the user.
+fn healthy(scene: &Scene, sim: &Simulation) -> Result<(), RunError> {
+    match &sim.trouble {
+        None => Ok(()),
+        Some(t) => Err(RunError::Trouble(describe(scene, t))),
+    }
+}
+
+/// One line: step, time, particle, what went wrong, and what to change.
+pub fn describe(scene: &Scene, t: &Trouble) -> String {
+    let d = derive(scene);
+    let what = match t.kind {
+        TroubleKind::NotFinite => format!(
+            "particle {} has a non-finite position or velocity",
+            t.particle
+        ),
+        TroubleKind::Overlap => format!(
+            "particle {} overlaps by {:.2} of a radius (limit run.max_overlap = {})",
+            t.particle, t.value, scene.run.max_overlap
+        ),
+        TroubleKind::RunawayEnergy => format!(
+            "kinetic energy per mass {:.3e} cm^2/s^2 is beyond anything the drive can supply",
+            t.value
+        ),
+    };
+    let t_c = d.pp.contact_time.min(d.pw.contact_time);
+    let hint = if d.steps_per_contact < 20.0 {
+        format!(
+            "run.dt = {:e} s is above t_c/20 = {:.3e} s for k_n = {:e}: lower run.dt",
+            scene.run.dt,
+            t_c / 20.0,
+            scene.contact.k_n
+        )
+    } else {
+        format!(
+            "t_c/dt = {:.0} is resolved; a larger contact.k_n (overlaps) or a gentler drive may help",
+            d.steps_per_contact
+        )
+    };
+    format!("step {} (t = {:.6} s): {what}; {hint}", t.step, t.time)
 }
 
 /// Insert N disks at random non-overlapping positions in the band above the bottom plate.
@@ -124,7 +169,7 @@ pub fn insert(scene: &Scene, rng: &mut Rng) -> Result<Particles, RunError> {
 pub fn build(scene: &Scene) -> Result<Simulation, RunError> {
     let mut rng = Rng::new(scene.run.seed);
     let p = insert(scene, &mut rng)?;
-    Ok(Simulation::new(
+    let mut sim = Simulation::new(
         p,
         plates(scene),
         CundallStrack::from(&scene.contact),
@@ -132,7 +177,21 @@ pub fn build(scene: &Scene) -> Result<Simulation, RunError> {
         scene.geometry.gravity,
         scene.run.dt,
         scene.run.skin,
-    ))
+    );
+    sim.integrator = scene.run.integrator;
+    sim.max_overlap = scene.run.max_overlap;
+    // Runaway bound: a disk launched at 10× the plate speed from the bed's top, with a wide
+    // margin; healthy runs stay orders of magnitude below.
+    let v_w = std::f64::consts::TAU * scene.drive.amplitude * scene.drive.frequency;
+    let band = insertion_band_height(
+        scene.particles.count,
+        &scene.particles.radius,
+        scene.geometry.width,
+    );
+    sim.max_specific_ke = 100.0
+        * (100.0 * v_w * v_w
+            + 2.0 * scene.geometry.gravity * (band + scene.geometry.height.min(1e3)));
+    Ok(sim)
 }
 
 /// The scene's plates, not yet driven.
@@ -325,6 +384,7 @@ pub fn run(
         for _ in 0..n {
             sim.step();
         }
+        healthy(scene, &sim)?;
         done += n;
         progress.advance(done);
     }
@@ -345,6 +405,7 @@ pub fn run(
     let mut k = 0u64;
     while k < warm_steps {
         sim.step();
+        healthy(scene, &sim)?;
         k += 1;
         if k % 1000 == 0 || k == warm_steps {
             progress.advance((k as f64 / steps_per_cycle) as u64);
@@ -361,6 +422,13 @@ pub fn run(
     for target in sample_steps(scene) {
         while k < target {
             sim.step();
+            if let Err(e) = healthy(scene, &sim) {
+                // Keep what was measured up to the trouble; the sink marks nothing complete.
+                if !block.is_empty() {
+                    let _ = sink.samples(&block);
+                }
+                return Err(e);
+            }
             k += 1;
         }
         let t_obs = std::time::Instant::now();
