@@ -68,20 +68,19 @@ impl CundallStrack {
         // eq. (fn): linear spring plus dashpot on the normal relative velocity, unclipped.
         let f_n = self.k_n * overlap - self.gamma_n * m_e * v_n;
         // δs is the total shear displacement of the contact: integrate the slip rate.
-        let mut shear = shear + slip * dt;
-        // eq. (fs): F_s = −sign(δs) min(k_s|δs|, μ|F_n|).
+        let shear = shear + slip * dt;
+        // eq. (fs): F_s = −sign(δs) min(k_s|δs|, μ|F_n|), written as a clamp (no branches:
+        // whether a contact sticks or slides is unpredictable, a mispredicted branch costs more).
         let cap = self.mu * f_n.abs();
-        let spring = self.k_s * shear.abs();
-        let f_s = -shear.signum() * spring.min(cap);
-        if self.shear_truncation && spring > cap {
-            // Sliding: the spring stretches no further than the Coulomb limit.
-            shear = shear.signum() * cap / self.k_s;
-        }
-        ContactForce {
-            f_n,
-            f_s: if shear == 0.0 { 0.0 } else { f_s },
-            shear,
-        }
+        let f_s = -(self.k_s * shear).max(-cap).min(cap);
+        // Sliding: the spring stretches no further than the Coulomb limit (Cundall–Strack).
+        let shear = if self.shear_truncation {
+            let lim = cap / self.k_s;
+            shear.max(-lim).min(lim)
+        } else {
+            shear
+        };
+        ContactForce { f_n, f_s, shear }
     }
 }
 

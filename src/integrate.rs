@@ -86,32 +86,86 @@ impl Gear {
 
     /// Taylor predictor, all coordinates.
     pub fn predict(&mut self) {
-        let [r0, r1, r2, r3, r4, r5] = &mut self.r;
-        for i in 0..r0.len() {
-            let (b1, b2, b3, b4, b5) = (r1[i], r2[i], r3[i], r4[i], r5[i]);
-            r0[i] += b1 + b2 + b3 + b4 + b5;
-            r1[i] = b1 + 2.0 * b2 + 3.0 * b3 + 4.0 * b4 + 5.0 * b5;
-            r2[i] = b2 + 3.0 * b3 + 6.0 * b4 + 10.0 * b5;
-            r3[i] = b3 + 4.0 * b4 + 10.0 * b5;
-            r4[i] = b4 + 5.0 * b5;
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { predict_avx2(&mut self.r) };
+            return;
         }
+        predict_kernel(&mut self.r);
     }
 
     /// Corrector, all coordinates: `force[i] * inv_mass[i]` is the acceleration at the predicted
     /// state (s⁻² times the coordinate's unit).
     pub fn correct(&mut self, force: &[f64], inv_mass: &[f64], dt: f64) {
-        let h = 0.5 * dt * dt;
-        let c = GEAR5_CORRECTOR;
-        let [r0, r1, r2, r3, r4, r5] = &mut self.r;
-        for i in 0..r0.len() {
-            let delta = force[i] * inv_mass[i] * h - r2[i];
-            r0[i] += c[0] * delta;
-            r1[i] = flush(r1[i] + c[1] * delta);
-            r2[i] = flush(r2[i] + c[2] * delta);
-            r3[i] = flush(r3[i] + c[3] * delta);
-            r4[i] = flush(r4[i] + c[4] * delta);
-            r5[i] = flush(r5[i] + c[5] * delta);
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { correct_avx2(&mut self.r, force, inv_mass, dt) };
+            return;
         }
+        correct_kernel(&mut self.r, force, inv_mass, dt);
+    }
+}
+
+// The same loops compiled twice: for the baseline x86-64 (SSE2) and for AVX2, chosen at run time.
+// Only the vector width differs (no FMA contraction), so both give bit-identical results.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn predict_avx2(r: &mut [Vec<f64>; 6]) {
+    predict_kernel(r)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn correct_avx2(r: &mut [Vec<f64>; 6], force: &[f64], inv_mass: &[f64], dt: f64) {
+    correct_kernel(r, force, inv_mass, dt)
+}
+
+#[inline(always)]
+fn predict_kernel(r: &mut [Vec<f64>; 6]) {
+    let [r0, r1, r2, r3, r4, r5] = r;
+    let n = r0.len();
+    // Equal-length slices let the compiler drop the bounds checks and vectorise.
+    let (r1, r2, r3, r4, r5) = (
+        &mut r1[..n],
+        &mut r2[..n],
+        &mut r3[..n],
+        &mut r4[..n],
+        &mut r5[..n],
+    );
+    for i in 0..n {
+        let (b1, b2, b3, b4, b5) = (r1[i], r2[i], r3[i], r4[i], r5[i]);
+        r0[i] += b1 + b2 + b3 + b4 + b5;
+        r1[i] = b1 + 2.0 * b2 + 3.0 * b3 + 4.0 * b4 + 5.0 * b5;
+        r2[i] = b2 + 3.0 * b3 + 6.0 * b4 + 10.0 * b5;
+        r3[i] = b3 + 4.0 * b4 + 10.0 * b5;
+        r4[i] = b4 + 5.0 * b5;
+    }
+}
+
+#[inline(always)]
+fn correct_kernel(r: &mut [Vec<f64>; 6], force: &[f64], inv_mass: &[f64], dt: f64) {
+    let h = 0.5 * dt * dt;
+    let c = GEAR5_CORRECTOR;
+    let [r0, r1, r2, r3, r4, r5] = r;
+    let n = r0.len();
+    let (r1, r2, r3, r4, r5) = (
+        &mut r1[..n],
+        &mut r2[..n],
+        &mut r3[..n],
+        &mut r4[..n],
+        &mut r5[..n],
+    );
+    let (force, inv_mass) = (&force[..n], &inv_mass[..n]);
+    for i in 0..n {
+        let delta = force[i] * inv_mass[i] * h - r2[i];
+        r0[i] += c[0] * delta;
+        r1[i] = flush(r1[i] + c[1] * delta);
+        r2[i] = flush(r2[i] + c[2] * delta);
+        r3[i] = flush(r3[i] + c[3] * delta);
+        r4[i] = flush(r4[i] + c[4] * delta);
+        r5[i] = flush(r5[i] + c[5] * delta);
     }
 }
 

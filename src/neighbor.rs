@@ -83,18 +83,19 @@ impl Neighbors {
 
     /// True when some particle has moved more than half the skin since the last build.
     pub fn needs_rebuild(&self, x: &[f64], y: &[f64], width: f64) -> bool {
-        if self.x_ref.len() != x.len() {
+        let n = x.len();
+        if self.x_ref.len() != n {
             return true;
         }
-        let lim = 0.25 * self.skin * self.skin;
-        x.iter()
-            .zip(y)
-            .zip(self.x_ref.iter().zip(&self.y_ref))
-            .any(|((&x, &y), (&x0, &y0))| {
-                let dx = min_image(x - x0, width);
-                let dy = y - y0;
-                dx * dx + dy * dy > lim
-            })
+        // A branch-free maximum over equal-length slices vectorises; an early exit would not.
+        let (y, x0, y0) = (&y[..n], &self.x_ref[..n], &self.y_ref[..n]);
+        let mut worst = 0.0f64;
+        for i in 0..n {
+            let dx = min_image(x[i] - x0[i], width);
+            let dy = y[i] - y0[i];
+            worst = worst.max(dx * dx + dy * dy);
+        }
+        worst > 0.25 * self.skin * self.skin
     }
 
     /// The contact table: every listed pair with a non-zero δs, sorted by (i, j).

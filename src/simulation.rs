@@ -33,6 +33,8 @@ pub struct Simulation {
     pub top_force: f64,
     /// Σ over steps of `bottom_force · dt` since the start, dyn·s (observers difference it).
     pub bottom_impulse: f64,
+    /// Effective mass m_i m_j/(m_i + m_j) of each Verlet pair, in the table's order, g.
+    pub pair_me: Vec<f64>,
     /// Where step time goes, when profiling is switched on (`grainbox run --profile`).
     pub profile: Option<Profile>,
     /// Time integrator.
@@ -156,6 +158,7 @@ impl Simulation {
             top_force: 0.0,
             bottom_impulse: 0.0,
             profile: None,
+            pair_me: Vec::new(),
             integrator: Integrator::Gear5,
             ledger: None,
             max_overlap: 0.5,
@@ -182,6 +185,16 @@ impl Simulation {
         let dom = self.domain();
         self.nb
             .build(&self.p.x.r[0], &self.p.y.r[0], &self.p.radius, &dom);
+        // The effective mass of each listed pair, once per build instead of a division per
+        // contact per step.
+        let m = &self.p.mass;
+        self.pair_me.clear();
+        for i in 0..m.len() {
+            for k in self.nb.start[i] as usize..self.nb.start[i + 1] as usize {
+                let j = self.nb.nbr[k] as usize;
+                self.pair_me.push(m[i] * m[j] / (m[i] + m[j]));
+            }
+        }
     }
 
     fn wrap_x(&mut self) {
@@ -230,7 +243,8 @@ impl Simulation {
         if rotates {
             self.p.theta.predict();
         }
-        self.wrap_x();
+        // No wrap here: the predictor moves x by less than the skin, min_image copes with a
+        // coordinate just outside [0, W), and the corrector's wrap follows.
         self.lap(&mut clock, 0);
         self.neighbors();
         self.lap(&mut clock, 1);
@@ -392,47 +406,55 @@ impl Simulation {
         let inv_dt = 1.0 / dt;
         let p = &mut self.p;
         let nb = &mut self.nb;
-        let (x, y, th) = (&p.x.r, &p.y.r, &p.theta.r);
+        let n = p.radius.len();
+        // Every per-particle slice cut to exactly n: one bounds check on j covers all of them.
+        let (x0, x1) = (&p.x.r[0][..n], &p.x.r[1][..n]);
+        let (y0, y1) = (&p.y.r[0][..n], &p.y.r[1][..n]);
+        let (w1, rad) = (&p.theta.r[1][..n], &p.radius[..n]);
+        let (fx, fy, tq) = (&mut p.fx[..n], &mut p.fy[..n], &mut p.torque[..n]);
         let (mut worst, mut worst_i) = self.worst_overlap;
         let mut ledger = Ledger::default();
-        for i in 0..p.len() {
-            let (xi, yi, ai, mi) = (x[0][i], y[0][i], p.radius[i], p.mass[i]);
-            let (vxi, vyi) = (x[1][i] * inv_dt, y[1][i] * inv_dt);
-            let wi = if FRICTION { th[1][i] * inv_dt } else { 0.0 };
+        for i in 0..n {
+            let (xi, yi, ai) = (x0[i], y0[i], rad[i]);
+            let (vxi, vyi) = (x1[i] * inv_dt, y1[i] * inv_dt);
+            let wi = if FRICTION { w1[i] * inv_dt } else { 0.0 };
             let (mut fxi, mut fyi, mut ti) = (0.0, 0.0, 0.0);
-            for k in nb.start[i] as usize..nb.start[i + 1] as usize {
-                let j = nb.nbr[k] as usize;
-                let dx = min_image(xi - x[0][j], w);
-                let dy = yi - y[0][j];
-                let aj = p.radius[j];
+            let row = nb.start[i] as usize..nb.start[i + 1] as usize;
+            let pairs = nb.nbr[row.clone()]
+                .iter()
+                .zip(&mut nb.shear[row.clone()])
+                .zip(&self.pair_me[row]);
+            for ((&j, shear), &m_e) in pairs {
+                let j = j as usize;
+                let dx = min_image(xi - x0[j], w);
+                let dy = yi - y0[j];
+                let aj = rad[j];
                 let sum = ai + aj;
                 let d2 = dx * dx + dy * dy;
                 if d2 >= sum * sum {
                     if FRICTION {
-                        nb.shear[k] = 0.0; // contact over: forget δs
+                        *shear = 0.0; // contact over: forget δs
                     }
                     continue;
                 }
                 let d = d2.sqrt();
                 let inv_d = 1.0 / d;
                 let (nx, ny) = (dx * inv_d, dy * inv_d);
-                let (vx, vy) = (vxi - x[1][j] * inv_dt, vyi - y[1][j] * inv_dt);
-                let mj = p.mass[j];
-                let m_e = mi * mj / (mi + mj);
+                let (vx, vy) = (vxi - x1[j] * inv_dt, vyi - y1[j] * inv_dt);
                 let overlap = sum - d;
                 let ratio = overlap / ai.min(aj);
                 if ratio > worst {
                     (worst, worst_i) = (ratio, i);
                 }
                 let v_n = vx * nx + vy * ny;
-                let (fx, fy) = if FRICTION {
+                let (f_x, f_y) = if FRICTION {
                     let (sx, sy) = (ny, -nx); // ŝ: n̂ turned clockwise by π/2
-                    let slip = vx * sx + vy * sy + ai * wi + aj * th[1][j] * inv_dt;
-                    let old = nb.shear[k];
+                    let slip = vx * sx + vy * sy + ai * wi + aj * w1[j] * inv_dt;
+                    let old = *shear;
                     let c = law.force(overlap, v_n, slip, m_e, old, dt);
-                    nb.shear[k] = c.shear;
+                    *shear = c.shear;
                     ti += ai * c.f_s;
-                    p.torque[j] += aj * c.f_s;
+                    tq[j] += aj * c.f_s;
                     if LEDGER {
                         ledger.add_contact(&law, m_e, v_n, slip, c.f_s, old, c.shear, dt);
                     }
@@ -444,15 +466,15 @@ impl Simulation {
                     }
                     (f_n * nx, f_n * ny)
                 };
-                fxi += fx;
-                fyi += fy;
-                p.fx[j] -= fx;
-                p.fy[j] -= fy;
+                fxi += f_x;
+                fyi += f_y;
+                fx[j] -= f_x;
+                fy[j] -= f_y;
             }
-            p.fx[i] += fxi;
-            p.fy[i] += fyi;
+            fx[i] += fxi;
+            fy[i] += fyi;
             if FRICTION {
-                p.torque[i] += ti;
+                tq[i] += ti;
             }
         }
         self.worst_overlap = (worst, worst_i);
