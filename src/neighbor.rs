@@ -57,6 +57,21 @@ pub struct Domain {
     pub top_lowest: f64,
 }
 
+/// A permutation that orders particles by cell (rows of cells bottom to top, then x), so that
+/// particles that interact sit close in memory. `reach` is the cell size, cm.
+pub fn spatial_order(x: &[f64], y: &[f64], width: f64, reach: f64) -> Vec<u32> {
+    let y_min = y.iter().cloned().fold(f64::INFINITY, f64::min);
+    let nx = ((width / reach).floor() as u64).max(1);
+    let key = |i: usize| {
+        let cx = ((x[i] / width * nx as f64) as u64).min(nx - 1);
+        let cy = ((y[i] - y_min) / reach) as u64;
+        cy * nx + cx
+    };
+    let mut order: Vec<u32> = (0..x.len() as u32).collect();
+    order.sort_by_key(|&i| (key(i as usize), i));
+    order
+}
+
 /// Minimum-image separation in x for coordinates in [0, W).
 #[inline(always)]
 pub fn min_image(dx: f64, width: f64) -> f64 {
@@ -118,8 +133,21 @@ impl Neighbors {
     /// Rebuild the Verlet table and the plate candidate lists from positions `x` (in [0, W)), `y`
     /// and radii `a`, carrying every contact's δs over.
     pub fn build(&mut self, x: &[f64], y: &[f64], a: &[f64], dom: &Domain) {
-        let n = x.len();
         let history = self.contacts();
+        self.build_with(x, y, a, dom, &history);
+    }
+
+    /// Rebuild as [`Neighbors::build`], taking the contact table from `history` (sorted by
+    /// (i, j), i < j) instead of the current rows: used after the particles were renumbered.
+    pub fn build_with(
+        &mut self,
+        x: &[f64],
+        y: &[f64],
+        a: &[f64],
+        dom: &Domain,
+        history: &[Contact],
+    ) {
+        let n = x.len();
         let a_max = a.iter().cloned().fold(0.0, f64::max);
         let reach = 2.0 * a_max + self.skin;
 

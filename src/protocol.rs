@@ -11,6 +11,9 @@ use crate::simulation::{Simulation, Trouble, TroubleKind};
 use crate::state::Particles;
 use crate::wall::Plates;
 
+/// From this many particles on, the protocol renumbers them spatially every 16 Verlet builds.
+pub const SORT_MIN_PARTICLES: usize = 1000;
+
 /// Area fraction of the loose insertion band (random sequential insertion jams near 0.55).
 pub const INSERTION_PACKING: f64 = 0.3;
 
@@ -179,6 +182,10 @@ pub fn build(scene: &Scene) -> Result<Simulation, RunError> {
         scene.run.skin,
     );
     sim.integrator = scene.run.integrator;
+    // Large beds: keep memory order close to spatial order (measured: see BENCHMARKS.md).
+    if scene.particles.count >= SORT_MIN_PARTICLES {
+        sim.sort_every = 16;
+    }
     sim.max_overlap = scene.run.max_overlap;
     // Runaway bound: a disk launched at 10× the plate speed from the bed's top, with a wide
     // margin; healthy runs stay orders of magnitude below.

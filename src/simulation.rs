@@ -33,6 +33,16 @@ pub struct Simulation {
     pub top_force: f64,
     /// Σ over steps of `bottom_force · dt` since the start, dyn·s (observers difference it).
     pub bottom_impulse: f64,
+    /// From this many particles on, the pair loop runs on all rayon threads (same result).
+    pub parallel_min: usize,
+    /// The parallel gather's transpose of the Verlet table, and the build it belongs to.
+    pub transpose: Transpose,
+    transpose_builds: u64,
+    /// Per-pair force buffer of the parallel loop: (F_x, F_y, F_s) on the first partner.
+    pair_buf: Vec<[f64; 3]>,
+    /// Renumber the particles spatially every this many Verlet builds (0 = never). Particle
+    /// indices then change during the run: code that follows one particle must leave it at 0.
+    pub sort_every: u64,
     /// Effective mass m_i m_j/(m_i + m_j) of each Verlet pair, in the table's order, g.
     pub pair_me: Vec<f64>,
     /// Where step time goes, when profiling is switched on (`grainbox run --profile`).
@@ -51,6 +61,9 @@ pub struct Simulation {
     /// The first problem found, if any; the simulation keeps stepping, the caller decides.
     pub trouble: Option<Trouble>,
 }
+
+/// Default [`Simulation::parallel_min`] (see BENCHMARKS.md for the measurement behind it).
+pub const PARALLEL_MIN: usize = 4000;
 
 /// The time integrators on offer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -159,6 +172,11 @@ impl Simulation {
             bottom_impulse: 0.0,
             profile: None,
             pair_me: Vec::new(),
+            sort_every: 0,
+            parallel_min: PARALLEL_MIN,
+            transpose: Transpose::default(),
+            transpose_builds: u64::MAX,
+            pair_buf: Vec::new(),
             integrator: Integrator::Gear5,
             ledger: None,
             max_overlap: 0.5,
@@ -180,11 +198,65 @@ impl Simulation {
         }
     }
 
-    /// Force a Verlet rebuild now (contact history is carried over).
+    /// Force a Verlet rebuild now (contact history is carried over). Every `sort_every`-th
+    /// build first renumbers the particles in spatial order.
     pub fn rebuild(&mut self) {
         let dom = self.domain();
+        if self.sort_every > 0 && self.nb.builds % self.sort_every == 0 {
+            self.sort_spatially(); // builds the table too
+            return;
+        }
         self.nb
             .build(&self.p.x.r[0], &self.p.y.r[0], &self.p.radius, &dom);
+        self.update_pair_masses();
+    }
+
+    /// Renumber the particles by cell so that neighbours are close in memory (the force loop's
+    /// gathers then hit the cache), carrying the contact table and plate histories along. A
+    /// pair's δs is unchanged when its two particles swap roles: n̂ and ŝ both flip sign, so the
+    /// slip rate (V_i − V_j)·ŝ + a_i ω_i + a_j ω_j is the same.
+    pub fn sort_spatially(&mut self) {
+        let a_max = self.p.radius.iter().cloned().fold(0.0, f64::max);
+        let order = crate::neighbor::spatial_order(
+            &self.p.x.r[0],
+            &self.p.y.r[0],
+            self.width,
+            2.0 * a_max + self.nb.skin,
+        );
+        let mut new_of = vec![0u32; order.len()];
+        for (k, &i) in order.iter().enumerate() {
+            new_of[i as usize] = k as u32;
+        }
+        let mut history: Vec<crate::neighbor::Contact> = self
+            .nb
+            .contacts()
+            .into_iter()
+            .map(|c| {
+                let (a, b) = (new_of[c.i as usize], new_of[c.j as usize]);
+                crate::neighbor::Contact {
+                    i: a.min(b),
+                    j: a.max(b),
+                    shear: c.shear,
+                }
+            })
+            .collect();
+        history.sort_by_key(|c| (c.i, c.j));
+        self.p.permute(&order);
+        let permute = |v: &Vec<f64>| order.iter().map(|&i| v[i as usize]).collect::<Vec<f64>>();
+        self.nb.bottom_shear = permute(&self.nb.bottom_shear);
+        self.nb.top_shear = permute(&self.nb.top_shear);
+        let dom = self.domain();
+        self.nb.build_with(
+            &self.p.x.r[0],
+            &self.p.y.r[0],
+            &self.p.radius,
+            &dom,
+            &history,
+        );
+        self.update_pair_masses();
+    }
+
+    fn update_pair_masses(&mut self) {
         // The effective mass of each listed pair, once per build instead of a division per
         // contact per step.
         let m = &self.p.mass;
@@ -400,76 +472,40 @@ impl Simulation {
     }
 
     fn pair_forces<const FRICTION: bool, const LEDGER: bool>(&mut self) {
-        let dt = self.dt;
-        let w = self.width;
+        let n = self.p.radius.len();
+        if n >= self.parallel_min && rayon::current_num_threads() > 1 {
+            return self.pair_forces_parallel::<FRICTION, LEDGER>();
+        }
         let law = self.law;
-        let inv_dt = 1.0 / dt;
         let p = &mut self.p;
         let nb = &mut self.nb;
-        let n = p.radius.len();
-        // Every per-particle slice cut to exactly n: one bounds check on j covers all of them.
-        let (x0, x1) = (&p.x.r[0][..n], &p.x.r[1][..n]);
-        let (y0, y1) = (&p.y.r[0][..n], &p.y.r[1][..n]);
-        let (w1, rad) = (&p.theta.r[1][..n], &p.radius[..n]);
+        let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, self.width, self.dt);
         let (fx, fy, tq) = (&mut p.fx[..n], &mut p.fy[..n], &mut p.torque[..n]);
-        let (mut worst, mut worst_i) = self.worst_overlap;
+        let mut worst = self.worst_overlap;
         let mut ledger = Ledger::default();
         for i in 0..n {
-            let (xi, yi, ai) = (x0[i], y0[i], rad[i]);
-            let (vxi, vyi) = (x1[i] * inv_dt, y1[i] * inv_dt);
-            let wi = if FRICTION { w1[i] * inv_dt } else { 0.0 };
             let (mut fxi, mut fyi, mut ti) = (0.0, 0.0, 0.0);
             let row = nb.start[i] as usize..nb.start[i + 1] as usize;
             let pairs = nb.nbr[row.clone()]
                 .iter()
                 .zip(&mut nb.shear[row.clone()])
                 .zip(&self.pair_me[row]);
+            let pi = v.particle(i);
             for ((&j, shear), &m_e) in pairs {
                 let j = j as usize;
-                let dx = min_image(xi - x0[j], w);
-                let dy = yi - y0[j];
-                let aj = rad[j];
-                let sum = ai + aj;
-                let d2 = dx * dx + dy * dy;
-                if d2 >= sum * sum {
-                    if FRICTION {
-                        *shear = 0.0; // contact over: forget δs
-                    }
+                let Some((f_x, f_y, f_s)) =
+                    v.pair::<FRICTION, LEDGER>(&law, &pi, j, shear, m_e, &mut worst, &mut ledger)
+                else {
                     continue;
-                }
-                let d = d2.sqrt();
-                let inv_d = 1.0 / d;
-                let (nx, ny) = (dx * inv_d, dy * inv_d);
-                let (vx, vy) = (vxi - x1[j] * inv_dt, vyi - y1[j] * inv_dt);
-                let overlap = sum - d;
-                let ratio = overlap / ai.min(aj);
-                if ratio > worst {
-                    (worst, worst_i) = (ratio, i);
-                }
-                let v_n = vx * nx + vy * ny;
-                let (f_x, f_y) = if FRICTION {
-                    let (sx, sy) = (ny, -nx); // ŝ: n̂ turned clockwise by π/2
-                    let slip = vx * sx + vy * sy + ai * wi + aj * w1[j] * inv_dt;
-                    let old = *shear;
-                    let c = law.force(overlap, v_n, slip, m_e, old, dt);
-                    *shear = c.shear;
-                    ti += ai * c.f_s;
-                    tq[j] += aj * c.f_s;
-                    if LEDGER {
-                        ledger.add_contact(&law, m_e, v_n, slip, c.f_s, old, c.shear, dt);
-                    }
-                    (c.f_n * nx + c.f_s * sx, c.f_n * ny + c.f_s * sy)
-                } else {
-                    let f_n = law.k_n * overlap - law.gamma_n * m_e * v_n; // eq. (fn)
-                    if LEDGER {
-                        ledger.add_contact(&law, m_e, v_n, 0.0, 0.0, 0.0, 0.0, dt);
-                    }
-                    (f_n * nx, f_n * ny)
                 };
                 fxi += f_x;
                 fyi += f_y;
                 fx[j] -= f_x;
                 fy[j] -= f_y;
+                if FRICTION {
+                    ti += pi.a * f_s;
+                    tq[j] += v.rad[j] * f_s;
+                }
             }
             fx[i] += fxi;
             fy[i] += fyi;
@@ -477,11 +513,114 @@ impl Simulation {
                 tq[i] += ti;
             }
         }
-        self.worst_overlap = (worst, worst_i);
+        self.worst_overlap = worst;
         if let Some(l) = self.ledger.as_mut() {
             l.damping += ledger.damping;
             l.friction += ledger.friction;
         }
+    }
+
+    /// The pair loop on all threads, with the serial loop's exact result: pass 1 evaluates every
+    /// pair into a buffer (rows split between threads, each pair owns its δs), pass 2 gathers each
+    /// particle's forces in the order the serial loop adds them — first the pairs (i', i) with
+    /// i' < i by increasing i', then its own row summed from zero. Same sums in the same order:
+    /// bit-identical for any number of threads.
+    fn pair_forces_parallel<const FRICTION: bool, const LEDGER: bool>(&mut self) {
+        use rayon::prelude::*;
+        let n = self.p.radius.len();
+        let law = self.law;
+        let nb = &mut self.nb;
+        if self.transpose_builds != nb.builds {
+            self.transpose.rebuild(&nb.start, &nb.nbr, n);
+            self.transpose_builds = nb.builds;
+        }
+        let pairs = nb.nbr.len();
+        self.pair_buf.resize(pairs, [0.0; 3]);
+        let p = &mut self.p;
+        let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, self.width, self.dt);
+        // Pass 1: chunks of rows, fixed size (not per thread) so the work split never matters.
+        let mut tasks = Vec::new();
+        let (mut shear, mut buf) = (&mut nb.shear[..], &mut self.pair_buf[..]);
+        let mut i0 = 0;
+        while i0 < n {
+            let i1 = (i0 + PAR_CHUNK).min(n);
+            let len = (nb.start[i1] - nb.start[i0]) as usize;
+            let (s_now, s_rest) = std::mem::take(&mut shear).split_at_mut(len);
+            let (b_now, b_rest) = std::mem::take(&mut buf).split_at_mut(len);
+            tasks.push((i0, i1, s_now, b_now));
+            (shear, buf) = (s_rest, b_rest);
+            i0 = i1;
+        }
+        let (start, nbr, pair_me) = (&nb.start, &nb.nbr, &self.pair_me);
+        let results: Vec<((f64, usize), Ledger)> = tasks
+            .into_par_iter()
+            .map(|(i0, i1, shear, buf)| {
+                let mut worst = (0.0, 0);
+                let mut ledger = Ledger::default();
+                let base = start[i0] as usize;
+                for i in i0..i1 {
+                    let pi = v.particle(i);
+                    for k in start[i] as usize..start[i + 1] as usize {
+                        buf[k - base] = v
+                            .pair::<FRICTION, LEDGER>(
+                                &law,
+                                &pi,
+                                nbr[k] as usize,
+                                &mut shear[k - base],
+                                pair_me[k],
+                                &mut worst,
+                                &mut ledger,
+                            )
+                            .map_or([0.0; 3], |(a, b, c)| [a, b, c]);
+                    }
+                }
+                (worst, ledger)
+            })
+            .collect();
+        // Pass 2: gather per particle, in the serial loop's order.
+        let (buf, tr, rad) = (&self.pair_buf, &self.transpose, &v.rad);
+        let (fx, fy, tq) = (&mut p.fx[..n], &mut p.fy[..n], &mut p.torque[..n]);
+        fx.par_chunks_mut(PAR_CHUNK)
+            .zip(fy.par_chunks_mut(PAR_CHUNK))
+            .zip(tq.par_chunks_mut(PAR_CHUNK))
+            .enumerate()
+            .for_each(|(c, ((fx, fy), tq))| {
+                for (o, ((fx, fy), tq)) in fx.iter_mut().zip(fy).zip(tq).enumerate() {
+                    let i = c * PAR_CHUNK + o;
+                    for &k in &tr.pairs[tr.start[i] as usize..tr.start[i + 1] as usize] {
+                        let [f_x, f_y, f_s] = buf[k as usize];
+                        *fx -= f_x;
+                        *fy -= f_y;
+                        if FRICTION {
+                            *tq += rad[i] * f_s;
+                        }
+                    }
+                    let (mut fxi, mut fyi, mut ti) = (0.0, 0.0, 0.0);
+                    for &[f_x, f_y, f_s] in &buf[start[i] as usize..start[i + 1] as usize] {
+                        fxi += f_x;
+                        fyi += f_y;
+                        if FRICTION {
+                            ti += rad[i] * f_s;
+                        }
+                    }
+                    *fx += fxi;
+                    *fy += fyi;
+                    if FRICTION {
+                        *tq += ti;
+                    }
+                }
+            });
+        let mut worst = self.worst_overlap;
+        for ((w, i), l) in results {
+            if w > worst.0 {
+                worst = (w, i);
+            }
+            if let Some(total) = self.ledger.as_mut() {
+                total.damping += l.damping;
+                total.friction += l.friction;
+            }
+        }
+        self.worst_overlap = worst;
     }
 
     /// One plate (`up` = +1 bottom, −1 top) at height `plate_y` moving at `plate_v`: adds its
@@ -605,6 +744,160 @@ impl Simulation {
             }
         }
         e
+    }
+}
+
+/// Rows of particles handled by one parallel task.
+const PAR_CHUNK: usize = 512;
+
+/// The pair kernel's inputs: per-particle slices cut to one length (one bounds check on j covers
+/// them all) and the step's constants.
+struct PairView<'a> {
+    x0: &'a [f64],
+    x1: &'a [f64],
+    y0: &'a [f64],
+    y1: &'a [f64],
+    w1: &'a [f64],
+    rad: &'a [f64],
+    width: f64,
+    dt: f64,
+    inv_dt: f64,
+}
+
+/// Particle i's values, read once per row.
+struct PairI {
+    i: usize,
+    x: f64,
+    y: f64,
+    vx: f64,
+    vy: f64,
+    w: f64,
+    a: f64,
+}
+
+impl<'a> PairView<'a> {
+    fn new(
+        x: &'a crate::integrate::Gear,
+        y: &'a crate::integrate::Gear,
+        th: &'a crate::integrate::Gear,
+        rad: &'a [f64],
+        width: f64,
+        dt: f64,
+    ) -> Self {
+        let n = rad.len();
+        PairView {
+            x0: &x.r[0][..n],
+            x1: &x.r[1][..n],
+            y0: &y.r[0][..n],
+            y1: &y.r[1][..n],
+            w1: &th.r[1][..n],
+            rad,
+            width,
+            dt,
+            inv_dt: 1.0 / dt,
+        }
+    }
+
+    #[inline(always)]
+    fn particle(&self, i: usize) -> PairI {
+        PairI {
+            i,
+            x: self.x0[i],
+            y: self.y0[i],
+            vx: self.x1[i] * self.inv_dt,
+            vy: self.y1[i] * self.inv_dt,
+            w: self.w1[i] * self.inv_dt,
+            a: self.rad[i],
+        }
+    }
+
+    /// One pair (i, j): `None` when apart (δs forgotten), else the force on i (dyn) and F_s.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn pair<const FRICTION: bool, const LEDGER: bool>(
+        &self,
+        law: &CundallStrack,
+        pi: &PairI,
+        j: usize,
+        shear: &mut f64,
+        m_e: f64,
+        worst: &mut (f64, usize),
+        ledger: &mut Ledger,
+    ) -> Option<(f64, f64, f64)> {
+        let dx = min_image(pi.x - self.x0[j], self.width);
+        let dy = pi.y - self.y0[j];
+        let aj = self.rad[j];
+        let sum = pi.a + aj;
+        let d2 = dx * dx + dy * dy;
+        if d2 >= sum * sum {
+            if FRICTION {
+                *shear = 0.0; // contact over: forget δs
+            }
+            return None;
+        }
+        let d = d2.sqrt();
+        let inv_d = 1.0 / d;
+        let (nx, ny) = (dx * inv_d, dy * inv_d);
+        let (vx, vy) = (
+            pi.vx - self.x1[j] * self.inv_dt,
+            pi.vy - self.y1[j] * self.inv_dt,
+        );
+        let overlap = sum - d;
+        let ratio = overlap / pi.a.min(aj);
+        if ratio > worst.0 {
+            *worst = (ratio, pi.i);
+        }
+        let v_n = vx * nx + vy * ny;
+        if FRICTION {
+            let (sx, sy) = (ny, -nx); // ŝ: n̂ turned clockwise by π/2
+            let slip = vx * sx + vy * sy + pi.a * pi.w + aj * self.w1[j] * self.inv_dt;
+            let old = *shear;
+            let c = law.force(overlap, v_n, slip, m_e, old, self.dt);
+            *shear = c.shear;
+            if LEDGER {
+                ledger.add_contact(law, m_e, v_n, slip, c.f_s, old, c.shear, self.dt);
+            }
+            Some((c.f_n * nx + c.f_s * sx, c.f_n * ny + c.f_s * sy, c.f_s))
+        } else {
+            let f_n = law.k_n * overlap - law.gamma_n * m_e * v_n; // eq. (fn)
+            if LEDGER {
+                ledger.add_contact(law, m_e, v_n, 0.0, 0.0, 0.0, 0.0, self.dt);
+            }
+            Some((f_n * nx, f_n * ny, 0.0))
+        }
+    }
+}
+
+/// For each particle j, the Verlet pairs k = (i', j) in which it is the second partner, by
+/// increasing i' (the parallel gather's order).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Transpose {
+    /// Row starts into `pairs`.
+    pub start: Vec<u32>,
+    /// Pair indices.
+    pub pairs: Vec<u32>,
+}
+
+impl Transpose {
+    fn rebuild(&mut self, start: &[u32], nbr: &[u32], n: usize) {
+        self.start.clear();
+        self.start.resize(n + 1, 0);
+        for &j in nbr {
+            self.start[j as usize + 1] += 1;
+        }
+        for j in 0..n {
+            self.start[j + 1] += self.start[j];
+        }
+        let mut fill = self.start.clone();
+        self.pairs.clear();
+        self.pairs.resize(nbr.len(), 0);
+        for i in 0..n {
+            for k in start[i]..start[i + 1] {
+                let j = nbr[k as usize] as usize;
+                self.pairs[fill[j] as usize] = k;
+                fill[j] += 1;
+            }
+        }
     }
 }
 

@@ -63,6 +63,30 @@ impl Particles {
         p
     }
 
+    /// Renumber the particles: new particle k is old particle `order[k]`.
+    pub fn permute(&mut self, order: &[u32]) {
+        fn apply(v: &mut Vec<f64>, order: &[u32]) {
+            let old = std::mem::take(v);
+            *v = order.iter().map(|&i| old[i as usize]).collect();
+        }
+        for v in [
+            &mut self.radius,
+            &mut self.mass,
+            &mut self.inv_mass,
+            &mut self.inv_inertia,
+            &mut self.fx,
+            &mut self.fy,
+            &mut self.torque,
+        ] {
+            apply(v, order);
+        }
+        for g in [&mut self.x, &mut self.y, &mut self.theta] {
+            for r in g.r.iter_mut() {
+                apply(r, order);
+            }
+        }
+    }
+
     /// Number of particles.
     pub fn len(&self) -> usize {
         self.radius.len()

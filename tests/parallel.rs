@@ -1,0 +1,122 @@
+//! Reproducibility of the fast paths: the parallel pair loop and the spatial renumbering.
+
+use grainbox::config::{Origin, Scene};
+use grainbox::protocol;
+use grainbox::simulation::Simulation;
+
+fn bed(n: usize) -> Simulation {
+    let w = (n / 100).to_string();
+    let sets: Vec<String> = vec![format!("particles.count={n}"), format!("box.width={w}")];
+    let scene = Scene::from_toml(
+        include_str!("../configs/quick.toml"),
+        Origin::Default,
+        &sets,
+    )
+    .expect("valid scene");
+    let mut sim = protocol::build(&scene).expect("insertion");
+    sim.sort_every = 0;
+    sim
+}
+
+fn state_bits(sim: &Simulation) -> Vec<u64> {
+    let p = &sim.p;
+    [&p.x, &p.y, &p.theta]
+        .iter()
+        .flat_map(|g| g.r.iter().flatten().map(|v| v.to_bits()))
+        .chain(sim.nb.shear.iter().map(|v| v.to_bits()))
+        .collect()
+}
+
+/// Truth: the parallel loop adds the same terms in the same order as the serial one, so the
+/// trajectories agree bit for bit, with 1, 2 or 3 threads.
+#[test]
+fn parallel_pair_loop_is_bit_identical_to_serial() {
+    let steps = 25_000; // long enough for the bed to land: pairs in contact, δs in play
+    let mut serial = bed(1000);
+    serial.parallel_min = usize::MAX;
+    for _ in 0..steps {
+        serial.step();
+    }
+    for threads in [2, 3] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let par = pool.install(|| {
+            let mut sim = bed(1000);
+            sim.parallel_min = 0;
+            for _ in 0..steps {
+                sim.step();
+            }
+            sim
+        });
+        assert!(
+            par.nb.contacts().len() > 100,
+            "the bed should be in contact"
+        );
+        assert_eq!(state_bits(&serial), state_bits(&par), "{threads} threads");
+        assert_eq!(serial.bottom_force.to_bits(), par.bottom_force.to_bits());
+    }
+}
+
+/// Truth: renumbering the particles changes no physics — the same disks feel the same forces
+/// (up to the round-off of a different summation order) and every contact keeps its δs.
+#[test]
+fn spatial_renumbering_keeps_forces_and_contacts() {
+    let mut sim = bed(1000);
+    for _ in 0..20_000 {
+        sim.step();
+    }
+    let t = sim.time;
+    let mut sorted = sim.clone();
+    sorted.sort_spatially();
+    sim.forces(t);
+    sorted.forces(t);
+    let key = |s: &Simulation, i: usize| (s.p.x.value(i).to_bits(), s.p.y.value(i).to_bits());
+    let table = |s: &Simulation| {
+        let mut c: Vec<_> =
+            s.nb.contacts()
+                .iter()
+                .map(|c| {
+                    let (a, b) = (key(s, c.i as usize), key(s, c.j as usize));
+                    (a.min(b), a.max(b), c.shear)
+                })
+                .collect();
+        c.sort_by(|x, y| (x.0, x.1).cmp(&(y.0, y.1)));
+        c
+    };
+    let forces = |s: &Simulation| {
+        let mut f: Vec<_> = (0..s.p.len())
+            .map(|i| (key(s, i), s.p.fx[i], s.p.fy[i], s.p.torque[i]))
+            .collect();
+        f.sort_by_key(|e| e.0);
+        f
+    };
+    let (ca, cb) = (table(&sim), table(&sorted));
+    assert!(ca.len() > 100);
+    assert_eq!(ca.len(), cb.len(), "contacts lost or gained");
+    for (a, b) in ca.iter().zip(&cb) {
+        assert_eq!((a.0, a.1), (b.0, b.1), "a different pair");
+        assert!(
+            (a.2 - b.2).abs() <= 1e-12 * a.2.abs().max(1e-12),
+            "δs {} vs {}",
+            a.2,
+            b.2
+        );
+    }
+    let (fa, fb) = (forces(&sim), forces(&sorted));
+    let scale = sim.p.mass.iter().cloned().fold(0.0, f64::max) * 981.0;
+    for (a, b) in fa.iter().zip(&fb) {
+        assert_eq!(a.0, b.0, "renumbering moved a particle");
+        for (x, y) in [(a.1, b.1), (a.2, b.2), (a.3, b.3)] {
+            assert!((x - y).abs() <= 1e-9 * scale, "{x} vs {y}");
+        }
+    }
+    let sim = sorted;
+    let order: Vec<f64> = (0..sim.p.len()).map(|i| sim.p.y.value(i)).collect();
+    let rows_sorted = order.windows(2).filter(|w| w[1] + 0.5 < w[0]).count();
+    assert_eq!(
+        rows_sorted, 0,
+        "particles are not in bottom-to-top cell order"
+    );
+}
