@@ -82,7 +82,7 @@ fn spatial_renumbering_keeps_forces_and_contacts() {
                     (a.min(b), a.max(b), c.shear)
                 })
                 .collect();
-        c.sort_by(|x, y| (x.0, x.1).cmp(&(y.0, y.1)));
+        c.sort_by_key(|x| (x.0, x.1));
         c
     };
     let forces = |s: &Simulation| {
