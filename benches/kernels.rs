@@ -1,13 +1,24 @@
-//! Kernel benchmarks: the contact law alone, and a whole time step of a settled bed.
+//! Kernel benchmarks (criterion): the contact law alone, the Gear loops, a Verlet rebuild, the
+//! force evaluation and a whole vibrating step, on settled polydisperse beds of the paper's
+//! physics at N = 100, 1,000, 10,000 and 100,000 (W = N/100, a ~20-layer bed).
 //!
-//! `cargo bench --bench kernels` (criterion). Machines here are shared: compare ratios from one
-//! run, not absolute numbers across runs.
+//! `cargo bench --bench kernels` (one thread: `RAYON_NUM_THREADS=1 cargo bench --bench kernels`).
+//! Machines here are shared: compare ratios from one run, not absolute numbers across runs.
+//!
+//! Settling 10⁵ disks from scratch would take minutes, so the N = 1,000 bed is settled once
+//! (10⁵ steps with fixed plates, as the protocol does) and tiled side by side: the box is
+//! periodic in x, so the copies join seamlessly into a settled bed of any multiple of W.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use grainbox::config::{Origin, Scene};
 use grainbox::contact::CundallStrack;
 use grainbox::protocol;
+use grainbox::simulation::Simulation;
+use grainbox::state::Particles;
 use std::hint::black_box;
+use std::sync::OnceLock;
+
+const SIZES: [usize; 4] = [100, 1_000, 10_000, 100_000];
 
 fn scene(n: usize) -> Scene {
     let w = (n as f64 / 100.0).max(1.0);
@@ -17,6 +28,58 @@ fn scene(n: usize) -> Scene {
         &[format!("particles.count={n}"), format!("box.width={w}")],
     )
     .expect("bench scene is valid")
+}
+
+fn settled(n: usize) -> Simulation {
+    let mut sim = protocol::build(&scene(n)).expect("insertion");
+    for _ in 0..100_000 {
+        sim.step();
+    }
+    sim
+}
+
+/// A settled bed of `n` disks: N = 100 settled directly, larger N tiled from the N = 1,000 bed.
+fn bed(n: usize) -> Simulation {
+    static SMALL: OnceLock<Simulation> = OnceLock::new();
+    static BASE: OnceLock<Simulation> = OnceLock::new();
+    if n == 100 {
+        return SMALL.get_or_init(|| settled(100)).clone();
+    }
+    let base = BASE.get_or_init(|| settled(1_000));
+    let copies = n / 1_000;
+    let w = base.width;
+    let p = &base.p;
+    let (mut r, mut x, mut y) = (Vec::new(), Vec::new(), Vec::new());
+    for c in 0..copies {
+        for i in 0..p.len() {
+            r.push(p.radius[i]);
+            x.push(p.x.value(i) + c as f64 * w);
+            y.push(p.y.value(i));
+        }
+    }
+    let dt = base.dt;
+    let mut tiled = Particles::disks(0.1, r, &x, &y, dt);
+    for c in 0..copies {
+        for i in 0..p.len() {
+            let (vx, vy) = base.velocity(i);
+            tiled.set_motion(c * p.len() + i, vx, vy, base.spin(i), 0.0, -981.0, dt);
+        }
+    }
+    let mut sim = Simulation::new(
+        tiled,
+        base.plates,
+        base.law,
+        w * copies as f64,
+        base.gravity,
+        dt,
+        base.nb.skin,
+    );
+    sim.sort_every = 16;
+    // Let the tiles' Gear histories and shear springs settle into each other.
+    for _ in 0..2_000 {
+        sim.step();
+    }
+    sim
 }
 
 fn contact_law(c: &mut Criterion) {
@@ -48,41 +111,6 @@ fn contact_law(c: &mut Criterion) {
     g.finish();
 }
 
-fn full_step(c: &mut Criterion) {
-    let mut g = c.benchmark_group("step_settled_bed");
-    g.sample_size(10);
-    for n in [100usize, 1_000, 10_000] {
-        let s = scene(n);
-        let mut sim = protocol::build(&s).expect("insertion");
-        for _ in 0..100_000 {
-            sim.step();
-        }
-        sim.start_drive();
-        g.throughput(Throughput::Elements(n as u64));
-        g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
-            b.iter(|| sim.step())
-        });
-    }
-    g.finish();
-}
-
-fn rebuild(c: &mut Criterion) {
-    let mut g = c.benchmark_group("verlet_rebuild");
-    g.sample_size(10);
-    for n in [100usize, 1_000, 10_000] {
-        let s = scene(n);
-        let mut sim = protocol::build(&s).expect("insertion");
-        for _ in 0..20_000 {
-            sim.step();
-        }
-        g.throughput(Throughput::Elements(n as u64));
-        g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
-            b.iter(|| sim.rebuild())
-        });
-    }
-    g.finish();
-}
-
 fn gear(c: &mut Criterion) {
     let mut g = c.benchmark_group("gear5");
     for n in [100usize, 10_000] {
@@ -103,5 +131,31 @@ fn gear(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, contact_law, gear, full_step, rebuild);
+fn bed_kernels(c: &mut Criterion) {
+    let mut g = c.benchmark_group("settled_bed");
+    g.sample_size(10);
+    for n in SIZES {
+        let mut sim = bed(n);
+        eprintln!(
+            "N = {n}: {} Verlet pairs, {} in contact",
+            sim.nb.nbr.len(),
+            sim.nb.contacts().len()
+        );
+        g.throughput(Throughput::Elements(n as u64));
+        let t = sim.time;
+        g.bench_with_input(BenchmarkId::new("forces", n), &n, |b, _| {
+            b.iter(|| sim.forces(t))
+        });
+        g.bench_with_input(BenchmarkId::new("rebuild", n), &n, |b, _| {
+            b.iter(|| sim.rebuild())
+        });
+        sim.start_drive();
+        g.bench_with_input(BenchmarkId::new("step_vibrating", n), &n, |b, _| {
+            b.iter(|| sim.step())
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, contact_law, gear, bed_kernels);
 criterion_main!(benches);

@@ -26,6 +26,13 @@ pub struct H5Writer {
     width: f64,
 }
 
+/// Seconds since 1970-01-01 UTC (0 if the clock is before it).
+fn unix_now() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
 fn err(e: impl std::fmt::Display, what: &str, path: &Path) -> String {
     format!("{}: {what}: {e}", path.display())
 }
@@ -88,6 +95,7 @@ impl H5Writer {
         str_attr(f, "version", crate::VERSION)?;
         str_attr(f, "git_rev", crate::GIT_REV.unwrap_or("unknown"))?;
         str_attr(f, "units", "CGS: cm, g, s, dyn")?;
+        scalar_attr(f, "start_unix_time", unix_now())?;
         scalar_attr(f, "complete", false)?;
         let g = f.create_group("series")?;
         for (name, units) in SERIES {
@@ -165,6 +173,7 @@ impl H5Writer {
         )?;
         scalar_attr(f, "steps", steps)?;
         scalar_attr(f, "wall_seconds", wall_seconds)?;
+        scalar_attr(f, "end_unix_time", unix_now())?;
         scalar_attr(f, "width", self.width)?;
         f.flush()?;
         scalar_attr(f, "complete", true)?;
