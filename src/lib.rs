@@ -6,6 +6,7 @@
 //! [`protocol::run`] → [`observe`] samples and fields → a [`protocol::Sink`] such as
 //! [`output::H5Writer`].
 
+pub mod accuracy;
 pub mod config;
 pub mod contact;
 pub mod integrate;

@@ -7,6 +7,7 @@ use std::time::Instant;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
+use grainbox::accuracy;
 use grainbox::config::Scene;
 use grainbox::output::H5Writer;
 use grainbox::protocol::{self, Phase, Progress};
@@ -37,6 +38,11 @@ enum Command {
     Check {
         #[command(flatten)]
         scene: SceneArgs,
+        /// Restitution accuracy asked of the step: print the largest dt at which the worst
+        /// |e − e_analytic| over contact-onset phases stays below TOL (mean disk, the scene's
+        /// integrator).
+        #[arg(long, value_name = "TOL", default_value_t = 1e-3)]
+        tolerance: f64,
     },
     /// Run the protocol (insert, relax, warm up, measure) and write the HDF5 file.
     Run {
@@ -66,7 +72,7 @@ fn load(args: &SceneArgs) -> Result<Scene, ExitCode> {
     })
 }
 
-fn check(scene: &Scene) {
+fn check(scene: &Scene, tolerance: f64) {
     let d = protocol::derive(scene);
     let c = &scene.contact;
     println!("scene                      {}", scene.output.path.display());
@@ -94,6 +100,34 @@ fn check(scene: &Scene) {
         d.pw.contact_time, d.pw.restitution
     );
     println!("steps per contact t_c/dt   {:.1}", d.steps_per_contact);
+    // The scene's mean disk: the mean mass of the drawn radii, as for t_c and e above.
+    let m = d.seeded_mass / d.count as f64;
+    let disk = accuracy::Disk::with_mass(
+        (m / (scene.particles.density * std::f64::consts::PI)).sqrt(),
+        m,
+    );
+    let law = grainbox::contact::CundallStrack::from(c);
+    let [pp, wall] = [
+        (accuracy::Partner::Disk, d.pp.contact_time),
+        (accuracy::Partner::Plate, d.pw.contact_time),
+    ]
+    .map(|(partner, t_c)| {
+        accuracy::largest_dt_for_tolerance(
+            &law,
+            disk,
+            partner,
+            scene.run.integrator,
+            tolerance,
+            accuracy::DEFAULT_PHASES,
+        )
+        // None: even the smallest step tried, t_c/4000, misses the tolerance (or overdamped).
+        .map_or(format!("< {:.3e}", t_c / 4000.0), |dt| format!("{dt:.3e}"))
+    });
+    println!(
+        "largest dt with |e − e_analytic| < {tolerance:e}: {pp} s (pp) / {wall} s (wall)   ({:?}, worst of {} onset phases)",
+        scene.run.integrator,
+        accuracy::DEFAULT_PHASES
+    );
     println!("total steps                {}", d.total_steps);
     for w in &d.warnings {
         println!("warning: {w}");
@@ -255,13 +289,19 @@ fn main() -> ExitCode {
     }));
     let cli = Cli::parse();
     match cli.command {
-        Command::Check { scene } => match load(&scene) {
-            Ok(s) => {
-                check(&s);
-                ExitCode::SUCCESS
+        Command::Check { scene, tolerance } => {
+            if !(tolerance > 0.0 && tolerance.is_finite()) {
+                eprintln!("grainbox: --tolerance = {tolerance}: must be a positive number");
+                return ExitCode::from(EXIT_INPUT);
             }
-            Err(code) => code,
-        },
+            match load(&scene) {
+                Ok(s) => {
+                    check(&s, tolerance);
+                    ExitCode::SUCCESS
+                }
+                Err(code) => code,
+            }
+        }
         Command::Run {
             scene,
             out,
