@@ -89,6 +89,7 @@ fn contact_law(c: &mut Criterion) {
         gamma_n: 200.0,
         mu: 0.2,
         shear_truncation: true,
+        onset_correction: false,
     };
     let mut g = c.benchmark_group("contact_law");
     g.throughput(Throughput::Elements(1024));

@@ -463,6 +463,7 @@ pub fn energy_drift(dt: f64, integrator: Integrator) -> EnergyDrift {
         gamma_n: 0.0,
         mu: 0.0,
         shear_truncation: true,
+        onset_correction: false,
     };
     let g = 981.0;
     let radii = vec![0.1, 0.09, 0.11, 0.1];
@@ -931,6 +932,7 @@ mod tests {
             gamma_n: 200.0,
             mu: 0.2,
             shear_truncation: true,
+            onset_correction: false,
         }
     }
 

@@ -81,6 +81,9 @@ pub struct ContactParams {
     pub mu: f64,
     /// Truncate the shear spring at μ|F_n|/k_s while sliding (Cundall–Strack; default true).
     pub shear_truncation: bool,
+    /// Correct the normal force for the partial step at each end of a contact (default false:
+    /// the paper's law as written).
+    pub onset_correction: bool,
 }
 
 /// `[box]`.
@@ -171,6 +174,7 @@ const SCHEMA: &[(&str, Kind, Option<&str>)] = &[
     ("contact.gamma_n", Kind::Float, None),
     ("contact.mu", Kind::Float, None),
     ("contact.shear_truncation", Kind::Bool, Some("true")),
+    ("contact.onset_correction", Kind::Bool, Some("false")),
     ("box.width", Kind::Float, None),
     ("box.height", Kind::Float, None),
     ("box.gravity", Kind::Float, Some("981.0")),
@@ -539,6 +543,7 @@ impl Scene {
             gamma_n: r.non_negative("contact.gamma_n")?,
             mu: r.non_negative("contact.mu")?,
             shear_truncation: r.bool("contact.shear_truncation")?,
+            onset_correction: r.bool("contact.onset_correction")?,
         };
         let geometry = BoxGeom {
             width: r.positive("box.width")?,

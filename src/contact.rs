@@ -20,6 +20,9 @@ pub struct CundallStrack {
     pub mu: f64,
     /// Cap the stored δs at μ|F_n|/k_s while sliding (Cundall & Strack 1979).
     pub shear_truncation: bool,
+    /// Correct the normal force on the one step at each end of a contact for the part of the
+    /// step the contact occupies (not in the paper; off by default; see [`CundallStrack::force`]).
+    pub onset_correction: bool,
 }
 
 impl From<&ContactParams> for CundallStrack {
@@ -30,6 +33,7 @@ impl From<&ContactParams> for CundallStrack {
             gamma_n: c.gamma_n,
             mu: c.mu,
             shear_truncation: c.shear_truncation,
+            onset_correction: c.onset_correction,
         }
     }
 }
@@ -66,7 +70,18 @@ impl CundallStrack {
         dt: f64,
     ) -> ContactForce {
         // eq. (fn): linear spring plus dashpot on the normal relative velocity, unclipped.
-        let f_n = self.k_n * overlap - self.gamma_n * m_e * v_n;
+        let reach = v_n.abs() * dt;
+        let f_n = if self.onset_correction && overlap < reach {
+            // The contact began (or ends) within this step, τ dt from the force evaluation: the
+            // evaluation stands for (½ + τ) dt of dashpot, and the spring's kink at the touch
+            // misses k_n |v_n| dt (τ − ½)²/2 (BENCHMARKS.md, "contact onset": the first-order
+            // restitution error at dt = 5e-6 s drops from 8e-4 to below 1e-6).
+            let tau = overlap / reach;
+            self.k_n * overlap + 0.5 * self.k_n * reach * (tau - 0.5) * (tau - 0.5)
+                - (0.5 + tau) * self.gamma_n * m_e * v_n
+        } else {
+            self.k_n * overlap - self.gamma_n * m_e * v_n
+        };
         // δs is the total shear displacement of the contact: integrate the slip rate.
         let shear = shear + slip * dt;
         // eq. (fs): F_s = −sign(δs) min(k_s|δs|, μ|F_n|), written as a clamp (no branches:
@@ -127,6 +142,7 @@ mod tests {
             gamma_n: 200.0,
             mu: 0.2,
             shear_truncation: trunc,
+            onset_correction: false,
         }
     }
 

@@ -34,6 +34,7 @@ fn law(gamma_n: f64, mu: f64, shear_truncation: bool) -> CundallStrack {
         gamma_n,
         mu,
         shear_truncation,
+        onset_correction: false,
     }
 }
 
@@ -943,4 +944,43 @@ fn static_bed_pressure_equals_weight() {
         "mean plate force − M g = {:.3e} M g but ΔP/T = {inertial:.3e} M g",
         pressure / weight - 1.0
     );
+}
+
+/// Truth: the spring–dashpot analytics (§1.3) again. The paper's law evaluated once per step
+/// misses part of the dashpot's jump at each end of a contact (first order in dt, ≈ γ_n dt at
+/// worst); `contact.onset_correction` accounts for the partial step and must remove that error
+/// for both integrators, for particle–particle and particle–plate collisions, at the paper's dt.
+#[test]
+fn onset_correction_removes_the_first_order_error() {
+    use grainbox::accuracy::{restitution, Disk, Partner};
+    use grainbox::simulation::Integrator;
+    let disk = Disk {
+        radius: A,
+        density: RHO,
+    };
+    for integrator in [Integrator::Gear5, Integrator::VelocityVerlet] {
+        for partner in [Partner::Disk, Partner::Plate] {
+            let plain = restitution(&paper_law(), disk, partner, DT, integrator, 20);
+            let mut corrected_law = paper_law();
+            corrected_law.onset_correction = true;
+            let corrected = restitution(&corrected_law, disk, partner, DT, integrator, 20);
+            eprintln!(
+                "{integrator:?} {}: worst |e - e_analytic| {:.2e} plain, {:.2e} with onset correction",
+                partner.label(),
+                plain.worst,
+                corrected.worst
+            );
+            assert!(
+                plain.worst > 3e-4,
+                "the plain law should show the onset error"
+            );
+            assert!(
+                corrected.worst < 3e-5 && corrected.worst < plain.worst / 20.0,
+                "{integrator:?} {}: {} vs {}",
+                partner.label(),
+                corrected.worst,
+                plain.worst
+            );
+        }
+    }
 }
