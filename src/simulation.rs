@@ -83,7 +83,8 @@ pub struct Ledger {
     /// Dissipated by the normal dashpots, Σ γ_n m_e v_n² dt.
     pub damping: f64,
     /// Dissipated by friction: work of the shear force on the slip minus the change of the shear
-    /// springs' energy (the spring energy removed when truncated, and slip under the Coulomb cap).
+    /// springs' energy (the spring energy removed when truncated, slip under the Coulomb cap, and
+    /// the energy a spring still holds when its contact opens and δs is forgotten).
     pub friction: f64,
 }
 
@@ -688,7 +689,12 @@ impl Simulation {
                         ledger.plate_work += f.fy * plate_v * dt;
                     }
                 }
-                None => shear[i] = 0.0,
+                None => {
+                    if self.ledger.is_some() {
+                        ledger.friction += 0.5 * law.k_s * shear[i] * shear[i];
+                    }
+                    shear[i] = 0.0;
+                }
             }
         }
         if let Some(l) = self.ledger.as_mut() {
@@ -831,6 +837,10 @@ impl<'a> PairView<'a> {
         let d2 = dx * dx + dy * dy;
         if d2 >= sum * sum {
             if FRICTION {
+                if LEDGER {
+                    // The spring's energy leaves the model with the contact: dissipated.
+                    ledger.friction += 0.5 * law.k_s * *shear * *shear;
+                }
                 *shear = 0.0; // contact over: forget δs
             }
             return None;
