@@ -62,8 +62,11 @@ pub struct Simulation {
     pub trouble: Option<Trouble>,
 }
 
-/// Default [`Simulation::parallel_min`] (see BENCHMARKS.md for the measurement behind it).
-pub const PARALLEL_MIN: usize = 4000;
+/// Default [`Simulation::parallel_min`]: off. Measured on the 2-core VM at N = 10⁴ (BENCHMARKS.md)
+/// the parallel pair loop with 2 threads took 10.0–10.4 s for 10,000 vibrating steps against
+/// 8.6–9.1 s serial (the predictor, corrector and rebuild are still serial, and the gather pass
+/// costs memory traffic); set `parallel_min` to use it where it gains.
+pub const PARALLEL_MIN: usize = usize::MAX;
 
 /// The time integrators on offer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
