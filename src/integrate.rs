@@ -122,19 +122,26 @@ unsafe fn correct_avx2(r: &mut [Vec<f64>; 6], force: &[f64], inv_mass: &[f64], d
     correct_kernel(r, force, inv_mass, dt)
 }
 
+/// The six orders as slices of one length: the compiler then drops the bounds checks and
+/// vectorises the loops over them.
 #[inline(always)]
-fn predict_kernel(r: &mut [Vec<f64>; 6]) {
+fn orders(r: &mut [Vec<f64>; 6]) -> [&mut [f64]; 6] {
+    let n = r[0].len();
     let [r0, r1, r2, r3, r4, r5] = r;
-    let n = r0.len();
-    // Equal-length slices let the compiler drop the bounds checks and vectorise.
-    let (r1, r2, r3, r4, r5) = (
+    [
+        &mut r0[..n],
         &mut r1[..n],
         &mut r2[..n],
         &mut r3[..n],
         &mut r4[..n],
         &mut r5[..n],
-    );
-    for i in 0..n {
+    ]
+}
+
+#[inline(always)]
+fn predict_kernel(r: &mut [Vec<f64>; 6]) {
+    let [r0, r1, r2, r3, r4, r5] = orders(r);
+    for i in 0..r0.len() {
         let (b1, b2, b3, b4, b5) = (r1[i], r2[i], r3[i], r4[i], r5[i]);
         r0[i] += b1 + b2 + b3 + b4 + b5;
         r1[i] = b1 + 2.0 * b2 + 3.0 * b3 + 4.0 * b4 + 5.0 * b5;
@@ -148,15 +155,8 @@ fn predict_kernel(r: &mut [Vec<f64>; 6]) {
 fn correct_kernel(r: &mut [Vec<f64>; 6], force: &[f64], inv_mass: &[f64], dt: f64) {
     let h = 0.5 * dt * dt;
     let c = GEAR5_CORRECTOR;
-    let [r0, r1, r2, r3, r4, r5] = r;
+    let [r0, r1, r2, r3, r4, r5] = orders(r);
     let n = r0.len();
-    let (r1, r2, r3, r4, r5) = (
-        &mut r1[..n],
-        &mut r2[..n],
-        &mut r3[..n],
-        &mut r4[..n],
-        &mut r5[..n],
-    );
     let (force, inv_mass) = (&force[..n], &inv_mass[..n]);
     for i in 0..n {
         let delta = force[i] * inv_mass[i] * h - r2[i];

@@ -99,7 +99,10 @@ fn check(scene: &Scene, tolerance: f64) {
         "particle-wall     t_c, e_w {:.4e} s, {:.5}   (mean disk, m_e = m)",
         d.pw.contact_time, d.pw.restitution
     );
-    println!("steps per contact t_c/dt   {:.1}", d.steps_per_contact);
+    println!(
+        "steps per contact t_c/dt   {:.1}   (two smallest disks: {:.1})",
+        d.steps_per_contact, d.steps_per_contact_min
+    );
     // The scene's mean disk: the mean mass of the drawn radii, as for t_c and e above.
     let m = d.seeded_mass / d.count as f64;
     let disk = accuracy::Disk::with_mass(

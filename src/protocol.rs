@@ -87,21 +87,31 @@ pub fn describe(scene: &Scene, t: &Trouble) -> String {
             t.value
         ),
     };
-    let t_c = d.pp.contact_time.min(d.pw.contact_time);
-    let hint = if d.steps_per_contact < 20.0 {
+    let hint = if d.steps_per_contact_min < 20.0 {
         format!(
-            "run.dt = {:e} s is above t_c/20 = {:.3e} s for k_n = {:e}: lower run.dt",
+            "run.dt = {:e} s is above t_c/20 = {:.3e} s of the smallest disks for k_n = {:e}: lower run.dt",
             scene.run.dt,
-            t_c / 20.0,
+            d.contact_time_min / 20.0,
             scene.contact.k_n
+        )
+    } else if sim_driving(t, scene) {
+        format!(
+            "t_c/dt = {:.0} is resolved; a larger contact.k_n (overlaps) or a gentler drive may help",
+            d.steps_per_contact_min
         )
     } else {
         format!(
-            "t_c/dt = {:.0} is resolved; a larger contact.k_n (overlaps) or a gentler drive may help",
-            d.steps_per_contact
+            "t_c/dt = {:.0} is resolved and the plates were still fixed: a larger contact.k_n \
+             (overlaps on landing) or a lower insertion may help",
+            d.steps_per_contact_min
         )
     };
     format!("step {} (t = {:.6} s): {what}; {hint}", t.step, t.time)
+}
+
+/// Whether the trouble happened after the relaxation, i.e. with the plates moving.
+fn sim_driving(t: &Trouble, scene: &Scene) -> bool {
+    t.step > scene.run.relax_steps
 }
 
 /// Insert N disks at random non-overlapping positions in the band above the bottom plate.
@@ -486,8 +496,12 @@ pub struct Derived {
     pub pp: Collision,
     /// Particle–plate collision of a mean disk.
     pub pw: Collision,
-    /// Steps per particle–particle contact t_c/dt.
+    /// Steps per contact t_c/dt of two mean disks.
     pub steps_per_contact: f64,
+    /// Steps per contact t_c/dt of the two smallest disks the seed draws (the worst resolved).
+    pub steps_per_contact_min: f64,
+    /// Contact time of the two smallest disks, s.
+    pub contact_time_min: f64,
     /// Total steps of the protocol.
     pub total_steps: u64,
     /// Warnings.
@@ -507,14 +521,18 @@ pub fn derive(scene: &Scene) -> Derived {
     let pp = Collision::of(&law, mean_mass / 2.0);
     let pw = Collision::of(&law, mean_mass);
     let steps_per_contact = pp.contact_time.min(pw.contact_time) / scene.run.dt;
+    let a_min = radii.iter().cloned().fold(f64::INFINITY, f64::min);
+    let contact_time_min = Collision::of(&law, 0.5 * rho * pi * a_min * a_min).contact_time;
+    let steps_per_contact_min = contact_time_min / scene.run.dt;
     let steps_per_cycle = 1.0 / (scene.drive.frequency * scene.run.dt);
     let total_steps = scene.run.relax_steps
         + ((scene.run.warmup_cycles + scene.run.measure_cycles) as f64 * steps_per_cycle).round()
             as u64;
     let mut warnings = Vec::new();
-    if steps_per_contact < 20.0 {
+    if steps_per_contact_min < 20.0 {
         warnings.push(format!(
-            "t_c/dt = {steps_per_contact:.1} < 20: contacts are under-resolved (lower run.dt)"
+            "t_c/dt = {steps_per_contact_min:.1} < 20 for the two smallest disks (a = {a_min:.4} cm; \
+             {steps_per_contact:.1} for mean disks): contacts are under-resolved (lower run.dt)"
         ));
     }
     let band = insertion_band_height(scene.particles.count, r, scene.geometry.width);
@@ -536,6 +554,8 @@ pub fn derive(scene: &Scene) -> Derived {
         pp,
         pw,
         steps_per_contact,
+        steps_per_contact_min,
+        contact_time_min,
         total_steps,
         warnings,
     }

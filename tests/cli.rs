@@ -147,6 +147,22 @@ fn check_prints_the_derived_numbers() {
         "run.dt=5e-5",
     ]);
     assert!(String::from_utf8_lossy(&o.stdout).contains("warning: t_c/dt"));
+    // A wide radius spread: mean disks are resolved (t_c/dt ≈ 86) but the smallest are not.
+    let o = run(&[
+        "check",
+        config("lee_A0.01_f100.toml").to_str().unwrap(),
+        "--set",
+        "particles.radius.std=0.04",
+        "--set",
+        "particles.radius.min=0.02",
+        "--set",
+        "particles.radius.max=0.2",
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("warning: t_c/dt") && text.contains("smallest"),
+        "{text}"
+    );
 }
 
 fn read_series(file: &hdf5::File, name: &str) -> Vec<f64> {
