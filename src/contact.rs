@@ -75,7 +75,8 @@ impl CundallStrack {
             // The contact began (or ends) within this step, τ dt from the force evaluation: the
             // evaluation stands for (½ + τ) dt of dashpot, and the spring's kink at the touch
             // misses k_n |v_n| dt (τ − ½)²/2 (BENCHMARKS.md, "contact onset": the first-order
-            // restitution error at dt = 5e-6 s drops from 8e-4 to below 1e-6).
+            // restitution error at dt = 5e-6 s drops from 8e-4 to below 1e-6 with Gear-5, to ~1e-5 with
+            // velocity Verlet).
             let tau = overlap / reach;
             self.k_n * overlap + 0.5 * self.k_n * reach * (tau - 0.5) * (tau - 0.5)
                 - (0.5 + tau) * self.gamma_n * m_e * v_n

@@ -535,22 +535,33 @@ pub fn derive(scene: &Scene) -> Derived {
              {steps_per_contact:.1} for mean disks): contacts are under-resolved (lower run.dt)"
         ));
     }
-    let band = insertion_band_height(scene.particles.count, r, scene.geometry.width);
-    if band + 2.0 * scene.drive.amplitude + 2.0 * r.max > scene.geometry.height {
+    // Can the shaken bed reach the top plate? The settled bed's height (area fraction ~0.8) plus
+    // the ballistic rise of a disk thrown up at twice the plate's speed amplitude: a rough bound,
+    // meant to flag scenes whose lid matters, not to prove that one does not.
+    let w = 2.0 * pi * scene.drive.frequency;
+    let v_w = scene.drive.amplitude * w;
+    let mean_a2 = r.mean * r.mean + r.std * r.std;
+    let bed = scene.particles.count as f64 * pi * mean_a2 / (0.8 * scene.geometry.width);
+    let rise = if scene.geometry.gravity > 0.0 {
+        (2.0 * v_w).powi(2) / (2.0 * scene.geometry.gravity)
+    } else {
+        f64::INFINITY
+    };
+    let reach = scene.drive.amplitude + bed + rise;
+    if reach >= scene.geometry.height - scene.drive.amplitude {
         warnings.push(format!(
-            "the top plate (H - A = {:.3} cm) is within reach of the inserted bed (top {:.3} cm)",
-            scene.geometry.height - scene.drive.amplitude,
-            band + r.max
+            "the top plate (lowest at H - A = {:.3} cm) is within reach of the shaken bed \
+             (bed {bed:.3} cm + rise at 2 v_w {rise:.3} cm)",
+            scene.geometry.height - scene.drive.amplitude
         ));
     }
-    let w = 2.0 * pi * scene.drive.frequency;
     Derived {
         count: scene.particles.count,
         total_mass: scene.particles.count as f64 * rho * pi * (r.mean * r.mean + r.std * r.std),
         seeded_mass,
         weight_per_width: seeded_mass * scene.geometry.gravity / scene.geometry.width,
         gamma: derived_gamma(scene),
-        v_w: scene.drive.amplitude * w,
+        v_w,
         pp,
         pw,
         steps_per_contact,

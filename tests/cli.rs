@@ -163,6 +163,23 @@ fn check_prints_the_derived_numbers() {
         text.contains("warning: t_c/dt") && text.contains("smallest"),
         "{text}"
     );
+    // The paper's box (H = 1e4) is out of reach; a 4.3 cm lid over a bed shaken at Γ = 40 is not
+    // (the stress suite sees such a bed hit it within a few hundred steps).
+    let o = run(&["check", config("lee_A0.01_f100.toml").to_str().unwrap()]);
+    assert!(!String::from_utf8_lossy(&o.stdout).contains("top plate"));
+    let o = run(&[
+        "check",
+        config("lee_A0.01_f100.toml").to_str().unwrap(),
+        "--set",
+        "particles.count=30",
+        "--set",
+        "box.height=4.3",
+        "--set",
+        "drive.amplitude=0.1",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("warning: the top plate"), "{text}");
 }
 
 fn read_series(file: &hdf5::File, name: &str) -> Vec<f64> {
