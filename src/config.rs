@@ -127,6 +127,11 @@ pub struct RunParams {
     pub integrator: crate::simulation::Integrator,
     /// Overlap, as a fraction of the smaller radius, at which the run stops as unphysical.
     pub max_overlap: f64,
+    /// Write a checkpoint every this many cycles (of 1/f in simulated time, relaxation included);
+    /// 0 = by wall time instead, every `checkpoint_minutes`.
+    pub checkpoint_every: u64,
+    /// With `checkpoint_every = 0`: wall-clock minutes between checkpoints.
+    pub checkpoint_minutes: f64,
 }
 
 /// `[output]`.
@@ -189,6 +194,8 @@ const SCHEMA: &[(&str, Kind, Option<&str>)] = &[
     ("run.skin", Kind::Float, Some("0.02")),
     ("run.integrator", Kind::Str, Some("\"gear5\"")),
     ("run.max_overlap", Kind::Float, Some("0.5")),
+    ("run.checkpoint_every", Kind::Int, Some("0")),
+    ("run.checkpoint_minutes", Kind::Float, Some("5.0")),
     ("output.path", Kind::Str, None),
     ("output.y_bins", Kind::Int, Some("40")),
     ("output.phase_bins", Kind::Int, Some("100")),
@@ -571,6 +578,8 @@ impl Scene {
                 }
             },
             max_overlap: r.positive("run.max_overlap")?,
+            checkpoint_every: r.int("run.checkpoint_every", 0, 1 << 30)?,
+            checkpoint_minutes: r.positive("run.checkpoint_minutes")?,
         };
         let y_max = r.non_negative("output.y_max")?;
         let output = OutputParams {

@@ -7,6 +7,7 @@
 //! [`output::H5Writer`].
 
 pub mod accuracy;
+pub mod checkpoint;
 pub mod config;
 pub mod contact;
 pub mod integrate;

@@ -1,16 +1,19 @@
 //! `grainbox`: the command-line interface, a thin layer over the library.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 use std::time::Instant;
 
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-use grainbox::accuracy;
 use grainbox::config::Scene;
-use grainbox::output::H5Writer;
+use grainbox::output::{self, H5Writer};
 use grainbox::protocol::{self, Phase, Progress};
+use grainbox::{accuracy, checkpoint};
+use signal_hook::consts::{SIGINT, SIGTERM};
 
 #[derive(Parser)]
 #[command(
@@ -57,6 +60,10 @@ enum Command {
         /// Print where a step's time goes (predict / neighbours / forces / correct / observe).
         #[arg(long)]
         profile: bool,
+        /// Continue from the checkpoint `<output>.ckpt` of an interrupted run (same config and
+        /// --set values); the result is bit-identical to an uninterrupted run.
+        #[arg(long)]
+        resume: bool,
     },
 }
 
@@ -158,30 +165,84 @@ impl Progress for Bar {
     }
 }
 
-fn run(scene: Scene, quiet: bool, profile: bool) -> ExitCode {
-    let path = scene.output.path.clone();
-    let t0 = Instant::now();
-    // Insertion first: a bed that cannot be inserted is bad input and leaves no file behind.
-    let mut sim = match protocol::build(&scene) {
-        Ok(s) => s,
-        Err(e) => {
-            eprintln!("grainbox: {}: {e}", path.display());
-            return ExitCode::from(EXIT_INPUT);
-        }
-    };
-    if profile {
-        sim.profile = Some(Default::default());
+/// Exit code after SIGINT/SIGTERM (128 + SIGINT, the shell's convention).
+const EXIT_INTERRUPTED: u8 = 130;
+
+/// The command line to continue an interrupted run: this one, with `--resume`.
+fn resume_command() -> String {
+    let mut args: Vec<String> = std::env::args()
+        .map(|a| {
+            if a.is_empty() || a.contains(|c: char| c.is_whitespace() || "'\"$\\`".contains(c)) {
+                format!("'{}'", a.replace('\'', "'\\''"))
+            } else {
+                a
+            }
+        })
+        .collect();
+    if !args.iter().any(|a| a == "--resume") {
+        args.push("--resume".into());
     }
+    args.join(" ")
+}
+
+/// Make sure the output can be written before any work: create missing directories (and say
+/// so), and fail on an unwritable path now rather than after the relaxation.
+fn prepare_output(path: &Path) -> Result<(), String> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        if let Err(e) = std::fs::create_dir_all(dir) {
-            eprintln!(
-                "grainbox: output.path = {}: cannot create directory {}: {e}",
-                path.display(),
-                dir.display()
-            );
-            return ExitCode::from(EXIT_RUNTIME);
+        if !dir.is_dir() {
+            std::fs::create_dir_all(dir).map_err(|e| {
+                format!(
+                    "output.path = {}: cannot create directory {}: {e}",
+                    path.display(),
+                    dir.display()
+                )
+            })?;
+            eprintln!("grainbox: created output directory {}", dir.display());
         }
     }
+    Ok(())
+}
+
+fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
+    let path = scene.output.path.clone();
+    let ckpt = checkpoint::path_for(&path);
+    let t0 = Instant::now();
+    if let Err(e) = prepare_output(&path) {
+        eprintln!("grainbox: {e}");
+        return ExitCode::from(EXIT_RUNTIME);
+    }
+    let resumed = if resume && ckpt.exists() {
+        match checkpoint::load(&scene, &ckpt) {
+            Ok(x) => Some(x),
+            Err(e) => {
+                eprintln!("grainbox: cannot resume: {e}");
+                return ExitCode::from(EXIT_INPUT);
+            }
+        }
+    } else {
+        if resume {
+            if output::is_complete(&path) {
+                eprintln!(
+                    "grainbox: {} is complete and has no checkpoint: nothing to resume",
+                    path.display()
+                );
+                return ExitCode::SUCCESS;
+            }
+            eprintln!(
+                "grainbox: no checkpoint {}: starting from the beginning",
+                ckpt.display()
+            );
+        } else if ckpt.exists() {
+            eprintln!(
+                "grainbox: note: {} is left from an interrupted run; starting over (--resume \
+                 continues it)",
+                ckpt.display()
+            );
+        }
+        None
+    };
+    // The output file is created before the insertion, so that an unwritable path is reported
+    // before any work; a bed that cannot be inserted is bad input and leaves no file behind.
     let mut writer = match H5Writer::create(&path, &scene) {
         Ok(w) => w,
         Err(e) => {
@@ -189,6 +250,21 @@ fn run(scene: Scene, quiet: bool, profile: bool) -> ExitCode {
             return ExitCode::from(EXIT_RUNTIME);
         }
     };
+    let (mut state, wall_before) = match resumed {
+        Some(x) => x,
+        None => match protocol::build(&scene) {
+            Ok(sim) => (protocol::RunState::fresh(sim), 0.0),
+            Err(e) => {
+                drop(writer);
+                let _ = std::fs::remove_file(&path);
+                eprintln!("grainbox: {}: {e}", path.display());
+                return ExitCode::from(EXIT_INPUT);
+            }
+        },
+    };
+    if profile {
+        state.sim.profile = Some(Default::default());
+    }
     let bar = ProgressBar::new(1);
     if quiet {
         bar.set_draw_target(ProgressDrawTarget::hidden());
@@ -201,21 +277,58 @@ fn run(scene: Scene, quiet: bool, profile: bool) -> ExitCode {
         .progress_chars("=> "),
     );
     let mut progress = Bar { bar };
-    let outcome = match protocol::run(&scene, sim, &mut writer, &mut progress) {
+
+    // First SIGINT/SIGTERM: stop at the next step boundary with a checkpoint; a second one
+    // exits at once.
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [SIGINT, SIGTERM] {
+        let _ = signal_hook::flag::register_conditional_shutdown(
+            sig,
+            EXIT_INTERRUPTED as i32,
+            Arc::clone(&stop),
+        );
+        let _ = signal_hook::flag::register(sig, Arc::clone(&stop));
+    }
+    let mut save = |st: &protocol::RunState| {
+        let wall = wall_before + t0.elapsed().as_secs_f64();
+        checkpoint::save(&ckpt, &checkpoint::encode(&scene, st, wall)).map_err(|e| e.to_string())
+    };
+    let mut control = protocol::Control::for_scene(&scene, Some(&stop), &mut save);
+    let result = protocol::run_from(&scene, state, &mut writer, &mut progress, &mut control);
+    let outcome = match result {
         Ok(o) => o,
         Err(e) => {
             progress.bar.abandon();
             let msg = e.to_string();
             let _ = writer.abort(&msg);
+            if let protocol::RunError::Interrupted { .. } = e {
+                eprintln!(
+                    "grainbox: {msg}: checkpoint {} written; {} keeps the samples up to here \
+                     (complete = false). Resume with: {}",
+                    ckpt.display(),
+                    path.display(),
+                    resume_command()
+                );
+                return ExitCode::from(EXIT_INTERRUPTED);
+            }
+            let hint = if ckpt.exists() {
+                format!(
+                    "; the last checkpoint {} is kept: once the cause is fixed, {}",
+                    ckpt.display(),
+                    resume_command()
+                )
+            } else {
+                String::new()
+            };
             eprintln!(
-                "grainbox: {msg} ({} keeps the samples up to here, complete = false)",
+                "grainbox: {msg} ({} keeps the samples up to here, complete = false){hint}",
                 path.display()
             );
             return ExitCode::from(EXIT_RUNTIME);
         }
     };
     progress.bar.finish_and_clear();
-    let wall = t0.elapsed().as_secs_f64();
+    let wall = wall_before + t0.elapsed().as_secs_f64();
     let phase_edges = outcome.fields.phase_edges();
     if let Err(e) = writer.finish(
         &outcome.field_values,
@@ -228,6 +341,8 @@ fn run(scene: Scene, quiet: bool, profile: bool) -> ExitCode {
         eprintln!("grainbox: {e} (the file is left with complete = false)");
         return ExitCode::from(EXIT_RUNTIME);
     }
+    // The run is complete: its checkpoint has nothing left to offer.
+    let _ = std::fs::remove_file(&ckpt);
     let s = &outcome.summary;
     println!("wrote {}", path.display());
     println!(
@@ -276,6 +391,11 @@ fn run(scene: Scene, quiet: bool, profile: bool) -> ExitCode {
 }
 
 fn main() -> ExitCode {
+    // `grainbox ... | head` must end quietly like any Unix tool, not panic on a closed pipe.
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     // A bug must still end in one line, not a backtrace.
     std::panic::set_hook(Box::new(|info| {
         let msg = info
@@ -310,6 +430,7 @@ fn main() -> ExitCode {
             out,
             quiet,
             profile,
+            resume,
         } => match load(&scene) {
             Ok(s) => run(
                 if let Some(o) = out {
@@ -319,6 +440,7 @@ fn main() -> ExitCode {
                 },
                 quiet,
                 profile,
+                resume,
             ),
             Err(code) => code,
         },

@@ -34,6 +34,9 @@ fn unix_now() -> f64 {
 }
 
 fn err(e: impl std::fmt::Display, what: &str, path: &Path) -> String {
+    // The HDF5 library's messages can span lines (a ctime() stamp ends in '\n'); ours are one.
+    let e = e.to_string();
+    let e = e.split_whitespace().collect::<Vec<_>>().join(" ");
     format!("{}: {what}: {e}", path.display())
 }
 
@@ -180,6 +183,13 @@ impl H5Writer {
         f.flush()?;
         self.file.close()
     }
+}
+
+/// True when `path` is a grainbox file whose run finished (`complete = true`).
+pub fn is_complete(path: &Path) -> bool {
+    File::open(path)
+        .and_then(|f| f.attr("complete")?.read_scalar::<bool>())
+        .unwrap_or(false)
 }
 
 impl H5Writer {

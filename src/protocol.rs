@@ -10,6 +10,8 @@ use crate::rng::Rng;
 use crate::simulation::{Simulation, Trouble, TroubleKind};
 use crate::state::Particles;
 use crate::wall::Plates;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
 
 /// From this many particles on, the protocol renumbers them spatially every 16 Verlet builds.
 pub const SORT_MIN_PARTICLES: usize = 1000;
@@ -60,6 +62,22 @@ pub enum RunError {
     /// The output sink failed (disk full, unwritable file, ...).
     #[error("output: {0}")]
     Output(String),
+    /// A checkpoint could not be written.
+    #[error("checkpoint: {0}")]
+    Checkpoint(String),
+    /// Asked to stop (e.g. by SIGINT or SIGTERM); the state was checkpointed if a checkpoint
+    /// writer was given.
+    #[error("interrupted at step {step} (t = {time:.6} s, {} phase)", phase.name())]
+    Interrupted {
+        /// Steps taken when it stopped.
+        step: u64,
+        /// Simulation time, s.
+        time: f64,
+        /// Phase it was in.
+        phase: Phase,
+        /// Whether the state went to a checkpoint.
+        checkpointed: bool,
+    },
 }
 
 /// The error for the engine's health check, with a suggestion for the user.
@@ -182,6 +200,12 @@ pub fn insert(scene: &Scene, rng: &mut Rng) -> Result<Particles, RunError> {
 pub fn build(scene: &Scene) -> Result<Simulation, RunError> {
     let mut rng = Rng::new(scene.run.seed);
     let p = insert(scene, &mut rng)?;
+    Ok(assemble(scene, p))
+}
+
+/// The simulation of a scene around given particles: the scene's law, plates (fixed), geometry,
+/// integrator and limits; the neighbour tables built from the particles' positions.
+pub fn assemble(scene: &Scene, p: Particles) -> Simulation {
     let mut sim = Simulation::new(
         p,
         plates(scene),
@@ -208,7 +232,7 @@ pub fn build(scene: &Scene) -> Result<Simulation, RunError> {
     sim.max_specific_ke = 100.0
         * (100.0 * v_w * v_w
             + 2.0 * scene.geometry.gravity * (band + scene.geometry.height.min(1e3)));
-    Ok(sim)
+    sim
 }
 
 /// The scene's plates, not yet driven.
@@ -373,106 +397,293 @@ pub fn sample_steps(scene: &Scene) -> impl Iterator<Item = u64> + '_ {
     (0..total).map(move |k| ((w + (k + 1) as f64 / s as f64) * period / dt).round() as u64)
 }
 
+/// Where a run stands between two steps: everything needed to continue it bit for bit (a
+/// checkpoint is this, written to disk). The insertion RNG is not part of it: insertion is the
+/// only consumer of random numbers, and it is over before the first step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunState {
+    /// The simulation.
+    pub sim: Simulation,
+    /// Rest height y_rest (cm) and the field grid, fixed at the end of relaxation.
+    pub rest: Option<(f64, Bins)>,
+    /// The measuring observer, from the end of the warm-up on.
+    pub observer: Option<Observer>,
+    /// Every sample measured so far.
+    pub samples: Vec<Sample>,
+    /// Wall-clock seconds spent in each phase (relax, warm-up, measure) so far, s.
+    pub phase_seconds: [f64; 3],
+    /// Wall-clock seconds spent sampling and handing samples to the sink so far, s.
+    pub observe_seconds: f64,
+}
+
+impl RunState {
+    /// The state of a freshly [`build`]-ed simulation, before its first step.
+    pub fn fresh(sim: Simulation) -> RunState {
+        RunState {
+            sim,
+            rest: None,
+            observer: None,
+            samples: Vec::new(),
+            phase_seconds: [0.0; 3],
+            observe_seconds: 0.0,
+        }
+    }
+
+    /// The protocol phase the next step belongs to.
+    pub fn phase(&self, scene: &Scene) -> Phase {
+        if self.sim.steps < scene.run.relax_steps {
+            Phase::Relax
+        } else if self.observer.is_none() && self.sim.steps < warmup_end(scene) {
+            Phase::Warmup
+        } else {
+            Phase::Measure
+        }
+    }
+}
+
+/// Called with the complete run state at each checkpoint moment; an `Err` stops the run.
+pub type CheckpointFn<'a> = dyn FnMut(&RunState) -> Result<(), String> + 'a;
+
+/// What the caller asks of a run between steps: when to checkpoint, when to stop.
+#[derive(Default)]
+pub struct Control<'a> {
+    /// Once set (by a signal handler, say), the run checkpoints at the next step boundary and
+    /// returns [`RunError::Interrupted`].
+    pub stop: Option<&'a AtomicBool>,
+    /// Receives the state at checkpoint moments (periodic, and on stop).
+    pub checkpoint: Option<&'a mut CheckpointFn<'a>>,
+    /// Periodic checkpoints every this many steps (counted from step 0); `None`: by wall time.
+    pub every_steps: Option<u64>,
+    /// Periodic checkpoints after this much wall time since the last one, s (when
+    /// `every_steps` is `None`).
+    pub every_seconds: f64,
+}
+
+impl<'a> Control<'a> {
+    /// No checkpoints, no stopping.
+    pub fn none() -> Control<'a> {
+        Control {
+            every_seconds: f64::INFINITY,
+            ..Default::default()
+        }
+    }
+
+    /// The scene's checkpoint cadence (`run.checkpoint_every` cycles, or every
+    /// `run.checkpoint_minutes` of wall time), delivering states to `checkpoint`.
+    pub fn for_scene(
+        scene: &Scene,
+        stop: Option<&'a AtomicBool>,
+        checkpoint: &'a mut CheckpointFn<'a>,
+    ) -> Control<'a> {
+        let cycle = 1.0 / (scene.drive.frequency * scene.run.dt);
+        let every = scene.run.checkpoint_every;
+        Control {
+            stop,
+            checkpoint: Some(checkpoint),
+            every_steps: (every > 0).then(|| ((every as f64 * cycle).round() as u64).max(1)),
+            every_seconds: scene.run.checkpoint_minutes * 60.0,
+        }
+    }
+}
+
+/// Applies a [`Control`] between steps and keeps the wall-clock accounts.
+struct Gate<'c, 'a> {
+    ctl: &'c mut Control<'a>,
+    since_checkpoint: Instant,
+    phase_clock: Instant,
+}
+
+impl Gate<'_, '_> {
+    /// Charge the wall time since the last call to phase `k`.
+    fn account(&mut self, st: &mut RunState, k: usize) {
+        st.phase_seconds[k] += self.phase_clock.elapsed().as_secs_f64();
+        self.phase_clock = Instant::now();
+    }
+
+    /// After each step of phase `k`: checkpoint if due, stop if asked.
+    #[inline]
+    fn between(&mut self, st: &mut RunState, k: usize) -> Result<(), RunError> {
+        let steps = st.sim.steps;
+        let stop = self.ctl.stop.is_some_and(|s| s.load(Ordering::Relaxed));
+        let due = self.ctl.checkpoint.is_some()
+            && match self.ctl.every_steps {
+                Some(n) => steps % n == 0,
+                None => {
+                    steps % 1024 == 0
+                        && self.since_checkpoint.elapsed().as_secs_f64() >= self.ctl.every_seconds
+                }
+            };
+        if stop || due {
+            self.account(st, k);
+            if let Some(save) = self.ctl.checkpoint.as_mut() {
+                save(st).map_err(RunError::Checkpoint)?;
+            }
+            self.since_checkpoint = Instant::now();
+            if stop {
+                return Err(RunError::Interrupted {
+                    step: steps,
+                    time: st.sim.time,
+                    phase: PHASES[k],
+                    checkpointed: self.ctl.checkpoint.is_some(),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+const PHASES: [Phase; 3] = [Phase::Relax, Phase::Warmup, Phase::Measure];
+
+/// Step at which the warm-up ends and measuring begins.
+pub fn warmup_end(scene: &Scene) -> u64 {
+    let steps_per_cycle = 1.0 / (scene.drive.frequency * scene.run.dt);
+    scene.run.relax_steps + (scene.run.warmup_cycles as f64 * steps_per_cycle).round() as u64
+}
+
 /// Run the whole protocol on a freshly [`build`]-ed simulation, feeding `sink` one cycle of
 /// samples at a time.
 pub fn run(
     scene: &Scene,
-    mut sim: Simulation,
+    sim: Simulation,
     sink: &mut dyn Sink,
     progress: &mut dyn Progress,
 ) -> Result<Outcome, RunError> {
+    run_from(
+        scene,
+        RunState::fresh(sim),
+        sink,
+        progress,
+        &mut Control::none(),
+    )
+}
+
+/// Run the protocol from `st` (fresh, or read back from a checkpoint) to its end. A resumed run
+/// first hands the sink the rest height and every sample measured before the checkpoint, so the
+/// sink ends up with exactly what an uninterrupted run gives it.
+pub fn run_from(
+    scene: &Scene,
+    mut st: RunState,
+    sink: &mut dyn Sink,
+    progress: &mut dyn Progress,
+    ctl: &mut Control,
+) -> Result<Outcome, RunError> {
     let relax = scene.run.relax_steps;
-    let mut phases = [PhaseTime::default(); 3];
-    let mut clock = std::time::Instant::now();
-    let mut lap = |sim: &Simulation, k: usize, before: u64| {
-        phases[k] = PhaseTime {
-            steps: sim.steps - before,
-            seconds: clock.elapsed().as_secs_f64(),
-        };
-        clock = std::time::Instant::now();
-        sim.steps
-    };
-    let mut mark = sim.steps;
-    progress.phase(Phase::Relax, relax);
-    let chunk = 1000;
-    let mut done = 0;
-    while done < relax {
-        let n = chunk.min(relax - done);
-        for _ in 0..n {
-            sim.step();
-        }
-        healthy(scene, &sim)?;
-        done += n;
-        progress.advance(done);
-    }
-    mark = lap(&sim, 0, mark);
-    let y_rest = center_of_mass_y(&sim);
-    let y_max = scene
-        .output
-        .y_max
-        .unwrap_or_else(|| 2.0 * bed_top(&sim).max(scene.particles.radius.max));
-    let bins = Bins::new(-scene.drive.amplitude, y_max, scene.output.y_bins);
-    sink.start(y_rest, &bins, scene.output.phase_bins)
-        .map_err(RunError::Output)?;
-
-    sim.start_drive();
+    let warm_end = warmup_end(scene);
     let steps_per_cycle = 1.0 / (scene.drive.frequency * scene.run.dt);
-    let warm_steps = (scene.run.warmup_cycles as f64 * steps_per_cycle).round() as u64;
-    progress.phase(Phase::Warmup, scene.run.warmup_cycles);
-    let mut k = 0u64;
-    while k < warm_steps {
-        sim.step();
-        healthy(scene, &sim)?;
-        k += 1;
-        if k % 1000 == 0 || k == warm_steps {
-            progress.advance((k as f64 / steps_per_cycle) as u64);
+    let spc = scene.run.samples_per_cycle as usize;
+    let mut gate = Gate {
+        ctl,
+        since_checkpoint: Instant::now(),
+        phase_clock: Instant::now(),
+    };
+    if let Some((y_rest, bins)) = &st.rest {
+        sink.start(*y_rest, bins, scene.output.phase_bins)
+            .map_err(RunError::Output)?;
+        if !st.samples.is_empty() {
+            sink.samples(&st.samples).map_err(RunError::Output)?;
         }
     }
 
-    mark = lap(&sim, 1, mark);
-    let mut obs = Observer::new(&sim, y_rest, bins, scene.output.phase_bins);
+    if st.sim.steps < relax {
+        progress.phase(Phase::Relax, relax);
+        while st.sim.steps < relax {
+            st.sim.step();
+            healthy(scene, &st.sim)?;
+            if st.sim.steps % 1000 == 0 {
+                progress.advance(st.sim.steps);
+            }
+            gate.between(&mut st, 0)?;
+        }
+        progress.advance(relax);
+        gate.account(&mut st, 0);
+    }
+    if st.rest.is_none() {
+        let y_rest = center_of_mass_y(&st.sim);
+        let y_max = scene
+            .output
+            .y_max
+            .unwrap_or_else(|| 2.0 * bed_top(&st.sim).max(scene.particles.radius.max));
+        let bins = Bins::new(-scene.drive.amplitude, y_max, scene.output.y_bins);
+        sink.start(y_rest, &bins, scene.output.phase_bins)
+            .map_err(RunError::Output)?;
+        st.rest = Some((y_rest, bins));
+    }
+    if st.sim.plates.drive_start.is_none() {
+        st.sim.start_drive();
+    }
+
+    if st.observer.is_none() {
+        progress.phase(Phase::Warmup, scene.run.warmup_cycles);
+        let cycles = |steps: u64| ((steps - relax) as f64 / steps_per_cycle) as u64;
+        progress.advance(cycles(st.sim.steps));
+        while st.sim.steps < warm_end {
+            st.sim.step();
+            healthy(scene, &st.sim)?;
+            if st.sim.steps % 1000 == 0 || st.sim.steps == warm_end {
+                progress.advance(cycles(st.sim.steps));
+            }
+            gate.between(&mut st, 1)?;
+        }
+        gate.account(&mut st, 1);
+        let (y_rest, bins) = st.rest.clone().expect("set above");
+        st.observer = Some(Observer::new(
+            &st.sim,
+            y_rest,
+            bins,
+            scene.output.phase_bins,
+        ));
+    }
+
     progress.phase(Phase::Measure, scene.run.measure_cycles);
-    let spc = scene.run.samples_per_cycle as usize;
-    let mut all = Vec::with_capacity(spc * scene.run.measure_cycles as usize);
-    let mut block = Vec::with_capacity(spc);
-    let mut observe_seconds = 0.0;
-    for target in sample_steps(scene) {
-        while k < target {
-            sim.step();
-            if let Err(e) = healthy(scene, &sim) {
-                // Keep what was measured up to the trouble; the sink marks nothing complete.
-                if !block.is_empty() {
-                    let _ = sink.samples(&block);
+    progress.advance((st.samples.len() / spc) as u64);
+    let targets: Vec<u64> = sample_steps(scene).map(|k| relax + k).collect();
+    st.samples.reserve(targets.len() - st.samples.len());
+    // Samples up to `flushed` are with the sink; the rest wait for their cycle to complete.
+    let mut flushed = st.samples.len();
+    while st.samples.len() < targets.len() {
+        let target = targets[st.samples.len()];
+        while st.sim.steps < target {
+            st.sim.step();
+            if let Err(e) = healthy(scene, &st.sim).and_then(|_| gate.between(&mut st, 2)) {
+                // Keep what was measured up to here; the sink marks nothing complete.
+                if flushed < st.samples.len() {
+                    let _ = sink.samples(&st.samples[flushed..]);
                 }
                 return Err(e);
             }
-            k += 1;
         }
-        let t_obs = std::time::Instant::now();
-        block.push(obs.sample(&sim));
-        if block.len() == spc {
-            sink.samples(&block).map_err(RunError::Output)?;
-            all.extend_from_slice(&block);
-            block.clear();
-            progress.advance((all.len() / spc) as u64);
+        let t_obs = Instant::now();
+        let obs = st.observer.as_mut().expect("created after the warm-up");
+        let sample = obs.sample(&st.sim);
+        st.samples.push(sample);
+        if st.samples.len() % spc == 0 || st.samples.len() == targets.len() {
+            sink.samples(&st.samples[flushed..])
+                .map_err(RunError::Output)?;
+            flushed = st.samples.len();
+            progress.advance((st.samples.len() / spc) as u64);
         }
-        observe_seconds += t_obs.elapsed().as_secs_f64();
+        st.observe_seconds += t_obs.elapsed().as_secs_f64();
     }
-    if !block.is_empty() {
-        sink.samples(&block).map_err(RunError::Output)?;
-        all.extend_from_slice(&block);
-    }
-    lap(&sim, 2, mark);
-    let summary = summarize(scene, &sim, y_rest, &all);
-    let field_values = obs.fields.values(scene.geometry.width);
+    gate.account(&mut st, 2);
+
+    let sim = st.sim;
+    let (y_rest, _) = st.rest.expect("set above");
+    let fields = st.observer.expect("created after the warm-up").fields;
+    let summary = summarize(scene, &sim, y_rest, &st.samples);
+    let field_values = fields.values(scene.geometry.width);
+    let phase_steps = [relax, warm_end - relax, sim.steps - warm_end];
+    let phases = std::array::from_fn(|k| PhaseTime {
+        steps: phase_steps[k],
+        seconds: st.phase_seconds[k],
+    });
     Ok(Outcome {
-        samples: all,
-        fields: obs.fields,
+        samples: st.samples,
+        fields,
         field_values,
         summary,
         steps: sim.steps,
         phases,
-        observe_seconds,
+        observe_seconds: st.observe_seconds,
         sim,
     })
 }
