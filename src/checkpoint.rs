@@ -537,3 +537,36 @@ pub fn load(scene: &Scene, path: &Path) -> Result<(RunState, f64), CheckpointErr
     })?;
     decode(scene, &bytes, path)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Origin;
+
+    /// A checkpoint from another build (here: its program string altered, checksum recomputed so
+    /// that only the version differs) is refused, naming both versions.
+    #[test]
+    fn another_program_version_is_refused() {
+        let scene = Scene::from_toml(
+            include_str!("../configs/quick.toml"),
+            Origin::File("quick.toml".into()),
+            &[],
+        )
+        .unwrap();
+        let sim = protocol::build(&scene).unwrap();
+        let mut bytes = encode(&scene, &RunState::fresh(sim), 0.0);
+        let at = MAGIC.len() + 4 + 8; // the program string's first byte
+        bytes[at] ^= 1;
+        let n = bytes.len() - 8;
+        let sum = fnv1a(&bytes[..n]);
+        bytes[n..].copy_from_slice(&sum.to_le_bytes());
+        let e = decode(&scene, &bytes, Path::new("x.ckpt"))
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            e.contains("written by grainbox") && e.contains(crate::VERSION),
+            "{e}"
+        );
+    }
+}
