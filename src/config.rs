@@ -31,8 +31,13 @@ impl fmt::Display for Origin {
 }
 
 /// A rejected configuration: one line, naming the origin, key and value.
+///
+/// Displayed as `ORIGIN: KEY = VALUE: REASON` (`ORIGIN: REASON` for whole-file errors). The
+/// display is always a single line: control characters in any part (a `--set` key or a file name
+/// may hold a newline) are escaped, and values longer than [`SHOWN_VALUE_CHARS`] are shortened
+/// (the key is always shown whole).
 #[derive(Debug, Clone, thiserror::Error)]
-#[error("{origin}: {key} = {value}: {reason}")]
+#[error("{}", self.line())]
 pub struct ConfigError {
     /// File path, `--set` or `default`.
     pub origin: Origin,
@@ -42,6 +47,48 @@ pub struct ConfigError {
     pub value: String,
     /// Why it was refused and, where useful, what is accepted.
     pub reason: String,
+}
+
+/// Longest value (in characters) a [`ConfigError`] message repeats in full.
+pub const SHOWN_VALUE_CHARS: usize = 120;
+
+/// `s` with control characters escaped (`\n`, `\u{1b}`, ...), so it cannot break a line.
+fn one_line(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// [`one_line`], shortened to [`SHOWN_VALUE_CHARS`] characters with the total length said.
+fn shown(s: &str) -> String {
+    let n = s.chars().count();
+    if n <= SHOWN_VALUE_CHARS {
+        return one_line(s);
+    }
+    let head: String = s.chars().take(SHOWN_VALUE_CHARS).collect();
+    format!("{}... ({n} characters)", one_line(&head))
+}
+
+impl ConfigError {
+    fn line(&self) -> String {
+        let origin = one_line(&self.origin.to_string());
+        if self.key.is_empty() {
+            format!("{origin}: {}", one_line(&self.reason))
+        } else {
+            format!(
+                "{origin}: {} = {}: {}",
+                one_line(&self.key),
+                shown(&self.value),
+                one_line(&self.reason)
+            )
+        }
+    }
 }
 
 /// Truncated Gaussian radius distribution, cm.
@@ -220,7 +267,21 @@ struct Sourced {
     origins: BTreeMap<String, Origin>,
 }
 
+/// Deepest key of the schema (`particles.radius.mean`): tables below this depth are reported as
+/// values (and so refused by name) rather than walked, which bounds the recursion whatever the
+/// nesting of the input.
+const MAX_KEY_DEPTH: usize = 3;
+
 fn leaf_paths(prefix: &str, t: &toml::Table, out: &mut Vec<(String, toml::Value)>) {
+    leaf_paths_at(prefix, 1, t, out)
+}
+
+fn leaf_paths_at(
+    prefix: &str,
+    depth: usize,
+    t: &toml::Table,
+    out: &mut Vec<(String, toml::Value)>,
+) {
     for (k, v) in t {
         let p = if prefix.is_empty() {
             k.clone()
@@ -228,7 +289,9 @@ fn leaf_paths(prefix: &str, t: &toml::Table, out: &mut Vec<(String, toml::Value)
             format!("{prefix}.{k}")
         };
         match v {
-            toml::Value::Table(sub) => leaf_paths(&p, sub, out),
+            toml::Value::Table(sub) if depth < MAX_KEY_DEPTH => {
+                leaf_paths_at(&p, depth + 1, sub, out)
+            }
             _ => out.push((p, v.clone())),
         }
     }
@@ -239,11 +302,13 @@ fn leaf_paths(prefix: &str, t: &toml::Table, out: &mut Vec<(String, toml::Value)
 fn parse_set_value(raw: &str) -> toml::Value {
     let doc = format!("v = {raw}");
     match doc.parse::<toml::Table>() {
-        Ok(t) => t
+        // Exactly one value: `1\n[x]` or `1\nk = 2` is not one TOML value, so it is kept as
+        // text (and then refused by type) instead of silently dropping the rest.
+        Ok(t) if t.len() == 1 => t
             .get("v")
             .cloned()
             .unwrap_or(toml::Value::String(raw.into())),
-        Err(_) => toml::Value::String(raw.to_string()),
+        _ => toml::Value::String(raw.to_string()),
     }
 }
 
@@ -426,8 +491,9 @@ impl Reader<'_> {
     }
 }
 
-/// Largest particle count accepted (memory and insertion time stay reasonable on a workstation).
-pub const MAX_PARTICLES: u64 = 10_000_000;
+/// Largest particle count the layout can index: particle numbers are `u32` in the neighbour
+/// tables. Below it the memory estimate ([`MemoryEstimate`]) decides what the machine can hold.
+pub const MAX_PARTICLES: u64 = u32::MAX as u64 - 1;
 
 impl Scene {
     /// Read `path`, apply `--set` overrides (`KEY=VALUE`, dotted keys) and validate.
@@ -533,10 +599,6 @@ impl Scene {
             min,
             max,
         };
-        if let Err(reason) = radius.check_mass() {
-            let (_, v, o) = r.f64("particles.radius.mean")?;
-            return Err(r.bad("particles.radius.mean", &v, o, reason));
-        }
         let contact = ContactParams {
             k_n: r.positive("contact.k_n")?,
             k_s: r.non_negative("contact.k_s")?,
@@ -580,6 +642,32 @@ impl Scene {
             y_max: (y_max > 0.0).then_some(y_max),
         };
 
+        // Memory first: a count the machine cannot hold is the reason, whatever else is wrong.
+        let mem = MemoryEstimate::of(count, &radius, run.skin, &output, &run);
+        if let Err((key, reason)) = mem.check(machine_memory()) {
+            let (v, o) = r.raw(key)?;
+            return Err(r.bad(key, &v, o, reason));
+        }
+        if let Err(reason) = radius.check_mass(count) {
+            let (_, v, o) = r.f64("particles.radius.mean")?;
+            return Err(r.bad("particles.radius.mean", &v, o, reason));
+        }
+        // The smallest and largest disks must have a usable mass (1/m and 1/I enter the step).
+        for (a, which) in [(radius.smallest(), "smallest"), (max, "largest")] {
+            let m = density * std::f64::consts::PI * a * a;
+            let inv_inertia = 2.0 / (m * a * a);
+            if !(m.is_finite() && m > 0.0 && inv_inertia.is_finite()) {
+                let (_, v, o) = r.f64("particles.density")?;
+                return Err(r.bad(
+                    "particles.density",
+                    &v,
+                    o,
+                    format!(
+                        "the {which} disk (a = {a:e} cm) has mass {m:e} g and 1/I = {inv_inertia:e} 1/(g cm^2): not positive finite numbers"
+                    ),
+                ));
+            }
+        }
         // Cross-key checks: geometry the engine relies on.
         let cell = 2.0 * max + run.skin;
         if geometry.width < 2.0 * cell {
@@ -609,7 +697,11 @@ impl Scene {
                 "drive.amplitude",
                 &v,
                 o,
-                format!("2A must be smaller than box.height = {}", geometry.height),
+                format!(
+                    "the plates' stroke 2A = {} cm must be smaller than box.height = {} cm",
+                    2.0 * drive.amplitude,
+                    geometry.height
+                ),
             ));
         }
         let steps_per_sample = 1.0 / (drive.frequency * run.samples_per_cycle as f64 * run.dt);
@@ -639,7 +731,34 @@ impl Scene {
             ));
         }
 
+        let limit = DtLimit::of(density, &radius, &contact, run.integrator);
+        if limit.dt_max.is_nan() || run.dt > limit.dt_max {
+            let (_, v, o) = r.f64("run.dt")?;
+            return Err(r.bad("run.dt", &v, o, limit.refusal(run.dt)));
+        }
+        let steps_per_cycle = 1.0 / (drive.frequency * run.dt);
+        let cycles = (run.warmup_cycles + run.measure_cycles) as f64;
+        let total_steps = run.relax_steps as f64 + cycles * steps_per_cycle;
+        if total_steps.is_nan() || total_steps > MAX_STEPS {
+            let key = if steps_per_cycle > MAX_STEPS {
+                "drive.frequency"
+            } else {
+                "run.measure_cycles"
+            };
+            let (v, o) = r.raw(key)?;
+            return Err(r.bad(
+                key,
+                &v,
+                o,
+                format!(
+                    "the protocol would take {total_steps:.3e} steps ({steps_per_cycle:.3e} per cycle at run.dt = {:e} s), more than 2^53 (step counts and times stop being exact)",
+                    run.dt
+                ),
+            ));
+        }
+
         let effective_toml = toml::to_string(&src.table).unwrap_or_else(|_| text.to_string());
+
         Ok(Scene {
             particles: Particles {
                 count,
@@ -677,10 +796,48 @@ fn path_string(p: &Path) -> String {
     p.display().to_string()
 }
 
+/// Largest |z| the generator's normal deviate can take: Box–Muller's radius √(−2 ln u₁) with
+/// u₁ ≥ 2⁻⁵³ ([`crate::rng::Rng::normal`]), i.e. √(106 ln 2). No radius is ever drawn further than
+/// this many standard deviations from the mean.
+pub const NORMAL_Z_MAX: f64 = 8.571_674_348_652_905;
+
+/// Smallest probability mass of the truncation interval accepted. Below it the CDF used to
+/// compute it (|error| < 1.5·10⁻⁷ on each end) would no longer give the mass to within 0.3 %, and
+/// each disk needs more than 10⁴ draws.
+pub const MIN_RADIUS_MASS: f64 = 1e-4;
+
+/// Most expected redraws N·(1/p − 1) accepted for the whole bed: 10⁹ draws take ≈ 80 s at the
+/// 83 ns per draw measured in this project's test build (and `grainbox check` draws them again).
+pub const MAX_RADIUS_REDRAWS: f64 = 1e9;
+
 impl RadiusDist {
-    /// Probability mass of the Gaussian inside `[min, max]`; refuse intervals with essentially none
-    /// (resampling would not terminate in practice).
-    pub fn check_mass(&self) -> Result<(), String> {
+    /// Smallest radius the insertion can draw, cm: `min`, or the mean minus [`NORMAL_Z_MAX`]
+    /// standard deviations if that is larger (the mean itself when monodisperse).
+    pub fn smallest(&self) -> f64 {
+        if self.std == 0.0 {
+            self.mean
+        } else {
+            self.min.max(self.mean - NORMAL_Z_MAX * self.std)
+        }
+    }
+
+    /// Probability mass p of the Gaussian inside `[min, max]` (1 or 0 when monodisperse).
+    pub fn mass_inside(&self) -> f64 {
+        if self.std == 0.0 {
+            return if self.mean < self.min || self.mean > self.max {
+                0.0
+            } else {
+                1.0
+            };
+        }
+        normal_cdf((self.max - self.mean) / self.std)
+            - normal_cdf((self.min - self.mean) / self.std)
+    }
+
+    /// Refuse an interval from which drawing `count` radii would practically never finish
+    /// ([`crate::protocol::draw_radii`] redraws every value outside `[min, max]`): mass p below
+    /// [`MIN_RADIUS_MASS`], or more than [`MAX_RADIUS_REDRAWS`] expected redraws N·(1/p − 1).
+    pub fn check_mass(&self, count: usize) -> Result<(), String> {
         if self.std == 0.0 {
             if self.mean < self.min || self.mean > self.max {
                 return Err(format!(
@@ -690,15 +847,276 @@ impl RadiusDist {
             }
             return Ok(());
         }
-        let p = normal_cdf((self.max - self.mean) / self.std)
-            - normal_cdf((self.min - self.mean) / self.std);
-        if p < 1e-4 {
+        let p = self.mass_inside();
+        let redraws = count as f64 * (1.0 / p - 1.0);
+        if p.is_nan() || p < MIN_RADIUS_MASS {
             return Err(format!(
-                "the Gaussian (std {}) has probability {p:.2e} inside [min, max] = [{}, {}]",
-                self.std, self.min, self.max
+                "the Gaussian (mean {}, std {}) has probability {p:.2e} inside [min, max] = [{}, {}] \
+                 (at least {MIN_RADIUS_MASS:e} needed: radii outside are redrawn)",
+                self.mean, self.std, self.min, self.max
+            ));
+        }
+        if redraws.is_nan() || redraws > MAX_RADIUS_REDRAWS {
+            return Err(format!(
+                "the Gaussian (mean {}, std {}) has probability {p:.3} inside [min, max] = [{}, {}]: \
+                 {count} disks would need {redraws:.2e} redraws (at most {MAX_RADIUS_REDRAWS:e})",
+                self.mean, self.std, self.min, self.max
             ));
         }
         Ok(())
+    }
+}
+
+/// Bytes per disk of everything that scales with N except the Verlet pairs, counted from the
+/// layout: [`crate::state::Particles`] (radius, mass, 1/m, 1/I, three force/torque arrays: 7 f64;
+/// x, y, θ with six Gear derivatives each: 18 f64) = 200 B; [`crate::neighbor::Neighbors`] (row
+/// start u32, x_ref and y_ref, the two plate shear arrays, the plate candidate lists) = 44 B; a
+/// rebuild's scratch (cell index usize, sorted u32, two cell counters u32 for at most one cell
+/// per disk) = 20 B; spatial renumbering (the permutation and its inverse u32, one permuted
+/// column f64) = 16 B.
+pub const BYTES_PER_DISK: f64 = 280.0;
+
+/// Bytes per listed pair of the Verlet table: partner u32, δs f64, the pair's effective mass f64
+/// and, at a rebuild, its entry (i, j, δs) in the contact table taken out (16 B, counted for every
+/// pair).
+pub const BYTES_PER_PAIR: f64 = 36.0;
+
+/// Area fraction used to count Verlet pairs: a dense random packing of disks (random close
+/// packing in 2D is ≈ 0.84; the hexagonal maximum 0.907).
+const PAIR_PACKING: f64 = 0.84;
+
+/// Bytes per cell of the phase-averaged fields: four accumulators and three derived values, f64.
+pub const BYTES_PER_FIELD_CELL: f64 = 56.0;
+
+/// An estimate of the memory a run holds at its peak, bytes, from N and the layout.
+///
+/// A lower bound in practice: vectors that grow by pushing (the Verlet arrays) may hold up to
+/// twice their length, and the program, the HDF5 library and the allocator add a few MiB. It is
+/// compared with the machine's memory only to refuse runs that cannot fit at all.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MemoryEstimate {
+    /// N.
+    pub count: usize,
+    /// Estimated Verlet pairs per disk (half list): ½ φ (2⟨a⟩ + skin)² / ⟨a²⟩ with φ = 0.84.
+    pub pairs_per_disk: f64,
+    /// Particle state and tables, bytes.
+    pub particles: f64,
+    /// The measured samples, all kept in memory until the run ends, bytes.
+    pub samples: f64,
+    /// The phase-averaged field grid, bytes.
+    pub fields: f64,
+}
+
+impl MemoryEstimate {
+    /// The estimate for a scene's N, radii, skin (cm), output grid and protocol.
+    pub fn of(
+        count: usize,
+        r: &RadiusDist,
+        skin: f64,
+        output: &OutputParams,
+        run: &RunParams,
+    ) -> MemoryEstimate {
+        let cut = 2.0 * r.mean + skin;
+        let mean_a2 = r.mean * r.mean + r.std * r.std;
+        let pairs_per_disk = 0.5 * PAIR_PACKING * cut * cut / mean_a2;
+        let n = count as f64;
+        MemoryEstimate {
+            count,
+            pairs_per_disk,
+            particles: n * (BYTES_PER_DISK + pairs_per_disk * BYTES_PER_PAIR),
+            samples: (run.measure_cycles as f64)
+                * (run.samples_per_cycle as f64)
+                * std::mem::size_of::<crate::observe::Sample>() as f64,
+            fields: output.y_bins as f64 * output.phase_bins as f64 * BYTES_PER_FIELD_CELL,
+        }
+    }
+
+    /// Total, bytes.
+    pub fn total(&self) -> f64 {
+        self.particles + self.samples + self.fields
+    }
+
+    /// Refuse a run whose estimate exceeds `machine` (bytes and where the number came from), or
+    /// whose Verlet table would overflow its u32 offsets; `Err` names the key of the largest part.
+    pub fn check(&self, machine: Option<(f64, &str)>) -> Result<(), (&'static str, String)> {
+        let pairs = self.count as f64 * self.pairs_per_disk;
+        let u32_overflow = || {
+            Err((
+                "particles.count",
+                format!(
+                    "the Verlet table would hold ~{pairs:.2e} pairs ({:.1} per disk), beyond its u32 offsets (4.29e9)",
+                    self.pairs_per_disk
+                ),
+            ))
+        };
+        let total = self.total();
+        let Some((limit, source)) = machine else {
+            return if pairs >= u32::MAX as f64 {
+                u32_overflow()
+            } else {
+                Ok(())
+            };
+        };
+        if total <= limit {
+            return if pairs >= u32::MAX as f64 {
+                u32_overflow()
+            } else {
+                Ok(())
+            };
+        }
+        let key = if self.particles >= self.samples && self.particles >= self.fields {
+            "particles.count"
+        } else if self.samples >= self.fields {
+            "run.measure_cycles"
+        } else {
+            "output.y_bins"
+        };
+        Err((
+            key,
+            format!(
+                "the run needs an estimated {} (disks {}: {} x ({BYTES_PER_DISK} B + {:.1} pairs x {BYTES_PER_PAIR} B); samples {}; fields {}) but this machine has {} ({source})",
+                bytes(total),
+                bytes(self.particles),
+                self.count,
+                self.pairs_per_disk,
+                bytes(self.samples),
+                bytes(self.fields),
+                bytes(limit),
+            ),
+        ))
+    }
+}
+
+/// A byte count in binary units, e.g. `1.50 GiB`.
+fn bytes(b: f64) -> String {
+    let units = ["B", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"];
+    let mut x = b;
+    let mut k = 0;
+    while x >= 1024.0 && k + 1 < units.len() {
+        x /= 1024.0;
+        k += 1;
+    }
+    if k == 0 {
+        format!("{x:.0} B")
+    } else {
+        format!("{x:.2} {}", units[k])
+    }
+}
+
+/// The memory this process may use, bytes, and where that number came from: the smaller of
+/// `MemTotal` in /proc/meminfo and a cgroup limit (v2 `memory.max`, v1 `memory.limit_in_bytes`),
+/// where available; `None` when neither can be read (then no run is refused for memory). Read
+/// once per process.
+pub fn machine_memory() -> Option<(f64, &'static str)> {
+    static MEM: std::sync::OnceLock<Option<(f64, &'static str)>> = std::sync::OnceLock::new();
+    *MEM.get_or_init(|| {
+        let meminfo = std::fs::read_to_string("/proc/meminfo").ok().and_then(|t| {
+            t.lines()
+                .find_map(|l| l.strip_prefix("MemTotal:"))
+                .and_then(|v| v.trim().strip_suffix("kB"))
+                .and_then(|v| v.trim().parse::<f64>().ok())
+                .map(|kib| (kib * 1024.0, "MemTotal in /proc/meminfo"))
+        });
+        let cgroup = [
+            "/sys/fs/cgroup/memory.max",
+            "/sys/fs/cgroup/memory/memory.limit_in_bytes",
+        ]
+        .iter()
+        .find_map(|p| {
+            std::fs::read_to_string(p)
+                .ok()
+                .and_then(|t| t.trim().parse::<f64>().ok())
+                .map(|b| (b, "the cgroup memory limit"))
+        });
+        match (meminfo, cgroup) {
+            (Some(m), Some(c)) if c.0 < m.0 => Some(c),
+            (Some(m), _) => Some(m),
+            (None, c) => c,
+        }
+    })
+}
+
+/// Largest stable step of a lasting contact, in units of its contact time t_c, for Gear-5:
+/// BENCHMARKS.md "Stability limits", resting contact with the scene's law (γ_n = 200 1/s), pp and
+/// wall: 0.312. The largest ratio documented there (undamped: 0.180); the scene broke down at the
+/// first step above it scaled to its smallest disks.
+pub const GEAR5_STABLE_DT: f64 = 0.312;
+
+/// As [`GEAR5_STABLE_DT`] for velocity Verlet: 0.639 (pp, scene law; wall 0.625, undamped 0.636,
+/// i.e. ω₀ dt = 2).
+pub const VERLET_STABLE_DT: f64 = 0.639;
+
+/// Most time steps a protocol may take: 2⁵³, where step counts held in f64 stop being exact.
+pub const MAX_STEPS: f64 = 9_007_199_254_740_992.0;
+
+/// The largest time step a scene accepts: the documented stability limit ([`GEAR5_STABLE_DT`],
+/// [`VERLET_STABLE_DT`]) times the contact time of the stiffest contact it can hold, two disks of
+/// the smallest radius the insertion can draw ([`RadiusDist::smallest`]; m_e = m/2, t_c from
+/// [`crate::contact::Collision::of`] as in `protocol::derive`; π/ω₀ if overdamped).
+///
+/// Steps above it are refused as unstable. Steps below it are not proven stable: the limit falls
+/// without damping (Gear-5: 0.180 t_c) and with strong damping, and the engine's health check
+/// stops a run that blows up anyway.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DtLimit {
+    /// Largest accepted dt, s.
+    pub dt_max: f64,
+    /// dt_max / t_c.
+    pub ratio: f64,
+    /// Contact time t_c of two smallest disks, s.
+    pub contact_time: f64,
+    /// Smallest radius, cm.
+    pub radius: f64,
+    /// The integrator the ratio belongs to.
+    pub integrator: crate::simulation::Integrator,
+}
+
+impl DtLimit {
+    /// The limit for disks of areal density `density` (g/cm²) drawn from `radius` under the
+    /// contact law `contact`, integrated with `integrator`.
+    pub fn of(
+        density: f64,
+        radius: &RadiusDist,
+        contact: &ContactParams,
+        integrator: crate::simulation::Integrator,
+    ) -> DtLimit {
+        use crate::contact::{Collision, CundallStrack};
+        let a = radius.smallest();
+        let m = density * std::f64::consts::PI * a * a;
+        let c = Collision::of(&CundallStrack::from(contact), 0.5 * m);
+        let contact_time = if c.contact_time.is_finite() {
+            c.contact_time
+        } else {
+            std::f64::consts::PI / c.omega0
+        };
+        let ratio = match integrator {
+            crate::simulation::Integrator::Gear5 => GEAR5_STABLE_DT,
+            crate::simulation::Integrator::VelocityVerlet => VERLET_STABLE_DT,
+        };
+        DtLimit {
+            dt_max: ratio * contact_time,
+            ratio,
+            contact_time,
+            radius: a,
+            integrator,
+        }
+    }
+
+    /// Why `dt` (s) is refused.
+    pub fn refusal(&self, dt: f64) -> String {
+        let name = match self.integrator {
+            crate::simulation::Integrator::Gear5 => "gear5",
+            crate::simulation::Integrator::VelocityVerlet => "verlet",
+        };
+        format!(
+            "above the {name} stability limit {} t_c = {:.3e} s (t_c = {:.3e} s for two disks of the smallest radius {:.4} cm; BENCHMARKS.md \"Stability limits\"): lower run.dt below {:.3e} s ({:.2}x too large)",
+            self.ratio,
+            self.dt_max,
+            self.contact_time,
+            self.radius,
+            self.dt_max,
+            dt / self.dt_max
+        )
     }
 }
 
@@ -760,5 +1178,294 @@ mod tests {
         assert!((normal_cdf(0.0) - 0.5).abs() < 1e-7);
         assert!((normal_cdf(1.96) - 0.975_002_1).abs() < 1e-6);
         assert!((normal_cdf(-1.0) - 0.158_655_25).abs() < 1e-6);
+    }
+
+    fn with_line(key_line: &str, replacement: &str) -> String {
+        let mut found = false;
+        let text: String = BASE
+            .lines()
+            .map(|l| {
+                if l.trim_start().starts_with(key_line) && !found {
+                    found = true;
+                    replacement.to_string()
+                } else {
+                    l.to_string()
+                }
+            })
+            .collect::<Vec<_>>()
+            .join("\n");
+        assert!(found, "{key_line} not in quick.toml");
+        text
+    }
+
+    /// Every float key refuses NaN and ±inf, from `--set` and as TOML literals in the file, with
+    /// the key named and one line.
+    #[test]
+    fn nan_and_inf_are_refused_for_every_float_key() {
+        for (key, kind, _) in SCHEMA {
+            if *kind != Kind::Float {
+                continue;
+            }
+            for v in ["nan", "inf", "-inf", "+inf", "-nan", "+nan"] {
+                let e = load(&[&format!("{key}={v}")]).unwrap_err();
+                assert_eq!(e.key, *key, "--set {key}={v}: {e}");
+                assert_eq!(e.origin, Origin::Set);
+                assert!(e.reason.contains("finite"), "{e}");
+                assert!(!e.to_string().contains('\n'));
+            }
+        }
+        // TOML literals in the file itself.
+        for (line, key) in [
+            ("k_n =", "contact.k_n"),
+            ("dt =", "run.dt"),
+            ("mean =", "particles.radius.mean"),
+            ("amplitude =", "drive.amplitude"),
+        ] {
+            let short = key.rsplit('.').next().unwrap();
+            for v in ["nan", "inf", "-inf"] {
+                let text = with_line(line, &format!("{short} = {v}"));
+                let e =
+                    Scene::from_toml(&text, Origin::File("quick.toml".into()), &[]).unwrap_err();
+                assert_eq!(e.key, key, "{e}");
+                assert_eq!(e.origin, Origin::File("quick.toml".into()));
+                assert!(e.to_string().starts_with("quick.toml: "), "{e}");
+                assert!(e.reason.contains("finite"), "{e}");
+            }
+        }
+    }
+
+    /// N beyond the machine's memory is refused, with the estimate in the message; the estimate's
+    /// parts follow the layout (truth: 280 B per disk plus 36 B per pair, counted by hand from
+    /// state.rs / neighbor.rs / simulation.rs; measured: a relaxed N = 10⁴ bed raised the
+    /// process's peak RSS by 3.8 MB against an estimate of 3.8 MB, see RELIABILITY.md).
+    #[test]
+    fn count_beyond_memory_is_refused_with_the_estimate() {
+        let e = load(&["particles.count=1000000000"]).unwrap_err();
+        assert_eq!(e.key, "particles.count", "{e}");
+        let msg = e.to_string();
+        if let Some((limit, source)) = machine_memory() {
+            assert!(limit < 3e11, "a test machine with more than 300 GB?");
+            // 1e9 x (280 + 1.95 x 36) B = 3.5e11 B = 326 GiB.
+            assert!(
+                msg.contains("needs an estimated 326.") && msg.contains(source),
+                "{msg}"
+            );
+        }
+        // Beyond the u32 indices: refused whatever the machine.
+        let e = load(&["particles.count=4294967295"]).unwrap_err();
+        assert_eq!(e.key, "particles.count", "{e}");
+        let s = load(&[]).unwrap();
+        let big = MemoryEstimate::of(
+            3_000_000_000,
+            &s.particles.radius,
+            s.run.skin,
+            &s.output,
+            &s.run,
+        );
+        let (key, reason) = big.check(None).unwrap_err();
+        assert!(
+            key == "particles.count" && reason.contains("u32"),
+            "{reason}"
+        );
+        // The check itself, with a machine of a given size.
+        let s = load(&[]).unwrap();
+        let est = MemoryEstimate::of(100, &s.particles.radius, s.run.skin, &s.output, &s.run);
+        // 100 disks, 2000 samples of 56 B, 40 x 100 field cells of 56 B.
+        let pairs = 0.5 * 0.84 * (0.2f64 + 0.02).powi(2) / (0.01 + 0.0004);
+        let expect = 100.0 * (280.0 + pairs * 36.0) + 2000.0 * 56.0 + 4000.0 * 56.0;
+        assert!((est.total() - expect).abs() < 1e-6 * expect, "{est:?}");
+        assert!(est.check(Some((1e9, "test"))).is_ok());
+        let (key, reason) = est.check(Some((1e5, "test"))).unwrap_err();
+        assert_eq!(
+            key, "output.y_bins",
+            "the field grid is the largest part: {reason}"
+        );
+        assert!(
+            reason.contains("needs an estimated 362.") && reason.contains("KiB"),
+            "{reason}"
+        );
+        assert!(est.check(None).is_ok());
+        // A field grid of 2^16 x 2^16 cells (240 GB) is refused by its key.
+        let e = load(&["output.y_bins=65536", "output.phase_bins=65536"]).unwrap_err();
+        assert_eq!(e.key, "output.y_bins", "{e}");
+    }
+
+    /// Truth: the standard normal tail Q(3.7) = 1.0780e-4, Q(3.8) = 7.2348e-5 (tables). With
+    /// std = 0.01 and min = 0.05 a mean of 0.013 puts min 3.7 σ above the mean (accepted, p above
+    /// 1e-4), 0.012 puts it 3.8 σ above (refused).
+    #[test]
+    fn radius_interval_without_mass_is_refused() {
+        let at = |mean: f64| {
+            load(&[
+                &format!("particles.radius.mean={mean}"),
+                "particles.radius.std=0.01",
+            ])
+        };
+        let s = at(0.013).unwrap();
+        assert!((s.particles.radius.mass_inside() - 1.0780e-4).abs() < 1e-6);
+        let e = at(0.012).unwrap_err();
+        assert_eq!(e.key, "particles.radius.mean", "{e}");
+        assert!(
+            e.reason.contains("7.2") && e.reason.contains("redrawn"),
+            "{e}"
+        );
+        // Far away: the generator cannot even reach the interval (|z| <= 8.57).
+        let e = load(&["particles.radius.mean=0.5"]).unwrap_err();
+        assert_eq!(e.key, "particles.radius.mean", "{e}");
+        // Monodisperse outside the interval.
+        let e = load(&["particles.radius.std=0", "particles.radius.mean=0.2"]).unwrap_err();
+        assert!(e.reason.contains("monodisperse"), "{e}");
+        // Enough mass per disk, too many redraws for the bed: p = Q(3.09) ≈ 1.0e-3, so 2·10⁶
+        // disks need ≈ 2·10⁹ redraws (refused), 100 disks 10⁵ (accepted).
+        let r = RadiusDist {
+            mean: 0.1,
+            std: 0.01,
+            min: 0.1309,
+            max: 0.15,
+        };
+        assert!(r.check_mass(100).is_ok());
+        let e = r.check_mass(2_000_000).unwrap_err();
+        assert!(e.contains("redraws"), "{e}");
+        // The generator's bound: √(−2 ln 2⁻⁵³).
+        assert!((NORMAL_Z_MAX - (-2.0 * (0.5f64).powi(53).ln()).sqrt()).abs() < 1e-12);
+    }
+
+    /// The step is refused above the documented limit, per integrator. For quick.toml the
+    /// stiffest contact is two disks of a = 0.05 cm (min; the mean minus 8.57 std is negative):
+    /// m_e = ρπa²/2 = 3.927e-4 g, ω₀ = √(k_n/m_e) = 1.5958e4 1/s, t_c = π/ω_d ≈ 1.969e-4 s, so
+    /// Gear-5 stops at 0.312 t_c = 6.14e-5 s and Verlet at 0.639 t_c = 1.258e-4 s.
+    #[test]
+    fn dt_above_the_stability_limit_is_refused() {
+        let tc =
+            std::f64::consts::PI / (1e5f64 / (0.5 * 0.1 * std::f64::consts::PI * 0.0025)).sqrt();
+        for (integ, ratio) in [("gear5", 0.312), ("verlet", 0.639)] {
+            let lim = ratio * tc;
+            let i = format!("run.integrator=\"{integ}\"");
+            let ok = load(&[
+                &i,
+                &format!("run.dt={}", 0.99 * lim),
+                "run.samples_per_cycle=10",
+            ]);
+            assert!(ok.is_ok(), "{integ}: {:?}", ok.err());
+            let e = load(&[
+                &i,
+                &format!("run.dt={}", 1.01 * lim),
+                "run.samples_per_cycle=10",
+            ])
+            .unwrap_err();
+            assert_eq!(e.key, "run.dt", "{e}");
+            assert!(
+                e.reason.contains("stability limit") && e.reason.contains(integ),
+                "{e}"
+            );
+        }
+        // Verlet takes a step Gear-5 refuses.
+        assert!(load(&["run.dt=1e-4", "run.samples_per_cycle=10"]).is_err());
+        assert!(load(&[
+            "run.dt=1e-4",
+            "run.samples_per_cycle=10",
+            "run.integrator=\"verlet\""
+        ])
+        .is_ok());
+    }
+
+    /// Independent check of the limits against the engine: a lasting contact of two smallest
+    /// disks of quick.toml (`accuracy::resting_contact_bounded`, the test behind BENCHMARKS.md's
+    /// table) stays bounded at 0.9 of the accepted step and grows at 1.1 of it, for both
+    /// integrators.
+    #[test]
+    fn dt_limit_matches_the_engine() {
+        use crate::accuracy::{resting_contact_bounded, Partner};
+        use crate::simulation::Integrator;
+        let s = load(&[]).unwrap();
+        let law = crate::contact::CundallStrack::from(&s.contact);
+        let a = s.particles.radius.smallest();
+        let m = s.particles.density * std::f64::consts::PI * a * a;
+        for integ in [Integrator::Gear5, Integrator::VelocityVerlet] {
+            let lim = DtLimit::of(s.particles.density, &s.particles.radius, &s.contact, integ);
+            assert!(
+                resting_contact_bounded(&law, m, Partner::Disk, 0.9 * lim.dt_max, integ),
+                "{integ:?} unstable below the limit"
+            );
+            assert!(
+                !resting_contact_bounded(&law, m, Partner::Disk, 1.1 * lim.dt_max, integ),
+                "{integ:?} still stable above the limit: the refusal would be too strict"
+            );
+        }
+    }
+
+    /// A stroke 2A at least the plate separation is refused by the amplitude's key.
+    #[test]
+    fn amplitude_beyond_the_box_is_refused() {
+        for a in ["5000", "6000", "1e300"] {
+            let e = load(&[&format!("drive.amplitude={a}")]).unwrap_err();
+            assert_eq!(e.key, "drive.amplitude", "{e}");
+            assert!(e.reason.contains("box.height"), "{e}");
+        }
+        assert!(load(&["drive.amplitude=0.05"]).is_ok());
+    }
+
+    /// A frequency so low that one cycle is more than 2^53 steps is refused (it used to overflow
+    /// `protocol::derive`'s step count).
+    #[test]
+    fn endless_protocol_is_refused() {
+        let e = load(&["drive.frequency=1e-300"]).unwrap_err();
+        assert_eq!(e.key, "drive.frequency", "{e}");
+        let e = load(&["drive.frequency=1e-3", "run.measure_cycles=1000000000"]).unwrap_err();
+        assert_eq!(e.key, "run.measure_cycles", "{e}");
+    }
+
+    /// A disk mass that underflows (or an inertia that overflows) is refused.
+    #[test]
+    fn unusable_disk_mass_is_refused() {
+        let e = load(&["particles.density=1e-320"]).unwrap_err();
+        assert_eq!(e.key, "particles.density", "{e}");
+    }
+
+    /// Messages stay on one line whatever the key or value holds, and long values are shortened.
+    #[test]
+    fn messages_are_one_line() {
+        let e = load(&["contact.k_n\nx=1"]).unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            !msg.contains('\n') && msg.contains("contact.k_n\\nx"),
+            "{msg}"
+        );
+        // Two TOML statements are not one value: kept as text, refused by type.
+        let e = load(&["run.dt=1e-6\n[evil]"]).unwrap_err();
+        assert_eq!(e.key, "run.dt");
+        assert!(
+            e.reason.contains("expected a number") && !e.to_string().contains('\n'),
+            "{e}"
+        );
+        let long = "x".repeat(100_000);
+        let e = load(&[&format!("output.path={long}"), "run.dt=\"a\""]).unwrap_err();
+        assert!(e.to_string().len() < 400, "{}", e.to_string().len());
+        let e = load(&[&format!("run.dt=\"{long}\"")]).unwrap_err();
+        assert!(e.to_string().contains("(100002 characters)"), "{e}");
+        let e = Scene::from_toml("[a\nb", Origin::File("bad\nname.toml".into()), &[]).unwrap_err();
+        assert!(!e.to_string().contains('\n'), "{e}");
+        assert!(e.to_string().contains("not valid TOML"), "{e}");
+    }
+
+    /// Tables nested far deeper than any key are refused by name, without walking them.
+    #[test]
+    fn deep_nesting_is_refused_by_name() {
+        let deep = format!("{} = 1", vec!["a"; 50].join("."));
+        let e = Scene::from_toml(&format!("{deep}\n{BASE}"), Origin::Default, &[]).unwrap_err();
+        assert_eq!(e.key, "a.a.a", "{e}");
+        // Deeper than the TOML parser's own nesting limit: a parse error, not a stack overflow.
+        let deep = format!("{} = 1", vec!["a"; 100_000].join("."));
+        let e = Scene::from_toml(&format!("{deep}\n{BASE}"), Origin::Default, &[]).unwrap_err();
+        assert!(
+            e.key.is_empty() && e.reason.contains("not valid TOML"),
+            "{e}"
+        );
+        let e = load(&[&format!(
+            "particles.radius.mean.{}=1",
+            vec!["x"; 500].join(".")
+        )])
+        .unwrap_err();
+        assert!(e.key.starts_with("particles.radius.mean"), "{e}");
     }
 }

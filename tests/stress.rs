@@ -715,11 +715,13 @@ fn trouble_message(scene: &Scene, sink: &mut Memory) -> String {
 #[test]
 fn dt_far_too_large_is_caught_at_once() {
     for relax in [40_000u64, 0] {
-        let sc = scene(&[
-            "run.dt=1e-4".into(),
+        let mut sc = scene(&[
             "run.samples_per_cycle=10".into(),
             format!("run.relax_steps={relax}"),
         ]);
+        // Config validation refuses a step this far above the stability limit (1.6x Gear-5's
+        // documented 0.312 t_c): set it behind the validation to exercise the runtime check.
+        sc.run.dt = 1e-4;
         let band =
             protocol::insertion_band_height(100, &sc.particles.radius, sc.geometry.width) + 0.4;
         let landing = (2.0 * band / G).sqrt();
