@@ -242,6 +242,11 @@ const SCHEMA: &[(&str, Kind, Option<&str>)] = &[
     ("output.y_max", Kind::Float, Some("0.0")),
 ];
 
+/// Every dotted key the configuration accepts (the same keys `--set` takes), in schema order.
+pub fn schema_keys() -> impl Iterator<Item = &'static str> {
+    SCHEMA.iter().map(|(k, _, _)| *k)
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Kind {
     Int,
@@ -265,6 +270,8 @@ impl Kind {
 struct Sourced {
     table: toml::Table,
     origins: BTreeMap<String, Origin>,
+    /// The text's own origin (named for a key that nothing set, even in an empty file).
+    file: Origin,
 }
 
 /// Deepest key of the schema (`particles.radius.mean`): tables below this depth are reported as
@@ -361,7 +368,11 @@ impl Sourced {
             .into_iter()
             .map(|(k, _)| (k, origin.clone()))
             .collect();
-        Ok(Sourced { table, origins })
+        Ok(Sourced {
+            table,
+            origins,
+            file: origin,
+        })
     }
 
     fn apply_set(&mut self, kv: &str) -> Result<(), ConfigError> {
@@ -388,7 +399,11 @@ impl Sourced {
     }
 
     fn origin(&self, key: &str) -> Origin {
-        self.origins.get(key).cloned().unwrap_or(Origin::Default)
+        // A value no leaf recorded (an empty inline table `k = {}`) came from the text itself.
+        self.origins
+            .get(key)
+            .cloned()
+            .unwrap_or_else(|| self.file.clone())
     }
 }
 
@@ -418,12 +433,7 @@ impl Reader<'_> {
     }
 
     fn first_origin(&self) -> Origin {
-        self.src
-            .origins
-            .values()
-            .find(|o| matches!(o, Origin::File(_)))
-            .cloned()
-            .unwrap_or(Origin::Set)
+        self.src.file.clone()
     }
 
     fn bad(&self, key: &str, v: &toml::Value, o: Origin, reason: impl Into<String>) -> ConfigError {
@@ -897,7 +907,9 @@ pub const BYTES_PER_FIELD_CELL: f64 = 56.0;
 pub struct MemoryEstimate {
     /// N.
     pub count: usize,
-    /// Estimated Verlet pairs per disk (half list): ½ φ (2⟨a⟩ + skin)² / ⟨a²⟩ with φ = 0.84.
+    /// Estimated Verlet pairs per disk (half list): ½ φ (2⟨a⟩ + skin)² / ⟨a²⟩ with φ = 0.84, at
+    /// most (N − 1)/2. Measured: 2.11 (N = 100) and 1.96 (N = 10⁴) in relaxed quick.toml beds,
+    /// where this gives 1.95.
     pub pairs_per_disk: f64,
     /// Particle state and tables, bytes.
     pub particles: f64,
@@ -916,10 +928,12 @@ impl MemoryEstimate {
         output: &OutputParams,
         run: &RunParams,
     ) -> MemoryEstimate {
-        let cut = 2.0 * r.mean + skin;
-        let mean_a2 = r.mean * r.mean + r.std * r.std;
-        let pairs_per_disk = 0.5 * PAIR_PACKING * cut * cut / mean_a2;
+        // (2⟨a⟩ + skin)²/⟨a²⟩ with ⟨a²⟩^½ = hypot(mean, std), as ratios so that no square
+        // overflows; a disk cannot have more partners than there are other disks.
+        let h = r.mean.hypot(r.std);
+        let ratio = 2.0 * (r.mean / h) + skin / h;
         let n = count as f64;
+        let pairs_per_disk = (0.5 * PAIR_PACKING * ratio * ratio).min(0.5 * (n - 1.0));
         MemoryEstimate {
             count,
             pairs_per_disk,
