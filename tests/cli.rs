@@ -120,6 +120,111 @@ fn bad_configs_exit_2_naming_the_key_and_leave_no_file() {
     assert_eq!(stderr(&o).trim_end().lines().count(), 1, "{}", stderr(&o));
 }
 
+/// Hostile files through the real binary (`check` and `run`): exit 2, exactly one stderr line
+/// beginning `grainbox: ` and naming the key where there is one, never a panic, no output file.
+#[test]
+fn hostile_files_exit_2_with_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let quick = std::fs::read_to_string(config("quick.toml")).unwrap();
+    let write = |name: &str, bytes: &[u8]| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, bytes).unwrap();
+        p
+    };
+    let long = format!("{quick}\n[x]\ny = \"{}\"", "z".repeat(1 << 20));
+    let deep = format!("{} = 1\n{quick}", vec!["a"; 100_000].join("."));
+    let nested = format!("{quick}\nq = {}1{}", "[".repeat(10_000), "]".repeat(10_000));
+    // (file, the text the message must contain)
+    let cases: Vec<(std::path::PathBuf, &str)> = vec![
+        (write("empty.toml", b""), "particles.count"),
+        (
+            write("binary.toml", &[0xff, 0xfe, 0, 0x80, b'\n', 0xc3]),
+            "cannot read",
+        ),
+        (
+            write("half.toml", &quick.as_bytes()[..quick.len() / 2]),
+            "half.toml",
+        ),
+        (
+            write(
+                "nan.toml",
+                quick.replace("dt = 5.0e-6", "dt = nan").as_bytes(),
+            ),
+            "run.dt",
+        ),
+        (
+            write(
+                "inf.toml",
+                quick.replace("k_n = 1.0e5", "k_n = -inf").as_bytes(),
+            ),
+            "contact.k_n",
+        ),
+        (
+            write(
+                "huge_n.toml",
+                quick
+                    .replace("count = 100 ", "count = 1000000000 ")
+                    .as_bytes(),
+            ),
+            "estimated",
+        ),
+        (
+            write(
+                "dt.toml",
+                quick.replace("dt = 5.0e-6", "dt = 7e-5").as_bytes(),
+            ),
+            "stability limit",
+        ),
+        (
+            write(
+                "stroke.toml",
+                quick
+                    .replace("amplitude = 0.01", "amplitude = 1e5")
+                    .as_bytes(),
+            ),
+            "drive.amplitude",
+        ),
+        (
+            write(
+                "radius.toml",
+                quick.replace("mean = 0.1", "mean = 0.9").as_bytes(),
+            ),
+            "particles.radius.mean",
+        ),
+        (write("long.toml", long.as_bytes()), "x.y"),
+        (write("deep.toml", deep.as_bytes()), "not valid TOML"),
+        (write("nested.toml", nested.as_bytes()), "not valid TOML"),
+        (
+            write("dup.toml", format!("{quick}\n[run]\ndt = 1e-6").as_bytes()),
+            "not valid TOML",
+        ),
+        (write("newline\nname.toml", b"[a"), "not valid TOML"),
+        (dir.path().to_path_buf(), "cannot read"),
+    ];
+    let out = dir.path().join("out.h5");
+    for (file, needle) in &cases {
+        for cmd in ["check", "run"] {
+            let mut args = vec![cmd, file.to_str().unwrap()];
+            if cmd == "run" {
+                args.extend(["--quiet", "--out", out.to_str().unwrap()]);
+            }
+            let o = run(&args);
+            let err = stderr(&o);
+            let name = file.file_name().unwrap().to_string_lossy();
+            assert_eq!(o.status.code(), Some(2), "{cmd} {name}: {err}");
+            assert_eq!(err.trim_end().lines().count(), 1, "{cmd} {name}: {err}");
+            assert!(err.starts_with("grainbox: "), "{cmd} {name}: {err}");
+            assert!(
+                err.contains(needle),
+                "{cmd} {name}: lacks `{needle}`: {err}"
+            );
+            assert!(!err.contains("panicked"), "{cmd} {name}: {err}");
+            assert!(err.len() < 1000, "{cmd} {name}: {} bytes", err.len());
+            assert!(!out.exists(), "{cmd} {name}: output file left behind");
+        }
+    }
+}
+
 #[test]
 fn check_prints_the_derived_numbers() {
     let o = run(&["check", config("lee_A0.01_f100.toml").to_str().unwrap()]);
