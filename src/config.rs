@@ -407,6 +407,15 @@ impl Sourced {
     }
 }
 
+/// A value as a message shows it: finite floats in Rust's shortest form (`1e-300`, not the 300
+/// digits TOML's writer spells out), everything else in TOML syntax.
+fn show_value(v: &toml::Value) -> String {
+    match v {
+        toml::Value::Float(x) if x.is_finite() => format!("{x:?}"),
+        _ => v.to_string(),
+    }
+}
+
 /// Typed access with one-line errors; collects each value once.
 struct Reader<'a> {
     src: &'a Sourced,
@@ -440,7 +449,7 @@ impl Reader<'_> {
         ConfigError {
             origin: o,
             key: key.into(),
-            value: v.to_string(),
+            value: show_value(v),
             reason: reason.into(),
         }
     }
@@ -544,7 +553,7 @@ impl Scene {
                     return Err(ConfigError {
                         origin: src.origin(key),
                         key: key.clone(),
-                        value: v.to_string(),
+                        value: show_value(v),
                         reason: hint,
                     });
                 }
@@ -559,7 +568,7 @@ impl Scene {
                         return Err(ConfigError {
                             origin: src.origin(key),
                             key: key.clone(),
-                            value: v.to_string(),
+                            value: show_value(v),
                             reason: format!("expected {}", kind.name()),
                         });
                     }
@@ -579,7 +588,7 @@ impl Scene {
                         return Err(ConfigError {
                             origin: src.origin(&prefix),
                             key: prefix.clone(),
-                            value: v.to_string(),
+                            value: show_value(v),
                             reason: "expected a table".into(),
                         });
                     }
