@@ -41,7 +41,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::FontStyle;
 
 const SCENE: &str = include_str!("../configs/lee_A0.01_f100.toml");
-const FONT: &[u8] = include_bytes!("assets/DejaVuSans.ttf");
+const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 
 /// The time steps every measurement starts with, s; the ladder then doubles.
 const BASE_DTS: [f64; 6] = [1.25e-6, 2.5e-6, 5e-6, 1e-5, 2e-5, 4e-5];

@@ -142,6 +142,28 @@ pub struct OutputParams {
     pub y_max: Option<f64>,
 }
 
+/// `[theory]`: the undetermined constants of Haff's kinetic theory as used by L97 §3
+/// ([`crate::analysis::theory`]). Only the analysis reads them; the simulation never does.
+/// Defaults: t = q = r = a = 1 (O(1) constants whose L95 fits could not be read), γ and e_w from
+/// the contact law (see the fields).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TheoryParams {
+    /// Pressure constant t (p = t d ρ T/s), default 1.
+    pub t: f64,
+    /// Viscosity constant q (η = q d² ρ √T/s), default 1.
+    pub q: f64,
+    /// Conductivity constant r (K = r d² √T/s), default 1.
+    pub r: f64,
+    /// Dissipation constant γ (I = γ ρ T^{3/2}/s); `None` (key < 0, the default) = 1 − e² with e
+    /// the particle–particle restitution of the contact law (γ ∝ energy lost per collision).
+    pub gamma: Option<f64>,
+    /// Particle–wall restitution e_w; `None` (key < 0, the default) = the contact law's value
+    /// for the mean disk on a plate.
+    pub e_w: Option<f64>,
+    /// Moving-boundary constant a of L95, default 1.
+    pub a: f64,
+}
+
 /// A validated scene: everything the engine and the observers need, with units.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scene {
@@ -157,6 +179,8 @@ pub struct Scene {
     pub run: RunParams,
     /// Output settings.
     pub output: OutputParams,
+    /// Kinetic-theory constants for the analysis.
+    pub theory: TheoryParams,
     /// The effective TOML text (file with overrides applied), stored as provenance.
     pub effective_toml: String,
 }
@@ -193,6 +217,12 @@ const SCHEMA: &[(&str, Kind, Option<&str>)] = &[
     ("output.y_bins", Kind::Int, Some("40")),
     ("output.phase_bins", Kind::Int, Some("100")),
     ("output.y_max", Kind::Float, Some("0.0")),
+    ("theory.t", Kind::Float, Some("1.0")),
+    ("theory.q", Kind::Float, Some("1.0")),
+    ("theory.r", Kind::Float, Some("1.0")),
+    ("theory.gamma", Kind::Float, Some("-1.0")),
+    ("theory.e_w", Kind::Float, Some("-1.0")),
+    ("theory.a", Kind::Float, Some("1.0")),
 ];
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -580,6 +610,38 @@ impl Scene {
             y_max: (y_max > 0.0).then_some(y_max),
         };
 
+        let theory = TheoryParams {
+            t: r.positive("theory.t")?,
+            q: r.positive("theory.q")?,
+            r: r.positive("theory.r")?,
+            gamma: {
+                let (x, _, _) = r.f64("theory.gamma")?;
+                (x >= 0.0).then_some(x)
+            },
+            e_w: {
+                let (x, v, o) = r.f64("theory.e_w")?;
+                if x >= 1.0 {
+                    return Err(r.bad(
+                        "theory.e_w",
+                        &v,
+                        o,
+                        "must be < 1 (or < 0: from the contact law)",
+                    ));
+                }
+                (x >= 0.0).then_some(x)
+            },
+            a: r.positive("theory.a")?,
+        };
+        if theory.gamma == Some(0.0) {
+            let (_, v, o) = r.f64("theory.gamma")?;
+            return Err(r.bad(
+                "theory.gamma",
+                &v,
+                o,
+                "must be > 0 (or < 0: 1 - e^2 from the contact law)",
+            ));
+        }
+
         // Cross-key checks: geometry the engine relies on.
         let cell = 2.0 * max + run.skin;
         if geometry.width < 2.0 * cell {
@@ -651,6 +713,7 @@ impl Scene {
             drive,
             run,
             output,
+            theory,
             effective_toml,
         })
     }
@@ -753,6 +816,25 @@ mod tests {
         let e = load(&["run.dt=\"small\""]).unwrap_err();
         assert!(e.to_string().contains("expected a number"), "{e}");
         assert!(!e.to_string().contains('\n'));
+    }
+
+    #[test]
+    fn theory_table_defaults_and_validation() {
+        let s = load(&[]).unwrap();
+        assert_eq!((s.theory.t, s.theory.r, s.theory.a), (1.0, 1.0, 1.0));
+        assert_eq!((s.theory.gamma, s.theory.e_w), (None, None));
+        let s = load(&["theory.e_w=0.9", "theory.gamma=0.1", "theory.a=5"]).unwrap();
+        assert_eq!(
+            (s.theory.e_w, s.theory.gamma, s.theory.a),
+            (Some(0.9), Some(0.1), 5.0)
+        );
+        assert_eq!(load(&["theory.e_w=1.2"]).unwrap_err().key, "theory.e_w");
+        assert_eq!(load(&["theory.t=0"]).unwrap_err().key, "theory.t");
+        assert_eq!(load(&["theory.gamma=0"]).unwrap_err().key, "theory.gamma");
+        assert!(load(&["theory.b=1"])
+            .unwrap_err()
+            .to_string()
+            .contains("theory.a"));
     }
 
     #[test]

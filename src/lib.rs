@@ -7,14 +7,17 @@
 //! [`output::H5Writer`].
 
 pub mod accuracy;
+pub mod analysis;
 pub mod config;
 pub mod contact;
+pub mod figures;
 pub mod integrate;
 pub mod neighbor;
 pub mod observe;
 pub mod output;
 pub mod protocol;
 pub mod rng;
+pub mod runfile;
 pub mod simulation;
 pub mod state;
 pub mod wall;

@@ -8,9 +8,12 @@ use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use grainbox::accuracy;
+use grainbox::analysis::run::RunAnalysis;
 use grainbox::config::Scene;
+use grainbox::figures;
 use grainbox::output::H5Writer;
 use grainbox::protocol::{self, Phase, Progress};
+use grainbox::runfile::RunFile;
 
 #[derive(Parser)]
 #[command(
@@ -57,6 +60,19 @@ enum Command {
         /// Print where a step's time goes (predict / neighbours / forces / correct / observe).
         #[arg(long)]
         profile: bool,
+    },
+    /// Analyse a run file: print measurements beside the kinetic theory; store /analysis in it.
+    Analyze {
+        /// A grainbox run file (.h5).
+        file: PathBuf,
+    },
+    /// Draw the paper's figures: Figs. 2-6 of one run file, or Fig. 1 over a directory of runs.
+    Plot {
+        /// A grainbox run file, or a directory of them (.h5; other files are ignored).
+        path: PathBuf,
+        /// Directory for the PNG files and index.html.
+        #[arg(long, default_value = "figs")]
+        out: PathBuf,
     },
 }
 
@@ -275,6 +291,98 @@ fn run(scene: Scene, quiet: bool, profile: bool) -> ExitCode {
     ExitCode::SUCCESS
 }
 
+/// Read and analyse one run file; bad input ends with a one-line error and exit 2.
+fn analyse_file(file: &std::path::Path) -> Result<RunAnalysis, ExitCode> {
+    let run = RunFile::open(file).map_err(|e| {
+        eprintln!("grainbox: {e}");
+        ExitCode::from(EXIT_INPUT)
+    })?;
+    if !run.complete {
+        eprintln!(
+            "grainbox: {}: complete = false (the run did not finish{}): analysing the {} samples stored",
+            file.display(),
+            run.error
+                .as_ref()
+                .map(|e| format!(": {e}"))
+                .unwrap_or_default(),
+            run.series.t.len()
+        );
+    }
+    RunAnalysis::compute(&run).map_err(|e| {
+        eprintln!("grainbox: {e}");
+        ExitCode::from(EXIT_INPUT)
+    })
+}
+
+fn analyze(file: &std::path::Path) -> ExitCode {
+    let a = match analyse_file(file) {
+        Ok(a) => a,
+        Err(code) => return code,
+    };
+    println!("{}", file.display());
+    print!("{}", a.table());
+    if let Err(e) = grainbox::runfile::write_analysis(file, &a.record()) {
+        eprintln!("grainbox: {e}");
+        return ExitCode::from(EXIT_RUNTIME);
+    }
+    println!("wrote /analysis into {}", file.display());
+    ExitCode::SUCCESS
+}
+
+fn plot(path: &std::path::Path, out: &std::path::Path) -> ExitCode {
+    let result = if path.is_dir() {
+        let (points, skipped) = match figures::sweep_points(path) {
+            Ok(x) => x,
+            Err(e) => {
+                eprintln!("grainbox: {e}");
+                return ExitCode::from(EXIT_INPUT);
+            }
+        };
+        for s in &skipped {
+            eprintln!("grainbox: {s}");
+        }
+        if points.is_empty() {
+            eprintln!(
+                "grainbox: {}: no complete grainbox .h5 run files to plot",
+                path.display()
+            );
+            return ExitCode::from(EXIT_INPUT);
+        }
+        println!("{} runs from {}", points.len(), path.display());
+        figures::plot_sweep(&points, &format!("grainbox: {}", path.display()), out)
+    } else {
+        let a = match analyse_file(path) {
+            Ok(a) => a,
+            Err(code) => return code,
+        };
+        if a.fields.is_none() {
+            eprintln!(
+                "grainbox: {}: no fields in the file: Figs. 4-6 are not drawn",
+                path.display()
+            );
+        }
+        figures::plot_run(&a, &format!("grainbox: {}", path.display()), out)
+    };
+    match result {
+        Ok(figs) => {
+            for f in &figs {
+                println!(
+                    "wrote {}  ({}: {})",
+                    out.join(&f.file).display(),
+                    f.paper,
+                    f.caption
+                );
+            }
+            println!("wrote {}", out.join("index.html").display());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("grainbox: {e}");
+            ExitCode::from(EXIT_RUNTIME)
+        }
+    }
+}
+
 fn main() -> ExitCode {
     // A bug must still end in one line, not a backtrace.
     std::panic::set_hook(Box::new(|info| {
@@ -322,5 +430,7 @@ fn main() -> ExitCode {
             ),
             Err(code) => code,
         },
+        Command::Analyze { file } => analyze(&file),
+        Command::Plot { path, out } => plot(&path, &out),
     }
 }

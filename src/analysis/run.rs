@@ -1,0 +1,482 @@
+//! The whole analysis of one run file (what `grainbox analyze` prints and stores, and what
+//! `grainbox plot` draws), with the kinetic-theory values beside it.
+
+use std::f64::consts::TAU;
+use std::fmt::Write as _;
+
+use super::theory::{Constants, Inputs, Theory};
+use super::{
+    bed_range, decay_length, mean_std, phase_average, power_spectrum, wave_front, wave_speed,
+    LineFit, PeakRatio, PhaseAverage, Spectrum, WaveFront,
+};
+use crate::runfile::{AnalysisRecord, FieldMaps, RunFile};
+
+/// Phase bins of the phase averages of V_y and p_o (paper: 100).
+pub const PHASE_BINS: usize = 100;
+
+/// A front with its fits.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrontFit {
+    /// φ_max(y) and the peak values.
+    pub front: WaveFront,
+    /// Wave speed (cm/s), its standard error and the line fitted to φ_max(y), if it could be fitted.
+    pub speed: Option<(f64, f64, LineFit)>,
+    /// Decay length (cm) of the peak, its standard error and the line fitted to its logarithm.
+    pub decay: Option<(f64, f64, LineFit)>,
+}
+
+/// Analysis of the fields (absent for a killed run: fields are written at the end).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FieldAnalysis {
+    /// The maps.
+    pub maps: FieldMaps,
+    /// Fit range [y_lo, y_hi] of the wave speeds and decay lengths, cm (see
+    /// [`super::bed_range`]).
+    pub fit_range: Option<(f64, f64)>,
+    /// v_y front.
+    pub v_y: FrontFit,
+    /// T front.
+    pub temperature: FrontFit,
+    /// Time-mean area fraction per height bin.
+    pub density_mean: Vec<f64>,
+    /// Time-mean temperature per height bin, cm²/s².
+    pub temperature_mean: Vec<f64>,
+}
+
+/// Everything `analyze` reports about one file.
+#[derive(Debug, Clone)]
+pub struct RunAnalysis {
+    /// The file's `complete` attribute.
+    pub complete: bool,
+    /// Number of samples analysed.
+    pub samples: usize,
+    /// Whole or partial cycles analysed (samples / samples per cycle).
+    pub cycles: f64,
+    /// Drive amplitude A, cm.
+    pub amplitude: f64,
+    /// Drive frequency f, Hz.
+    pub frequency: f64,
+    /// Power spectrum of y_exp − ȳ_exp.
+    pub spectrum: Spectrum,
+    /// Dominant frequency (Hz) and its power density (cm²/Hz).
+    pub dominant: (f64, f64),
+    /// The drive line against the strongest other peak.
+    pub drive_ratio: PeakRatio,
+    /// V_y(φ).
+    pub v_y_phase: PhaseAverage,
+    /// p_o(φ), interval-averaged bottom pressure.
+    pub p_o_phase: PhaseAverage,
+    /// p_o(φ) sampled instantaneously.
+    pub p_o_inst_phase: PhaseAverage,
+    /// (name, mean, fluctuation) of y_exp (cm), v_y (cm/s), tau (cm²/s²), p_o, p_o_inst (dyn/cm).
+    pub stats: Vec<(&'static str, f64, f64)>,
+    /// Field analysis, when the file has fields.
+    pub fields: Option<FieldAnalysis>,
+    /// Kinetic theory for this scene.
+    pub theory: Theory,
+    /// How the theory's γ and e_w were chosen, for the report.
+    pub theory_note: String,
+}
+
+fn front_fit(map: &crate::analysis::Map, f: f64, range: Option<(f64, f64)>) -> FrontFit {
+    let front = wave_front(map);
+    let (speed, decay) = match range {
+        Some((lo, hi)) => (
+            wave_speed(&front, f, lo, hi),
+            decay_length(&front.y, &front.peak, lo, hi),
+        ),
+        None => (None, None),
+    };
+    FrontFit {
+        front,
+        speed,
+        decay,
+    }
+}
+
+impl RunAnalysis {
+    /// Analyse a run file. Needs at least two samples.
+    pub fn compute(run: &RunFile) -> Result<RunAnalysis, String> {
+        let s = &run.series;
+        if s.t.len() < 2 {
+            return Err(format!(
+                "{}: only {} samples stored: nothing to analyse (the run stopped before measuring)",
+                run.path.display(),
+                s.t.len()
+            ));
+        }
+        let scene = &run.scene;
+        let f = scene.drive.frequency;
+        let spc = scene.run.samples_per_cycle as f64;
+        let dt = 1.0 / (f * spc);
+        let (y_mean, _) = mean_std(&s.y_exp);
+        let centred: Vec<f64> = s.y_exp.iter().map(|y| y - y_mean).collect();
+        let spectrum = power_spectrum(&centred, dt);
+        let dominant = spectrum.dominant();
+        let drive_ratio = spectrum.drive_ratio(f);
+        let stats = [
+            ("y_exp", &s.y_exp),
+            ("v_y", &s.v_y),
+            ("tau", &s.tau),
+            ("p_o", &s.p_o),
+            ("p_o_inst", &s.p_o_inst),
+        ]
+        .into_iter()
+        .map(|(n, x)| {
+            let (m, sd) = mean_std(x);
+            (n, m, sd)
+        })
+        .collect();
+
+        let fields = run.fields.as_ref().map(|maps| {
+            let density_mean = maps.density.time_mean();
+            let y = maps.density.y_centers();
+            let fit_range = bed_range(&y, &density_mean);
+            FieldAnalysis {
+                v_y: front_fit(&maps.v_y, f, fit_range),
+                temperature: front_fit(&maps.temperature, f, fit_range),
+                temperature_mean: maps.temperature.time_mean(),
+                density_mean,
+                fit_range,
+                maps: maps.clone(),
+            }
+        });
+
+        let derived = crate::protocol::derive(scene);
+        let total_mass = run
+            .summary
+            .get("total_mass")
+            .copied()
+            .unwrap_or(derived.seeded_mass);
+        let y_rest = run.summary.get("y_rest").copied().unwrap_or(f64::NAN);
+        let th = &scene.theory;
+        let e_pp = derived.pp.restitution;
+        let constants = Constants {
+            t: th.t,
+            q: th.q,
+            r: th.r,
+            gamma: th.gamma.unwrap_or(1.0 - e_pp * e_pp),
+            e_w: th.e_w.unwrap_or(derived.pw.restitution),
+            a: th.a,
+        };
+        let theory_note = format!(
+            "t = {}, q = {}, r = {}, gamma = {:.4} ({}), e_w = {:.4} ({}), a = {}; y_o = 2 y_rest, d = 2 <a>",
+            constants.t,
+            constants.q,
+            constants.r,
+            constants.gamma,
+            if th.gamma.is_some() { "[theory]" } else { "1 - e^2, contact law" },
+            constants.e_w,
+            if th.e_w.is_some() { "[theory]" } else { "contact law, mean disk" },
+            constants.a
+        );
+        let theory = Theory::new(
+            Inputs {
+                amplitude: scene.drive.amplitude,
+                frequency: f,
+                gravity: scene.geometry.gravity,
+                total_mass,
+                width: scene.geometry.width,
+                y_o: 2.0 * y_rest,
+                d: 2.0 * scene.particles.radius.mean,
+            },
+            constants,
+        );
+        Ok(RunAnalysis {
+            complete: run.complete,
+            samples: s.t.len(),
+            cycles: s.t.len() as f64 / spc,
+            amplitude: scene.drive.amplitude,
+            frequency: f,
+            spectrum,
+            dominant,
+            drive_ratio,
+            v_y_phase: phase_average(&s.t, &s.v_y, f, PHASE_BINS),
+            p_o_phase: phase_average(&s.t, &s.p_o, f, PHASE_BINS),
+            p_o_inst_phase: phase_average(&s.t, &s.p_o_inst, f, PHASE_BINS),
+            stats,
+            fields,
+            theory,
+            theory_note,
+        })
+    }
+
+    /// (mean, fluctuation) of a series by name ("y_exp", "v_y", "tau", "p_o", "p_o_inst").
+    pub fn stat(&self, name: &str) -> (f64, f64) {
+        self.stats
+            .iter()
+            .find(|s| s.0 == name)
+            .map_or((f64::NAN, f64::NAN), |s| (s.1, s.2))
+    }
+
+    /// The summary table: measurement beside the kinetic theory, one quantity per line.
+    pub fn table(&self) -> String {
+        let th = &self.theory;
+        let mut o = String::new();
+        let cyc = |ph: f64| ph / TAU;
+        let _ = writeln!(
+            o,
+            "drive: A = {} cm, f = {} Hz, Af = {:.4} cm/s, Gamma = {:.3}, v_w = {:.4} cm/s, Mg/W = {:.2} dyn/cm",
+            self.amplitude,
+            self.frequency,
+            self.amplitude * self.frequency,
+            th.accel,
+            th.v_w,
+            th.mean_p_o
+        );
+        let _ = writeln!(
+            o,
+            "data: {} samples = {:.2} cycles{}",
+            self.samples,
+            self.cycles,
+            if self.complete {
+                ""
+            } else {
+                " (INCOMPLETE run: complete = false; analysing the samples stored so far)"
+            }
+        );
+        let _ = writeln!(
+            o,
+            "{:<34} {:<40} kinetic theory (single block, L97 §3)",
+            "quantity", "measured"
+        );
+        let mut row = |q: &str, m: String, t: String| {
+            let _ = writeln!(o, "{q:<34} {m:<40} {t}");
+        };
+        row(
+            "dominant frequency of y_exp",
+            format!("{:.2} Hz (bin {:.3} Hz)", self.dominant.0, self.spectrum.df),
+            format!("{} Hz (the driving mode)", self.frequency),
+        );
+        let r = &self.drive_ratio;
+        row(
+            "power at f / strongest other peak",
+            format!(
+                "{:.3e} (other peak at {:.2} Hz)",
+                r.ratio, r.other_frequency
+            ),
+            "-".into(),
+        );
+        let (vm, vs) = self.stat("v_y");
+        row(
+            "mean V_y, dV_y",
+            format!("{vm:.4} cm/s, {vs:.4} cm/s"),
+            format!("0, v_w/sqrt2 = {:.4} cm/s", th.dv_y),
+        );
+        let (v, ph) = self.v_y_phase.max();
+        row(
+            "max V_y(phi) at phase",
+            format!("{v:.4} cm/s at {ph:.3} rad ({:.3} cycle)", cyc(ph)),
+            format!(
+                "v_w = {:.4} cm/s at {:.3} rad",
+                th.max_v_y, th.phase_max_v_y
+            ),
+        );
+        row(
+            "V_y(phi) power in fundamental",
+            format!("{:.3}", self.v_y_phase.fundamental_fraction()),
+            "1 (sinusoid)".into(),
+        );
+        let (pm, ps) = self.stat("p_o");
+        row(
+            "mean p_o, dp_o (interval avg)",
+            format!("{pm:.2} dyn/cm, {ps:.2} dyn/cm"),
+            format!("Mg/W = {:.2}, {:.2} dyn/cm", th.mean_p_o, th.dp_o),
+        );
+        let (p, pph) = self.p_o_phase.max();
+        row(
+            "max p_o(phi) at phase",
+            format!("{p:.2} dyn/cm at {pph:.3} rad ({:.3} cycle)", cyc(pph)),
+            format!(
+                "(Mg/W)(1+Gamma) = {:.2} dyn/cm at {:.3} rad",
+                th.max_p_o, th.phase_max_p_o
+            ),
+        );
+        let (pi, piph) = self.p_o_inst_phase.max();
+        let (_, pis) = self.stat("p_o_inst");
+        row(
+            "max p_o_inst(phi), dp_o_inst",
+            format!("{pi:.2} dyn/cm at {piph:.3} rad, {pis:.2}"),
+            "(same)".into(),
+        );
+        let (ym, ys) = self.stat("y_exp");
+        let (tm, ts) = self.stat("tau");
+        row(
+            "mean y_exp, dy_exp",
+            format!("{ym:.5} cm, {ys:.5} cm"),
+            format!(
+                "-, rigid block A/sqrt2 = {:.5} cm",
+                self.amplitude / 2f64.sqrt()
+            ),
+        );
+        row(
+            "mean tau, dtau",
+            format!("{tm:.4}, {ts:.4} cm^2/s^2"),
+            "-".into(),
+        );
+        match &self.fields {
+            None => row(
+                "fields",
+                "not in the file (written when a run completes): maps, fronts, decay skipped"
+                    .into(),
+                String::new(),
+            ),
+            Some(fa) => {
+                let range = fa
+                    .fit_range
+                    .map_or("none (no dense bins)".into(), |(a, b)| {
+                        format!(
+                            "y in [{a:.3}, {b:.3}] cm (time-mean area fraction >= half its max)"
+                        )
+                    });
+                row("fit range of fronts and decays", range, String::new());
+                for (name, ff) in [("v_y", &fa.v_y), ("T", &fa.temperature)] {
+                    row(
+                        &format!("wave speed from phi_max(y) of {name}"),
+                        ff.speed.map_or("no fit".into(), |(c, e, fit)| {
+                            format!("{c:.2} +- {e:.2} cm/s ({} bins)", fit.n)
+                        }),
+                        "infinite (block moves as one)".into(),
+                    );
+                    if let (Some((_, _, fit)), Some((lo, hi))) = (ff.speed, fa.fit_range) {
+                        row(
+                            &format!("  travel time over the range ({name})"),
+                            format!("{:.3} periods", fit.slope * (hi - lo) / TAU),
+                            "0".into(),
+                        );
+                    }
+                    row(
+                        &format!("decay length of peak {name}(y)"),
+                        ff.decay
+                            .map_or("no fit".into(), |(l, e, _)| format!("{l:.3} +- {e:.3} cm")),
+                        if name == "v_y" {
+                            "infinite (v_y peak = v_w at all y)".into()
+                        } else {
+                            "- (T(1) has no closed form)".into()
+                        },
+                    );
+                }
+            }
+        }
+        let b2 = if th.b2 > 0.0 {
+            format!(
+                "B^2 = {:.4}, T0(0) = B^2 v_w^2 = {:.4} cm^2/s^2",
+                th.b2,
+                th.b2 * th.v_w * th.v_w
+            )
+        } else {
+            format!(
+                "B^2 = {:.4} <= 0: no steady T0 with these constants (needs theory.a > {:.3})",
+                th.b2,
+                th.min_a_for_positive_b2().unwrap_or(f64::NAN)
+            )
+        };
+        row(
+            "time-averaged theory (L97 3.2)",
+            format!("dissipation length l = d sqrt(r/gamma) = {:.4} cm", th.ell),
+            b2,
+        );
+        let _ = writeln!(o, "theory constants: {}", self.theory_note);
+        o
+    }
+
+    /// What `analyze` stores in `/analysis`.
+    pub fn record(&self) -> AnalysisRecord {
+        let mut r = AnalysisRecord::default();
+        let th = &self.theory;
+        let mut ds =
+            |n: &str, v: &[f64], u: &str| r.datasets.push((n.into(), v.to_vec(), u.into()));
+        ds("spectrum_frequency", &self.spectrum.frequency, "Hz");
+        ds("spectrum_power", &self.spectrum.power, "cm^2/Hz");
+        ds("phase", &self.v_y_phase.phase, "rad");
+        ds("V_y_phase", &self.v_y_phase.mean, "cm/s");
+        ds("p_o_phase", &self.p_o_phase.mean, "dyn/cm");
+        ds("p_o_inst_phase", &self.p_o_inst_phase.mean, "dyn/cm");
+        if let Some(fa) = &self.fields {
+            ds("y", &fa.v_y.front.y, "cm");
+            ds("phi_max_v_y", &fa.v_y.front.phase, "rad");
+            ds("phi_max_T", &fa.temperature.front.phase, "rad");
+            ds("peak_v_y", &fa.v_y.front.peak, "cm/s");
+            ds("peak_T", &fa.temperature.front.peak, "cm^2/s^2");
+            ds("time_mean_T", &fa.temperature_mean, "cm^2/s^2");
+            ds("time_mean_density", &fa.density_mean, "1 (area fraction)");
+        }
+        let mut sc = |n: &str, v: f64, u: &str| r.scalars.push((n.into(), v, u.into()));
+        sc("samples", self.samples as f64, "1");
+        sc("dominant_frequency", self.dominant.0, "Hz");
+        sc("drive_power_ratio", self.drive_ratio.ratio, "1");
+        sc(
+            "other_peak_frequency",
+            self.drive_ratio.other_frequency,
+            "Hz",
+        );
+        for (n, m, s) in &self.stats {
+            let u = match *n {
+                "y_exp" => "cm",
+                "v_y" => "cm/s",
+                "tau" => "cm^2/s^2",
+                _ => "dyn/cm",
+            };
+            sc(&format!("{n}_mean"), *m, u);
+            sc(&format!("{n}_std"), *s, u);
+        }
+        let (v, ph) = self.v_y_phase.max();
+        sc("max_V_y", v, "cm/s");
+        sc("phase_max_V_y", ph, "rad");
+        sc(
+            "V_y_fundamental_fraction",
+            self.v_y_phase.fundamental_fraction(),
+            "1",
+        );
+        let (p, pph) = self.p_o_phase.max();
+        sc("max_p_o", p, "dyn/cm");
+        sc("phase_max_p_o", pph, "rad");
+        let (p, pph) = self.p_o_inst_phase.max();
+        sc("max_p_o_inst", p, "dyn/cm");
+        sc("phase_max_p_o_inst", pph, "rad");
+        if let Some(fa) = &self.fields {
+            if let Some((lo, hi)) = fa.fit_range {
+                sc("fit_y_lo", lo, "cm");
+                sc("fit_y_hi", hi, "cm");
+            }
+            for (n, ff) in [("v_y", &fa.v_y), ("T", &fa.temperature)] {
+                if let Some((c, e, fit)) = ff.speed {
+                    sc(&format!("wave_speed_{n}"), c, "cm/s");
+                    sc(&format!("wave_speed_{n}_err"), e, "cm/s");
+                    sc(&format!("phi_max_slope_{n}"), fit.slope, "rad/cm");
+                }
+                if let Some((l, e, _)) = ff.decay {
+                    sc(&format!("decay_length_{n}"), l, "cm");
+                    sc(&format!("decay_length_{n}_err"), e, "cm");
+                }
+            }
+        }
+        sc("theory_v_w", th.v_w, "cm/s");
+        sc("theory_Gamma", th.accel, "1");
+        sc("theory_dV_y", th.dv_y, "cm/s");
+        sc("theory_max_V_y", th.max_v_y, "cm/s");
+        sc("theory_phase_max_V_y", th.phase_max_v_y, "rad");
+        sc("theory_mean_p_o", th.mean_p_o, "dyn/cm");
+        sc("theory_max_p_o", th.max_p_o, "dyn/cm");
+        sc("theory_phase_max_p_o", th.phase_max_p_o, "rad");
+        sc("theory_dp_o", th.dp_o, "dyn/cm");
+        sc("theory_ell", th.ell, "cm");
+        sc("theory_B2", th.b2, "1");
+        sc("theory_y_o", th.inputs.y_o, "cm");
+        sc("theory_rho_o", th.rho_o, "g/cm^2");
+        r.notes
+            .push(("complete_input".into(), self.complete.to_string()));
+        r.notes.push((
+            "spectrum".into(),
+            "one-sided PSD of y_exp - mean, rectangular window, sum(P) df = mean square (Parseval)"
+                .into(),
+        ));
+        r.notes.push((
+            "fit_range".into(),
+            "heights whose time-mean area fraction >= half its maximum".into(),
+        ));
+        r.notes
+            .push(("theory_constants".into(), self.theory_note.clone()));
+        r
+    }
+}

@@ -1,0 +1,1009 @@
+//! PNG figures of one run (paper Figs. 2–6) and of a set of runs (Fig. 1), plus an
+//! `index.html` listing them. Drawn with plotters' bitmap backend and an embedded DejaVu Sans
+//! (assets/, freely licensed) so text renders on a machine without system fonts. Every axis
+//! names its quantity and CGS unit; kinetic-theory predictions are drawn as dashed lines.
+
+use std::collections::BTreeMap;
+use std::f64::consts::{SQRT_2, TAU};
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::colors::colormaps::ViridisRGB;
+use plotters::style::FontStyle;
+
+use crate::analysis::run::RunAnalysis;
+use crate::analysis::Map;
+use crate::runfile::RunFile;
+
+/// The embedded font (DejaVu Sans, see assets/DejaVuSans-LICENSE.txt).
+pub const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+
+/// Figure size, pixels.
+pub const SIZE: (u32, u32) = (900, 600);
+
+/// Register the embedded font as plotters' "sans-serif" (once per process).
+pub fn register_font() -> Result<(), String> {
+    static DONE: OnceLock<Result<(), String>> = OnceLock::new();
+    DONE.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
+            .map_err(|_| "cannot load the embedded font".to_string())
+    })
+    .clone()
+}
+
+/// One written figure.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Figure {
+    /// File name inside the output directory.
+    pub file: String,
+    /// Which paper figure it reproduces.
+    pub paper: &'static str,
+    /// One-line caption.
+    pub caption: String,
+}
+
+const COLORS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+];
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Style {
+    Line,
+    /// Dashed: a prediction.
+    Dashed,
+    /// Markers, shape chosen by the index.
+    Points(usize),
+}
+
+#[derive(Debug, Clone)]
+struct Curve {
+    label: String,
+    pts: Vec<(f64, f64)>,
+    color: RGBColor,
+    style: Style,
+}
+
+fn curve(label: impl Into<String>, pts: Vec<(f64, f64)>, color: RGBColor, style: Style) -> Curve {
+    Curve {
+        label: label.into(),
+        pts: pts
+            .into_iter()
+            .filter(|(x, y)| x.is_finite() && y.is_finite())
+            .collect(),
+        color,
+        style,
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Axes {
+    LinLin,
+    LinLog,
+    LogLog,
+}
+
+fn gerr(e: impl std::fmt::Display, path: &Path) -> String {
+    format!("{}: cannot draw: {e}", path.display())
+}
+
+/// Tick label: four significant digits, trailing zeros dropped; exponent form outside
+/// [1e-3, 1e5).
+fn tick(v: &f64) -> String {
+    let v = *v;
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    let a = v.abs();
+    if !(1e-3..1e5).contains(&a) {
+        let s = format!("{v:.1e}");
+        return s.replace(".0e", "e");
+    }
+    let decimals = (3 - a.log10().floor() as i32).clamp(0, 6) as usize;
+    let s = format!("{v:.decimals$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
+
+/// Padded range of values (positive-only for log axes).
+fn span(v: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
+    let (lo, hi) = v
+        .filter(|x| x.is_finite() && (!log || *x > 0.0))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+            (a.min(x), b.max(x))
+        });
+    if !lo.is_finite() {
+        return if log { (0.1, 10.0) } else { (0.0, 1.0) };
+    }
+    if log {
+        let (a, b) = if hi > lo {
+            (lo, hi)
+        } else {
+            (lo / 2.0, hi * 2.0)
+        };
+        (a / 1.5, b * 1.5)
+    } else {
+        let pad = if hi > lo {
+            0.05 * (hi - lo)
+        } else {
+            lo.abs().max(1.0) * 0.1
+        };
+        (lo - pad, hi + pad)
+    }
+}
+
+macro_rules! draw_curves {
+    ($chart:expr, $curves:expr, $path:expr) => {{
+        for c in $curves {
+            let color = c.color;
+            match c.style {
+                Style::Line => {
+                    $chart
+                        .draw_series(LineSeries::new(
+                            c.pts.iter().copied(),
+                            color.stroke_width(2),
+                        ))
+                        .map_err(|e| gerr(e, $path))?
+                        .label(c.label.clone())
+                        .legend(move |(x, y)| {
+                            PathElement::new([(x, y), (x + 20, y)], color.stroke_width(2))
+                        });
+                }
+                Style::Dashed => {
+                    $chart
+                        .draw_series(DashedLineSeries::new(
+                            c.pts.iter().copied(),
+                            8,
+                            5,
+                            color.stroke_width(2),
+                        ))
+                        .map_err(|e| gerr(e, $path))?
+                        .label(c.label.clone())
+                        .legend(move |(x, y)| {
+                            PathElement::new([(x, y), (x + 8, y)], color.stroke_width(2))
+                        });
+                }
+                Style::Points(k) => {
+                    let pts = c.pts.iter().copied();
+                    let label = c.label.clone();
+                    match k % 4 {
+                        0 => {
+                            $chart
+                                .draw_series(pts.map(move |p| Circle::new(p, 5, color.filled())))
+                                .map_err(|e| gerr(e, $path))?
+                                .label(label)
+                                .legend(move |(x, y)| Circle::new((x + 10, y), 5, color.filled()));
+                        }
+                        1 => {
+                            $chart
+                                .draw_series(
+                                    pts.map(move |p| TriangleMarker::new(p, 6, color.filled())),
+                                )
+                                .map_err(|e| gerr(e, $path))?
+                                .label(label)
+                                .legend(move |(x, y)| {
+                                    TriangleMarker::new((x + 10, y), 6, color.filled())
+                                });
+                        }
+                        2 => {
+                            $chart
+                                .draw_series(
+                                    pts.map(move |p| Cross::new(p, 5, color.stroke_width(2))),
+                                )
+                                .map_err(|e| gerr(e, $path))?
+                                .label(label)
+                                .legend(move |(x, y)| {
+                                    Cross::new((x + 10, y), 5, color.stroke_width(2))
+                                });
+                        }
+                        _ => {
+                            $chart
+                                .draw_series(
+                                    pts.map(move |p| Circle::new(p, 5, color.stroke_width(2))),
+                                )
+                                .map_err(|e| gerr(e, $path))?
+                                .label(label)
+                                .legend(move |(x, y)| {
+                                    Circle::new((x + 10, y), 5, color.stroke_width(2))
+                                });
+                        }
+                    }
+                }
+            }
+        }
+        $chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 15))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(|e| gerr(e, $path))?;
+    }};
+}
+
+/// A line/marker figure with optional log axes.
+fn line_figure(
+    path: &Path,
+    title: &str,
+    xlabel: &str,
+    ylabel: &str,
+    curves: &[Curve],
+    axes: Axes,
+    xrange: Option<(f64, f64)>,
+) -> Result<(), String> {
+    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| gerr(e, path))?;
+    let logx = axes == Axes::LogLog;
+    let logy = axes != Axes::LinLin;
+    let (x0, x1) =
+        xrange.unwrap_or_else(|| span(curves.iter().flat_map(|c| c.pts.iter().map(|p| p.0)), logx));
+    let (y0, y1) = span(
+        curves
+            .iter()
+            .flat_map(|c| c.pts.iter().filter(|p| p.0 >= x0 && p.0 <= x1).map(|p| p.1)),
+        logy,
+    );
+    let mut b = ChartBuilder::on(&root);
+    b.caption(title, ("sans-serif", 22))
+        .margin(15)
+        .x_label_area_size(55)
+        .y_label_area_size(90);
+    macro_rules! finish {
+        ($chart:expr) => {{
+            let mut chart = $chart.map_err(|e| gerr(e, path))?;
+            chart
+                .configure_mesh()
+                .x_desc(xlabel)
+                .y_desc(ylabel)
+                .axis_desc_style(("sans-serif", 18))
+                .label_style(("sans-serif", 14))
+                .light_line_style(WHITE.mix(0.0))
+                .x_label_formatter(&tick)
+                .y_label_formatter(&tick)
+                .draw()
+                .map_err(|e| gerr(e, path))?;
+            draw_curves!(chart, curves, path);
+        }};
+    }
+    match axes {
+        Axes::LinLin => finish!(b.build_cartesian_2d(x0..x1, y0..y1)),
+        Axes::LinLog => finish!(b.build_cartesian_2d(x0..x1, (y0..y1).log_scale())),
+        Axes::LogLog => finish!(b.build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())),
+    }
+    root.present().map_err(|e| gerr(e, path))
+}
+
+/// Heatmap of a map over phase (x) and height (y), with a colour bar.
+fn heatmap(path: &Path, title: &str, map: &Map, quantity: &str, y_top: f64) -> Result<(), String> {
+    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| gerr(e, path))?;
+    let (main, bar) = root.split_horizontally(SIZE.0 - 150);
+    let (lo, hi) = map.range();
+    let (lo, hi) = if lo.is_finite() && hi > lo {
+        (lo, hi)
+    } else {
+        (0.0, 1.0)
+    };
+    let y0 = map.y_edges[0];
+    let mut chart = ChartBuilder::on(&main)
+        .caption(title, ("sans-serif", 22))
+        .margin(15)
+        .x_label_area_size(55)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..TAU, y0..y_top)
+        .map_err(|e| gerr(e, path))?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("drive phase φ (rad)")
+        .y_desc("height y (cm)")
+        .axis_desc_style(("sans-serif", 18))
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| gerr(e, path))?;
+    let grey = RGBColor(220, 220, 220);
+    let mut cells = Vec::new();
+    for p in 0..map.phase_bins() {
+        for y in 0..map.y_bins() {
+            if map.y_edges[y] >= y_top {
+                continue;
+            }
+            let v = map.get(p, y);
+            let c = if v.is_finite() {
+                ViridisRGB::get_color_normalized(v, lo, hi)
+            } else {
+                grey
+            };
+            cells.push(Rectangle::new(
+                [
+                    (map.phase_edges[p], map.y_edges[y]),
+                    (map.phase_edges[p + 1], map.y_edges[y + 1].min(y_top)),
+                ],
+                c.filled(),
+            ));
+        }
+    }
+    chart.draw_series(cells).map_err(|e| gerr(e, path))?;
+    colour_bar(&bar, lo, hi, quantity, path)?;
+    root.present().map_err(|e| gerr(e, path))
+}
+
+fn colour_bar(
+    area: &DrawingArea<BitMapBackend, Shift>,
+    lo: f64,
+    hi: f64,
+    quantity: &str,
+    path: &Path,
+) -> Result<(), String> {
+    let mut bar = ChartBuilder::on(area)
+        .margin_top(50)
+        .margin_bottom(70)
+        .margin_right(10)
+        .y_label_area_size(95)
+        .build_cartesian_2d(0.0..1.0, lo..hi)
+        .map_err(|e| gerr(e, path))?;
+    bar.configure_mesh()
+        .disable_mesh()
+        .disable_x_axis()
+        .y_desc(quantity)
+        .axis_desc_style(("sans-serif", 16))
+        .label_style(("sans-serif", 13))
+        .y_label_formatter(&tick)
+        .draw()
+        .map_err(|e| gerr(e, path))?;
+    let n = 200;
+    bar.draw_series((0..n).map(|k| {
+        let a = lo + (hi - lo) * k as f64 / n as f64;
+        let b = lo + (hi - lo) * (k + 1) as f64 / n as f64;
+        Rectangle::new(
+            [(0.0, a), (1.0, b)],
+            ViridisRGB::get_color_normalized(0.5 * (a + b), lo, hi).filled(),
+        )
+    }))
+    .map_err(|e| gerr(e, path))?;
+    Ok(())
+}
+
+fn phase_pts(phase: &[f64], v: &[f64]) -> Vec<(f64, f64)> {
+    phase.iter().copied().zip(v.iter().copied()).collect()
+}
+
+fn theory_pts(f: impl Fn(f64) -> f64) -> Vec<(f64, f64)> {
+    (0..=200)
+        .map(|k| {
+            let p = TAU * k as f64 / 200.0;
+            (p, f(p))
+        })
+        .collect()
+}
+
+/// Write the one-run figures (Figs. 2–6) and `index.html` into `out`.
+pub fn plot_run(a: &RunAnalysis, title: &str, out: &Path) -> Result<Vec<Figure>, String> {
+    register_font()?;
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: cannot create: {e}", out.display()))?;
+    let th = &a.theory;
+    let tag = format!("A = {} cm, f = {} Hz", a.amplitude, a.frequency);
+    let mut figs = Vec::new();
+    let mut add = |file: &str, paper: &'static str, caption: String| {
+        figs.push(Figure {
+            file: file.into(),
+            paper,
+            caption,
+        })
+    };
+
+    let p = out.join("fig2_spectrum.png");
+    let fmax = (4.0 * a.frequency).min(*a.spectrum.frequency.last().unwrap_or(&1.0));
+    let spec: Vec<(f64, f64)> = a
+        .spectrum
+        .frequency
+        .iter()
+        .zip(&a.spectrum.power)
+        .skip(1)
+        .map(|(f, p)| (*f, *p))
+        .filter(|(f, _)| *f <= fmax)
+        .collect();
+    let top = spec.iter().map(|p| p.1).fold(0.0, f64::max);
+    line_figure(
+        &p,
+        &format!("Fig. 2: power spectrum of y_exp − mean ({tag})"),
+        "frequency (Hz)",
+        "power spectral density (cm²/Hz)",
+        &[
+            // The marker first, so the spectrum is drawn over it.
+            curve(
+                format!("drive frequency {} Hz", a.frequency),
+                vec![(a.frequency, top * 1e-8), (a.frequency, top)],
+                RGBColor(255, 160, 160),
+                Style::Dashed,
+            ),
+            curve(
+                "y_exp spectrum (rectangular window)",
+                spec,
+                COLORS[0],
+                Style::Line,
+            ),
+        ],
+        Axes::LinLog,
+        Some((0.0, fmax)),
+    )?;
+    add(
+        "fig2_spectrum.png",
+        "Fig. 2",
+        format!(
+            "one-sided PSD; dominant {:.2} Hz; power at f / strongest other peak = {:.3e}",
+            a.dominant.0, a.drive_ratio.ratio
+        ),
+    );
+
+    let p = out.join("fig3a_vy_phase.png");
+    line_figure(
+        &p,
+        &format!("Fig. 3a: V_y over the cycle ({tag})"),
+        "drive phase φ (rad)",
+        "centre-of-mass velocity V_y (cm/s)",
+        &[
+            curve(
+                "simulation (phase average)",
+                phase_pts(&a.v_y_phase.phase, &a.v_y_phase.mean),
+                COLORS[0],
+                Style::Line,
+            ),
+            curve(
+                "kinetic theory: v_w cos φ",
+                theory_pts(|p| th.v_y(p)),
+                COLORS[1],
+                Style::Dashed,
+            ),
+        ],
+        Axes::LinLin,
+        Some((0.0, TAU)),
+    )?;
+    let (v, ph) = a.v_y_phase.max();
+    add(
+        "fig3a_vy_phase.png",
+        "Fig. 3a",
+        format!(
+            "max V_y = {v:.3} cm/s at φ = {ph:.3} rad (theory {:.3} at 0)",
+            th.max_v_y
+        ),
+    );
+
+    let p = out.join("fig3b_po_phase.png");
+    line_figure(
+        &p,
+        &format!("Fig. 3b: bottom pressure over the cycle ({tag})"),
+        "drive phase φ (rad)",
+        "bottom pressure p_o (dyn/cm)",
+        &[
+            curve(
+                "simulation, interval average",
+                phase_pts(&a.p_o_phase.phase, &a.p_o_phase.mean),
+                COLORS[0],
+                Style::Line,
+            ),
+            curve(
+                "simulation, instantaneous",
+                phase_pts(&a.p_o_inst_phase.phase, &a.p_o_inst_phase.mean),
+                COLORS[2],
+                Style::Line,
+            ),
+            curve(
+                "kinetic theory: (Mg/W)(1 − Γ sin φ)",
+                theory_pts(|p| th.p_o(p)),
+                COLORS[1],
+                Style::Dashed,
+            ),
+        ],
+        Axes::LinLin,
+        Some((0.0, TAU)),
+    )?;
+    let (pm, pph) = a.p_o_phase.max();
+    add(
+        "fig3b_po_phase.png",
+        "Fig. 3b",
+        format!(
+            "max p_o = {pm:.1} dyn/cm at φ = {pph:.3} rad (theory {:.1} at 3π/2)",
+            th.max_p_o
+        ),
+    );
+
+    match &a.fields {
+        None => {}
+        Some(fa) => {
+            // Crop the maps above the bed: the top of the highest bin holding particles + a bin.
+            let m = &fa.maps;
+            let dmax = fa
+                .density_mean
+                .iter()
+                .copied()
+                .filter(|v| v.is_finite())
+                .fold(0.0, f64::max);
+            let last = fa
+                .density_mean
+                .iter()
+                .rposition(|d| *d > 0.01 * dmax)
+                .unwrap_or(m.density.y_bins() - 1);
+            let y_top = m.density.y_edges[(last + 2).min(m.density.y_bins())];
+            for (file, paper, map, q, name) in [
+                (
+                    "fig4a_vy_map.png",
+                    "Fig. 4a",
+                    &m.v_y,
+                    "v_y (cm/s)",
+                    "v_y(y, φ)",
+                ),
+                (
+                    "fig4b_T_map.png",
+                    "Fig. 4b",
+                    &m.temperature,
+                    "T (cm²/s²)",
+                    "T(y, φ)",
+                ),
+                (
+                    "fig4c_density_map.png",
+                    "Fig. 4c",
+                    &m.density,
+                    "area fraction ρ (1)",
+                    "ρ(y, φ)",
+                ),
+            ] {
+                heatmap(
+                    &out.join(file),
+                    &format!("{paper}: {name} ({tag})"),
+                    map,
+                    q,
+                    y_top,
+                )?;
+                let (lo, hi) = map.range();
+                add(
+                    file,
+                    paper,
+                    format!(
+                        "phase-averaged {name}; range {lo:.3} … {hi:.3} {}",
+                        q.split('(').nth(1).unwrap_or(")").trim_end_matches(')')
+                    ),
+                );
+            }
+
+            let p = out.join("fig5_phase_of_max.png");
+            let mut curves = vec![
+                curve(
+                    "φ_max of v_y",
+                    phase_pts(&fa.v_y.front.y, &fa.v_y.front.phase),
+                    COLORS[0],
+                    Style::Points(0),
+                ),
+                curve(
+                    "φ_max of T",
+                    phase_pts(&fa.temperature.front.y, &fa.temperature.front.phase),
+                    COLORS[2],
+                    Style::Points(1),
+                ),
+            ];
+            let mut cap = String::new();
+            if let Some((lo, hi)) = fa.fit_range {
+                for (n, ff, c) in [
+                    ("v_y", &fa.v_y, COLORS[3]),
+                    ("T", &fa.temperature, COLORS[4]),
+                ] {
+                    if let Some((speed, err, fit)) = ff.speed {
+                        curves.push(curve(
+                            format!("fit ({n}): {speed:.1} ± {err:.1} cm/s"),
+                            vec![
+                                (lo, fit.intercept + fit.slope * lo),
+                                (hi, fit.intercept + fit.slope * hi),
+                            ],
+                            c,
+                            Style::Line,
+                        ));
+                        cap.push_str(&format!("{n}: {speed:.1} ± {err:.1} cm/s; "));
+                    }
+                }
+                cap.push_str(&format!("fit over y ∈ [{lo:.2}, {hi:.2}] cm"));
+            }
+            curves.push(curve(
+                "kinetic theory: block, φ_max(v_y) = 0",
+                vec![(fa.v_y.front.y[0], 0.0), (y_top, 0.0)],
+                COLORS[1],
+                Style::Dashed,
+            ));
+            line_figure(
+                &p,
+                &format!("Fig. 5: phase of the maximum ({tag})"),
+                "height y (cm)",
+                "phase of maximum φ_max (rad, unwrapped)",
+                &curves,
+                Axes::LinLin,
+                Some((m.v_y.y_edges[0], y_top)),
+            )?;
+            add(
+                "fig5_phase_of_max.png",
+                "Fig. 5",
+                format!("wave speed {cap}"),
+            );
+
+            // Fig. 6: two panels, v_y peak and T peak against y, log scale.
+            let p = out.join("fig6_peak_decay.png");
+            {
+                let root = BitMapBackend::new(&p, (2 * SIZE.0 - 200, SIZE.1)).into_drawing_area();
+                root.fill(&WHITE).map_err(|e| gerr(e, &p))?;
+                let (left, right) = root.split_horizontally(SIZE.0 - 100);
+                let panels = [
+                    (
+                        &left,
+                        "Fig. 6a: peak v_y",
+                        &fa.v_y,
+                        "peak v_y(y, φ_max(y)) (cm/s)",
+                        Some(th.v_w),
+                    ),
+                    (
+                        &right,
+                        "Fig. 6b: peak T",
+                        &fa.temperature,
+                        "peak T(y, φ_max(y)) (cm²/s²)",
+                        None,
+                    ),
+                ];
+                for (area, title, ff, ylabel, block) in panels {
+                    let mut curves = vec![curve(
+                        "simulation",
+                        phase_pts(&ff.front.y, &ff.front.peak),
+                        COLORS[0],
+                        Style::Points(0),
+                    )];
+                    if let (Some((l, e, fit)), Some((lo, hi))) = (ff.decay, fa.fit_range) {
+                        curves.push(curve(
+                            format!("exp fit: decay length {l:.2} ± {e:.2} cm"),
+                            (0..=20)
+                                .map(|k| {
+                                    let y = lo + (hi - lo) * k as f64 / 20.0;
+                                    (y, (fit.intercept + fit.slope * y).exp())
+                                })
+                                .collect(),
+                            COLORS[3],
+                            Style::Line,
+                        ));
+                    }
+                    if let Some(vw) = block {
+                        curves.push(curve(
+                            "kinetic theory: block, v_w",
+                            vec![(m.v_y.y_edges[0], vw), (y_top, vw)],
+                            COLORS[1],
+                            Style::Dashed,
+                        ));
+                    } else {
+                        curves.push(curve(
+                            "time-mean T(y), simulation",
+                            phase_pts(&ff.front.y, &fa.temperature_mean),
+                            COLORS[2],
+                            Style::Line,
+                        ));
+                        let t0: Vec<(f64, f64)> = (0..=100)
+                            .filter_map(|k| {
+                                let y = th.inputs.y_o * k as f64 / 100.0;
+                                th.t0(y).map(|t| (y, t))
+                            })
+                            .collect();
+                        if !t0.is_empty() {
+                            curves.push(curve(
+                                "kinetic theory: T⁽⁰⁾(y), time mean",
+                                t0,
+                                COLORS[1],
+                                Style::Dashed,
+                            ));
+                        }
+                    }
+                    // Range from the simulation's peaks: near-empty top bins (T → 0) would
+                    // otherwise stretch the log axis over many decades.
+                    let pmax = ff
+                        .front
+                        .peak
+                        .iter()
+                        .copied()
+                        .filter(|v| v.is_finite())
+                        .fold(0.0, f64::max);
+                    let ys: Vec<f64> = curves
+                        .iter()
+                        .flat_map(|c| {
+                            c.pts
+                                .iter()
+                                .filter(|p| p.0 <= y_top && p.1 > 1e-3 * pmax)
+                                .map(|p| p.1)
+                        })
+                        .collect();
+                    let (y0, y1) = span(ys.into_iter(), true);
+                    let mut chart = ChartBuilder::on(area)
+                        .caption(format!("{title} ({tag})"), ("sans-serif", 20))
+                        .margin(15)
+                        .x_label_area_size(55)
+                        .y_label_area_size(90)
+                        .build_cartesian_2d(m.v_y.y_edges[0]..y_top, (y0..y1).log_scale())
+                        .map_err(|e| gerr(e, &p))?;
+                    chart
+                        .configure_mesh()
+                        .x_desc("height y (cm)")
+                        .y_desc(ylabel)
+                        .axis_desc_style(("sans-serif", 18))
+                        .label_style(("sans-serif", 14))
+                        .light_line_style(WHITE.mix(0.0))
+                        .x_label_formatter(&tick)
+                        .y_label_formatter(&tick)
+                        .draw()
+                        .map_err(|e| gerr(e, &p))?;
+                    draw_curves!(chart, &curves, &p);
+                }
+                root.present().map_err(|e| gerr(e, &p))?;
+            }
+            let d = |ff: &crate::analysis::run::FrontFit| {
+                ff.decay
+                    .map_or("no fit".into(), |(l, e, _)| format!("{l:.2} ± {e:.2} cm"))
+            };
+            add(
+                "fig6_peak_decay.png",
+                "Fig. 6",
+                format!(
+                    "decay length v_y: {}, T: {}",
+                    d(&fa.v_y),
+                    d(&fa.temperature)
+                ),
+            );
+        }
+    }
+    write_index(
+        out,
+        title,
+        &figs,
+        &a.table(),
+        &if a.fields.is_none() {
+            "The file has no fields (run incomplete): Figs. 4–6 are not drawn.".to_string()
+        } else {
+            String::new()
+        },
+    )?;
+    Ok(figs)
+}
+
+fn html_escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}
+
+/// Write `out/index.html`: the figures with captions and a preformatted block of key numbers.
+pub fn write_index(
+    out: &Path,
+    title: &str,
+    figs: &[Figure],
+    numbers: &str,
+    note: &str,
+) -> Result<(), String> {
+    let mut h = String::new();
+    h.push_str("<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>");
+    h.push_str(&html_escape(title));
+    h.push_str("</title></head>\n<body style=\"font-family: sans-serif\">\n<h1>");
+    h.push_str(&html_escape(title));
+    h.push_str("</h1>\n");
+    if !note.is_empty() {
+        h.push_str(&format!("<p><b>{}</b></p>\n", html_escape(note)));
+    }
+    h.push_str("<h2>Key numbers (CGS)</h2>\n<pre>");
+    h.push_str(&html_escape(numbers));
+    h.push_str("</pre>\n<h2>Figures</h2>\n<table border=\"1\" cellpadding=\"4\">\n<tr><th>file</th><th>paper</th><th>caption</th></tr>\n");
+    for f in figs {
+        h.push_str(&format!(
+            "<tr><td><a href=\"{0}\">{0}</a></td><td>{1}</td><td>{2}</td></tr>\n",
+            html_escape(&f.file),
+            f.paper,
+            html_escape(&f.caption)
+        ));
+    }
+    h.push_str("</table>\n");
+    for f in figs {
+        h.push_str(&format!(
+            "<h3>{} — {}</h3>\n<p>{}</p>\n<img src=\"{}\" style=\"max-width: 100%\">\n",
+            f.paper,
+            html_escape(&f.file),
+            html_escape(&f.caption),
+            html_escape(&f.file)
+        ));
+    }
+    h.push_str("</body></html>\n");
+    let p = out.join("index.html");
+    std::fs::write(&p, h).map_err(|e| format!("{}: cannot write: {e}", p.display()))
+}
+
+/// One run's point in the scaling figure (Fig. 1).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepPoint {
+    /// The file.
+    pub path: PathBuf,
+    /// Drive amplitude A, cm.
+    pub amplitude: f64,
+    /// Drive frequency f, Hz.
+    pub frequency: f64,
+    /// Seed of the packing.
+    pub seed: u64,
+    /// δy_exp, cm.
+    pub dy_exp: f64,
+    /// δτ, cm²/s².
+    pub dtau: f64,
+    /// δV_y, cm/s.
+    pub dv_y: f64,
+    /// δp_o (interval-averaged), dyn/cm.
+    pub dp_o: f64,
+    /// Total mass M, g.
+    pub total_mass: f64,
+    /// Width W, cm.
+    pub width: f64,
+}
+
+impl SweepPoint {
+    /// x = Af, cm/s.
+    pub fn af(&self) -> f64 {
+        self.amplitude * self.frequency
+    }
+}
+
+/// The `.h5` files of `dir` (sorted) read as sweep points, and a message for each file left out
+/// (not HDF5, not grainbox, or complete = false). Non-`.h5` files are ignored silently.
+pub fn sweep_points(dir: &Path) -> Result<(Vec<SweepPoint>, Vec<String>), String> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| format!("{}: cannot read directory: {e}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_file() && p.extension().is_some_and(|e| e == "h5"))
+        .collect();
+    files.sort();
+    let (mut pts, mut skipped) = (Vec::new(), Vec::new());
+    for p in files {
+        match RunFile::open(&p) {
+            Err(e) => skipped.push(format!("skipped {e}")),
+            Ok(r) if !r.complete => skipped.push(format!(
+                "skipped {}: complete = false (run did not finish)",
+                p.display()
+            )),
+            Ok(r) => {
+                let g = |k: &str| r.summary.get(k).copied().unwrap_or(f64::NAN);
+                pts.push(SweepPoint {
+                    amplitude: r.scene.drive.amplitude,
+                    frequency: r.scene.drive.frequency,
+                    seed: r.scene.run.seed,
+                    dy_exp: g("y_exp_std"),
+                    dtau: g("tau_std"),
+                    dv_y: g("v_y_std"),
+                    dp_o: g("p_o_std"),
+                    total_mass: g("total_mass"),
+                    width: r.scene.geometry.width,
+                    path: p,
+                });
+            }
+        }
+    }
+    Ok((pts, skipped))
+}
+
+/// Write Fig. 1a–d (fluctuations against x = Af, one marker and colour per frequency) and an
+/// `index.html` into `out`.
+pub fn plot_sweep(points: &[SweepPoint], title: &str, out: &Path) -> Result<Vec<Figure>, String> {
+    register_font()?;
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: cannot create: {e}", out.display()))?;
+    let mut by_f: BTreeMap<u64, Vec<&SweepPoint>> = BTreeMap::new();
+    for p in points {
+        by_f.entry(p.frequency.to_bits()).or_default().push(p);
+    }
+    let (x0, x1) = span(points.iter().map(|p| p.af()), true);
+    let xs: Vec<f64> = (0..=20)
+        .map(|k| x0 * (x1 / x0).powf(k as f64 / 20.0))
+        .collect();
+    let mut figs = Vec::new();
+    type Get = fn(&SweepPoint) -> f64;
+    let specs: [(&str, &'static str, &str, &str, Get); 4] = [
+        (
+            "fig1a_dy_exp.png",
+            "Fig. 1a",
+            "δy_exp",
+            "fluctuation of expansion δy_exp (cm)",
+            |p| p.dy_exp,
+        ),
+        (
+            "fig1b_dtau.png",
+            "Fig. 1b",
+            "δτ",
+            "fluctuation of temperature δτ (cm²/s²)",
+            |p| p.dtau,
+        ),
+        (
+            "fig1c_dV_y.png",
+            "Fig. 1c",
+            "δV_y",
+            "fluctuation of c.o.m. velocity δV_y (cm/s)",
+            |p| p.dv_y,
+        ),
+        (
+            "fig1d_dp_o.png",
+            "Fig. 1d",
+            "δp_o",
+            "fluctuation of bottom pressure δp_o (dyn/cm)",
+            |p| p.dp_o,
+        ),
+    ];
+    for (k, (file, paper, name, ylabel, get)) in specs.into_iter().enumerate() {
+        let mut curves = Vec::new();
+        for (i, (fb, pts)) in by_f.iter().enumerate() {
+            let f = f64::from_bits(*fb);
+            let color = COLORS[i % COLORS.len()];
+            curves.push(curve(
+                format!("f = {f} Hz ({} runs)", pts.len()),
+                pts.iter().map(|p| (p.af(), get(p))).collect(),
+                color,
+                Style::Points(i),
+            ));
+            if k == 3 {
+                // Single block: δp_o = M A ω²/(√2 W) = M (2π)² f · Af/(√2 W): ∝ A f², one line per f.
+                let m = pts.iter().map(|p| p.total_mass / p.width).sum::<f64>() / pts.len() as f64;
+                curves.push(curve(
+                    format!("theory f = {f} Hz: M(2π)²f·Af/(√2W)"),
+                    xs.iter()
+                        .map(|&x| (x, m * TAU * TAU * f * x / SQRT_2))
+                        .collect(),
+                    color,
+                    Style::Dashed,
+                ));
+            }
+        }
+        if k == 2 {
+            curves.push(curve(
+                "theory: δV_y = 2π·Af/√2",
+                xs.iter().map(|&x| (x, TAU * x / SQRT_2)).collect(),
+                RGBColor(0, 0, 0),
+                Style::Dashed,
+            ));
+        }
+        line_figure(
+            &out.join(file),
+            &format!("{paper}: {name} against Af ({} runs)", points.len()),
+            "x = A f (cm/s)",
+            ylabel,
+            &curves,
+            Axes::LogLog,
+            Some((x0, x1)),
+        )?;
+        figs.push(Figure {
+            file: file.into(),
+            paper,
+            caption: format!("{name} against Af, one marker/colour per frequency"),
+        });
+    }
+    let mut numbers = format!(
+        "{:<40} {:>8} {:>8} {:>5} {:>12} {:>12} {:>12} {:>12}\n",
+        "file", "A (cm)", "f (Hz)", "seed", "dy_exp (cm)", "dtau", "dV_y (cm/s)", "dp_o"
+    );
+    for p in points {
+        numbers.push_str(&format!(
+            "{:<40} {:>8} {:>8} {:>5} {:>12.5e} {:>12.5e} {:>12.5e} {:>12.5e}\n",
+            p.path
+                .file_name()
+                .map(|s| s.to_string_lossy().to_string())
+                .unwrap_or_default(),
+            p.amplitude,
+            p.frequency,
+            p.seed,
+            p.dy_exp,
+            p.dtau,
+            p.dv_y,
+            p.dp_o
+        ));
+    }
+    write_index(out, title, &figs, &numbers, "")?;
+    Ok(figs)
+}
