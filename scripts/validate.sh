@@ -21,7 +21,7 @@ runs() {
     for a in 0.01 0.02; do echo "50 $a $s"; done
   done
   for s in 1 2; do
-    for a in 0.05 0.2 0.3 0.5 0.7; do echo "20 $a $s"; done
+    for a in 0.05 0.2 0.3 0.4 0.5 0.7; do echo "20 $a $s"; done
   done
 }
 
@@ -38,7 +38,8 @@ one() {
 }
 export -f one
 export OUT GB
-runs | xargs -P "$JOBS" -L 1 bash -c 'one $0 $1 $2'
+# A run the engine stops (e.g. overlaps beyond run.max_overlap) is reported and left out.
+runs | xargs -P "$JOBS" -L 1 bash -c 'one $0 $1 $2' || echo "validate: some runs did not finish (see above)" >&2
 
 # One /analysis attribute of a file.
 attr() { h5dump -a "/analysis/$2" "$1" 2>/dev/null | awk '/\(0\):/ {print $2; exit}'; }
@@ -55,7 +56,8 @@ echo "| f (Hz) | A (cm) | quantity | grainbox (mean ± sd over seeds) |"
 echo "|---|---|---|---|"
 for cond in $(runs | awk '{print $1"_"$2}' | sort -u -t_ -k1,1nr -k2,2n); do
   f=${cond%_*}; a=${cond#*_}
-  files=$(ls "$OUT"/f${f}_A${a}_s*.h5)
+  files=$(for x in "$OUT"/f${f}_A${a}_s*.h5; do h5dump -a complete "$x" 2>/dev/null | grep -q TRUE && h5dump -a /analysis/samples "$x" >/dev/null 2>&1 && echo "$x"; done)
+  [ -n "$files" ] || { echo "| $f | $a | (no completed run) | |"; continue; }
   for k in $keys; do
     vals=$(for x in $files; do attr "$x" "$k"; done | grep -v '^$' || true)
     [ -n "$vals" ] && echo "| $f | $a | $k | $(echo "$vals" | stats) |"

@@ -337,3 +337,30 @@ fn plot_writes_every_figure_of_a_run_and_of_a_directory() {
         .unwrap()
         .contains("a0.005_f200.h5"));
 }
+
+/// physics_reference §2.2 row 3: V_y is the centre-of-mass velocity, so it must equal dy/dt.
+/// Checked against the central difference of the stored y_exp (sampled every T/100: the
+/// difference's own error for the 100 Hz motion is (ωΔt)²/6 ≈ 7e-4 of it).
+#[test]
+fn com_velocity_is_dy_dt() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = fresh(dir.path(), "v.h5");
+    let f = File::open(&p).unwrap();
+    let read = |n: &str| {
+        f.dataset(&format!("series/{n}"))
+            .unwrap()
+            .read_raw::<f64>()
+            .unwrap()
+    };
+    let (t, y, v) = (read("t"), read("y_exp"), read("v_y"));
+    let mean_v = v.iter().sum::<f64>() / v.len() as f64;
+    let dv = (v.iter().map(|x| (x - mean_v).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
+    let mut ss = 0.0;
+    for k in 1..t.len() - 1 {
+        let fd = (y[k + 1] - y[k - 1]) / (t[k + 1] - t[k - 1]);
+        ss += (fd - v[k]).powi(2);
+    }
+    let rms = (ss / (t.len() - 2) as f64).sqrt();
+    eprintln!("row 3: rms(V_y - dy/dt) / dV_y = {:.3e}", rms / dv);
+    assert!(rms < 0.01 * dv, "rms {rms} cm/s vs dV_y {dv} cm/s");
+}
