@@ -94,6 +94,66 @@ fn front_fit(map: &crate::analysis::Map, f: f64, range: Option<(f64, f64)>) -> F
     }
 }
 
+/// Scalars over the fit range that the validation table reads (physics_reference §2.2 rows
+/// 15–17, 19).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BedMetrics {
+    /// Mean over the range's height bins of (max − min over φ of ρ(y, φ)) / time-mean ρ(y).
+    pub density_variation: f64,
+    /// Circular mean over the range of φ_max(T) − φ_max(v_y), rad in (−π, π].
+    pub phase_offset: f64,
+    /// Time for the v_y crest to cross the range, periods (slope × range / 2π).
+    pub travel_periods: Option<f64>,
+    /// Slope of φ_max(y) of v_y fitted over the lower and the upper half of the range, rad/cm.
+    pub slopes_lower_upper: (Option<f64>, Option<f64>),
+}
+
+impl FieldAnalysis {
+    /// The [`BedMetrics`] over the fit range (NaN / None without a range).
+    pub fn bed_metrics(&self) -> BedMetrics {
+        let nan = BedMetrics {
+            density_variation: f64::NAN,
+            phase_offset: f64::NAN,
+            travel_periods: None,
+            slopes_lower_upper: (None, None),
+        };
+        let Some((lo, hi)) = self.fit_range else {
+            return nan;
+        };
+        let d = &self.maps.density;
+        let y = d.y_centers();
+        let inside: Vec<usize> = (0..d.y_bins())
+            .filter(|&k| y[k] >= lo && y[k] <= hi)
+            .collect();
+        let var: Vec<f64> = inside
+            .iter()
+            .map(|&k| {
+                let col: Vec<f64> = (0..d.phase_bins()).map(|p| d.get(p, k)).collect();
+                let mx = col.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                let mn = col.iter().copied().fold(f64::INFINITY, f64::min);
+                (mx - mn) / self.density_mean[k]
+            })
+            .collect();
+        let (mut c, mut s) = (0.0, 0.0);
+        for &k in &inside {
+            let dphi = self.temperature.front.phase[k] - self.v_y.front.phase[k];
+            if dphi.is_finite() {
+                c += dphi.cos();
+                s += dphi.sin();
+            }
+        }
+        let fv = &self.v_y.front;
+        let mid = 0.5 * (lo + hi);
+        let slope = |a: f64, b: f64| super::fit_line(&fv.y, &fv.phase, a, b).map(|f| f.slope);
+        BedMetrics {
+            density_variation: var.iter().sum::<f64>() / var.len() as f64,
+            phase_offset: s.atan2(c),
+            travel_periods: self.v_y.speed.map(|(_, _, f)| f.slope * (hi - lo) / TAU),
+            slopes_lower_upper: (slope(lo, mid), slope(mid, hi)),
+        }
+    }
+}
+
 impl RunAnalysis {
     /// Analyse a run file. Needs at least two samples.
     pub fn compute(run: &RunFile) -> Result<RunAnalysis, String> {
@@ -434,10 +494,27 @@ impl RunAnalysis {
         let (p, pph) = self.p_o_inst_phase.max();
         sc("max_p_o_inst", p, "dyn/cm");
         sc("phase_max_p_o_inst", pph, "rad");
+        sc(
+            "p_o_fundamental_fraction",
+            self.p_o_phase.fundamental_fraction(),
+            "1",
+        );
         if let Some(fa) = &self.fields {
+            sc("v_y_field_max", fa.maps.v_y.range().1, "cm/s");
+            sc("T_field_max", fa.maps.temperature.range().1, "cm^2/s^2");
             if let Some((lo, hi)) = fa.fit_range {
                 sc("fit_y_lo", lo, "cm");
                 sc("fit_y_hi", hi, "cm");
+                let m = fa.bed_metrics();
+                sc("density_cycle_variation", m.density_variation, "1");
+                sc("phi_max_T_minus_v_y", m.phase_offset, "rad");
+                if let Some(t) = m.travel_periods {
+                    sc("travel_periods_v_y", t, "1");
+                }
+                if let (Some(a), Some(b)) = m.slopes_lower_upper {
+                    sc("phi_max_slope_v_y_lower", a, "rad/cm");
+                    sc("phi_max_slope_v_y_upper", b, "rad/cm");
+                }
             }
             for (n, ff) in [("v_y", &fa.v_y), ("T", &fa.temperature)] {
                 if let Some((c, e, fit)) = ff.speed {
