@@ -130,13 +130,8 @@ pub struct PhaseAverage {
     pub count: Vec<usize>,
 }
 
-/// Phase of time `t` (s) for drive frequency `f` (Hz): φ = 2π f t mod 2π, rad (plate
-/// y_b = A sin φ).
-pub fn drive_phase(t: f64, f: f64) -> f64 {
-    (TAU * (f * t).fract()).rem_euclid(TAU)
-}
-
-/// Phase-average `x(t)` over the cycles of drive frequency `f` (Hz) in `bins` equal bins.
+/// Phase-average `x(t)` over the cycles of drive frequency `f` (Hz) in `bins` equal bins of the
+/// drive phase φ = 2πft mod 2π (rad; plate y_b = A sin φ, t from the start of the drive).
 ///
 /// Samples taken at exact multiples of the bin width (the protocol samples at k/(f·bins))
 /// sit on bin edges; a shift of 10⁻⁶ bin puts each in the bin it starts, whatever the rounding
