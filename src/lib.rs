@@ -4,9 +4,11 @@
 //!
 //! Data flow: TOML → [`config::Scene`] → [`protocol::build`] → [`simulation::Simulation`] stepped by
 //! [`protocol::run`] → [`observe`] samples and fields → a [`protocol::Sink`] such as
-//! [`output::H5Writer`].
+//! [`output::H5Writer`]. [`sweep`] runs many scenes (resumable, shardable for job arrays);
+//! [`results`] reads finished files back; [`compare`] says whether two runs agree.
 
 pub mod accuracy;
+pub mod compare;
 pub mod config;
 pub mod contact;
 pub mod integrate;
@@ -14,9 +16,11 @@ pub mod neighbor;
 pub mod observe;
 pub mod output;
 pub mod protocol;
+pub mod results;
 pub mod rng;
 pub mod simulation;
 pub mod state;
+pub mod sweep;
 pub mod wall;
 
 /// Program version, stored in every output file.

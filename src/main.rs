@@ -8,9 +8,11 @@ use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use grainbox::accuracy;
+use grainbox::compare;
 use grainbox::config::Scene;
 use grainbox::output::H5Writer;
 use grainbox::protocol::{self, Phase, Progress};
+use grainbox::sweep;
 
 #[derive(Parser)]
 #[command(
@@ -57,7 +59,64 @@ enum Command {
         /// Print where a step's time goes (predict / neighbours / forces / correct / observe).
         #[arg(long)]
         profile: bool,
+        /// Regenerate a stored reference run: write CONFIG's `.h5` next to it
+        /// (tests/reference/X.toml → tests/reference/X.h5). A deliberate, reviewed act.
+        #[arg(long, conflicts_with = "out")]
+        update_reference: bool,
     },
+    /// Run a parameter sweep (resumable; --shard for job arrays), or emit a Slurm script, or
+    /// collect the summary tables.
+    Sweep(SweepArgs),
+    /// Compare two runs: sample by sample within a tolerance, and summary statistics within
+    /// their statistical error. Exit 0 agree, 1 differ (with a table), 2 unusable input.
+    Compare {
+        /// Reference run (HDF5).
+        a: PathBuf,
+        /// Run to check (HDF5).
+        b: PathBuf,
+        /// Sample-by-sample tolerance, relative to each series' RMS.
+        #[arg(long, default_value_t = 1e-9)]
+        tolerance: f64,
+        /// Statistics agree within this many combined standard errors.
+        #[arg(long, default_value_t = 4.0)]
+        sigmas: f64,
+        /// Only the statistical comparison (for builds that change round-off).
+        #[arg(long)]
+        statistical: bool,
+        /// Print every compared quantity, not only those that differ.
+        #[arg(long)]
+        all: bool,
+    },
+}
+
+#[derive(clap::Args)]
+struct SweepArgs {
+    /// Sweep file (TOML: base, [grid], [[points]], [slurm], out).
+    file: PathBuf,
+    /// Runs at once (default: all cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Only the points with index ≡ i (mod n); i from 0 (i = n also means 0, for 1-based arrays).
+    #[arg(long, value_name = "i/n")]
+    shard: Option<grainbox::sweep::Shard>,
+    /// Rerun points whose file is complete (the old file is replaced only when the new one is).
+    #[arg(long)]
+    force: bool,
+    /// Output directory (overrides the sweep file's `out`).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print an sbatch job-array script for the sweep on stdout instead of running.
+    #[arg(long, conflicts_with_all = ["summary", "list"])]
+    emit_slurm: bool,
+    /// Collect the completed runs into summary.csv, summary_mean.csv and summary.h5.
+    #[arg(long, conflicts_with = "list")]
+    summary: bool,
+    /// List the points (index, name, file, status) instead of running.
+    #[arg(long)]
+    list: bool,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
 }
 
 /// Exit code for bad input (config, usage).
@@ -310,9 +369,12 @@ fn main() -> ExitCode {
             out,
             quiet,
             profile,
+            update_reference,
         } => match load(&scene) {
             Ok(s) => run(
-                if let Some(o) = out {
+                if update_reference {
+                    s.with_output_path(scene.config.with_extension("h5"))
+                } else if let Some(o) = out {
                     s.with_output_path(o)
                 } else {
                     s
@@ -322,5 +384,219 @@ fn main() -> ExitCode {
             ),
             Err(code) => code,
         },
+        Command::Sweep(args) => sweep(args),
+        Command::Compare {
+            a,
+            b,
+            tolerance,
+            sigmas,
+            statistical,
+            all,
+        } => {
+            if !(tolerance >= 0.0 && sigmas > 0.0) {
+                eprintln!("grainbox: --tolerance must be >= 0 and --sigmas > 0");
+                return ExitCode::from(EXIT_INPUT);
+            }
+            let opts = compare::Options {
+                tolerance,
+                sigmas,
+                statistical_only: statistical,
+            };
+            match compare::compare(&a, &b, &opts) {
+                Err(e) => {
+                    eprintln!("grainbox: {e}");
+                    ExitCode::from(EXIT_INPUT)
+                }
+                Ok(r) => {
+                    for d in &r.config_differences {
+                        println!("config differs: {d}");
+                    }
+                    let n = r.samples.len() + r.statistics.len();
+                    if r.agree() {
+                        if all {
+                            print!("{}", r.table(true));
+                        }
+                        println!(
+                            "agree: {} arrays within {tolerance:e} of their RMS, {} statistics within {sigmas} σ ({} batches)",
+                            r.samples.len(),
+                            r.statistics.len(),
+                            r.batches
+                        );
+                        ExitCode::SUCCESS
+                    } else {
+                        print!("{}", r.table(all));
+                        let bad = r
+                            .samples
+                            .iter()
+                            .chain(&r.statistics)
+                            .filter(|x| !x.agree)
+                            .count();
+                        println!("differ: {bad} of {n} compared quantities");
+                        ExitCode::from(1)
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// `grainbox sweep`: list, emit a Slurm script, summarise, or run.
+fn sweep(args: SweepArgs) -> ExitCode {
+    let plan = match sweep::Plan::load(&args.file, args.out.as_deref()) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("grainbox: {e}");
+            return ExitCode::from(EXIT_INPUT);
+        }
+    };
+    if args.list {
+        for p in plan.shard(args.shard) {
+            let status = match grainbox::results::RunFile::status(p.path()) {
+                grainbox::results::Status::Missing => "missing",
+                grainbox::results::Status::Incomplete(_) => "incomplete",
+                grainbox::results::Status::Complete(_) => "complete",
+            };
+            println!("{}\t{}\t{}\t{status}", p.index, p.name, p.path().display());
+        }
+        return ExitCode::SUCCESS;
+    }
+    if args.emit_slurm {
+        let exe = std::env::current_exe().unwrap_or_else(|_| PathBuf::from("grainbox"));
+        let cwd = std::env::current_dir().unwrap_or_else(|_| PathBuf::from("."));
+        return match sweep::slurm_script(&plan, &exe, &cwd) {
+            Ok(s) => {
+                print!("{s}");
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("grainbox: {e}");
+                ExitCode::from(EXIT_RUNTIME)
+            }
+        };
+    }
+    if args.summary {
+        let s = match sweep::summary(&plan) {
+            Ok(s) => s,
+            Err(e) => {
+                eprintln!("grainbox: {e}");
+                return ExitCode::from(EXIT_RUNTIME);
+            }
+        };
+        match sweep::write_summary(&plan, &s) {
+            Ok(paths) => {
+                let done = plan.points.len() - s.missing.len();
+                println!("{done} of {} points complete", plan.points.len());
+                if !s.missing.is_empty() {
+                    let names: Vec<&str> = s
+                        .missing
+                        .iter()
+                        .map(|&i| plan.points[i].name.as_str())
+                        .collect();
+                    println!("missing: {}", names.join(" "));
+                }
+                for p in paths {
+                    println!("wrote {}", p.display());
+                }
+                return ExitCode::SUCCESS;
+            }
+            Err(e) => {
+                eprintln!("grainbox: {e}");
+                return ExitCode::from(EXIT_RUNTIME);
+            }
+        }
+    }
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if jobs == 0 {
+        eprintln!("grainbox: --jobs 0: need at least one worker");
+        return ExitCode::from(EXIT_INPUT);
+    }
+    let opts = sweep::Options {
+        jobs,
+        shard: args.shard,
+        force: args.force,
+    };
+    let bar = ProgressBar::new(1);
+    if args.quiet {
+        bar.set_draw_target(ProgressDrawTarget::hidden());
+    }
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{msg} [{bar:40}] elapsed {elapsed_precise} eta {eta_precise}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    // Position = particle-steps done, so the ETA weighs long and short points fairly.
+    let state = std::sync::Mutex::new((0usize, 0usize, 0usize));
+    let t0 = Instant::now();
+    let progress = |ev: sweep::Event| match ev {
+        sweep::Event::Start {
+            to_run,
+            skipped,
+            cost,
+        } => {
+            let shard = args.shard.map_or(String::new(), |s| {
+                format!(" (shard {}/{})", s.index, s.count)
+            });
+            // suspend + println: the lines reach stdout even when the bar is hidden (no TTY,
+            // Slurm logs), and never interleave with the bar.
+            bar.suspend(|| {
+                println!(
+                    "sweep {}{shard}: {to_run} to run, skipped {skipped} completed",
+                    plan.path.display()
+                )
+            });
+            bar.set_length(cost.max(1.0) as u64);
+            if let Ok(mut st) = state.lock() {
+                st.0 = to_run;
+            }
+            bar.set_message(format!("points 0/{to_run}"));
+        }
+        sweep::Event::Done { point, result } => {
+            bar.inc(point.cost() as u64);
+            let mut st = state.lock().unwrap_or_else(|e| e.into_inner());
+            st.1 += 1;
+            match &result.outcome {
+                Ok(()) => bar.suspend(|| {
+                    println!(
+                        "ran {} {} ({:.1} s)",
+                        point.index, point.name, result.seconds
+                    )
+                }),
+                Err(e) => {
+                    st.2 += 1;
+                    bar.suspend(|| println!("failed {} {}: {e}", point.index, point.name));
+                }
+            }
+            let failed = if st.2 > 0 {
+                format!(", {} failed", st.2)
+            } else {
+                String::new()
+            };
+            bar.set_message(format!("points {}/{}{failed}", st.1, st.0));
+        }
+    };
+    let report = match sweep::run(&plan, &opts, &progress) {
+        Ok(r) => r,
+        Err(e) => {
+            bar.abandon();
+            eprintln!("grainbox: {e}");
+            return ExitCode::from(EXIT_INPUT);
+        }
+    };
+    bar.finish_and_clear();
+    let failed = report.failed().count();
+    println!(
+        "done: ran {} points ({failed} failed), skipped {} completed, wall {:.1} s",
+        report.ran.len(),
+        report.skipped.len(),
+        t0.elapsed().as_secs_f64()
+    );
+    if failed > 0 {
+        ExitCode::from(EXIT_RUNTIME)
+    } else {
+        ExitCode::SUCCESS
     }
 }

@@ -1,0 +1,355 @@
+//! Comparing two runs (`grainbox compare A.h5 B.h5`): are they the same physics?
+//!
+//! Two levels:
+//!
+//! * **Sample by sample** — every `/series/*` and `/fields/*` value of A against B, within a
+//!   tolerance relative to the RMS of the series: `|a_i − b_i| ≤ tolerance · max(rms_A, rms_B)`
+//!   (NaN equals NaN). The same build and scene reproduce a run bit for bit, so this is the
+//!   regression test for the same build. Granular dynamics are chaotic: any change of round-off
+//!   (compiler, instruction set, summation order) makes trajectories part after a few thousand
+//!   collisions, so this level is expected to fail across such changes.
+//! * **Statistical** — the summary statistics of each series, mean and fluctuation
+//!   δq = √(⟨q²⟩ − ⟨q⟩²) of y_exp, V_y, τ, p_o and p_o_inst, computed from the series, must
+//!   agree within their statistical error. The error is estimated by batch means: the measured
+//!   cycles are cut into `B` ≤ 20 batches of whole cycles, the statistic is computed per batch,
+//!   and its standard error is the batches' standard deviation / √B. A and B agree on a
+//!   statistic when `|s_A − s_B| ≤ sigmas · √(se_A² + se_B²)`. This is the test for builds that
+//!   change round-off but not the physics.
+//!
+//! By default both levels must agree; `statistical_only` asks only for the second.
+
+use std::path::Path;
+
+use crate::results::RunFile;
+
+/// Comparison settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Options {
+    /// Relative tolerance of the sample-by-sample level (relative to the series' RMS).
+    pub tolerance: f64,
+    /// Allowed distance of two statistics, in combined standard errors.
+    pub sigmas: f64,
+    /// Skip the sample-by-sample level.
+    pub statistical_only: bool,
+}
+
+impl Default for Options {
+    fn default() -> Options {
+        Options {
+            tolerance: 1e-9,
+            sigmas: 4.0,
+            statistical_only: false,
+        }
+    }
+}
+
+/// One compared quantity.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row {
+    /// What: `series y_exp`, `mean tau`, `fluctuation p_o`, ...
+    pub what: String,
+    /// Units of a and b.
+    pub units: &'static str,
+    /// Value in A (for series: the RMS; for statistics: the statistic).
+    pub a: f64,
+    /// Value in B.
+    pub b: f64,
+    /// How far apart, in words (`max |Δ|/rms 3e-2 at sample 812`, `2.1 σ`).
+    pub distance: String,
+    /// Within the tolerance.
+    pub agree: bool,
+}
+
+/// The result of [`compare`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Report {
+    /// Sample-by-sample rows (empty with `statistical_only`).
+    pub samples: Vec<Row>,
+    /// Statistical rows.
+    pub statistics: Vec<Row>,
+    /// Config keys whose values differ (`key: a vs b`), for information; output.path ignored.
+    pub config_differences: Vec<String>,
+    /// Batches used for the statistical errors.
+    pub batches: usize,
+}
+
+impl Report {
+    /// Every row agrees.
+    pub fn agree(&self) -> bool {
+        self.samples.iter().chain(&self.statistics).all(|r| r.agree)
+    }
+
+    /// A text table of the rows that disagree (all rows with `all`).
+    pub fn table(&self, all: bool) -> String {
+        let mut s = format!(
+            "{:<24} {:>14} {:>14}  {:<10} {}\n",
+            "quantity", "A", "B", "units", "distance"
+        );
+        for r in self.samples.iter().chain(&self.statistics) {
+            if all || !r.agree {
+                s.push_str(&format!(
+                    "{:<24} {:>14.6e} {:>14.6e}  {:<10} {}{}\n",
+                    r.what,
+                    r.a,
+                    r.b,
+                    r.units,
+                    r.distance,
+                    if r.agree { "" } else { "   DIFFERS" }
+                ));
+            }
+        }
+        s
+    }
+}
+
+fn rms(x: &[f64]) -> f64 {
+    let finite: Vec<f64> = x.iter().copied().filter(|v| v.is_finite()).collect();
+    if finite.is_empty() {
+        return 0.0;
+    }
+    (finite.iter().map(|v| v * v).sum::<f64>() / finite.len() as f64).sqrt()
+}
+
+/// Sample-by-sample comparison of one array.
+fn compare_samples(what: String, units: &'static str, a: &[f64], b: &[f64], tol: f64) -> Row {
+    let (ra, rb) = (rms(a), rms(b));
+    if a.len() != b.len() {
+        return Row {
+            what,
+            units,
+            a: ra,
+            b: rb,
+            distance: format!("{} vs {} values", a.len(), b.len()),
+            agree: false,
+        };
+    }
+    let scale = ra.max(rb).max(f64::MIN_POSITIVE);
+    let (mut worst, mut at, mut over) = (0.0f64, 0usize, 0usize);
+    for (i, (x, y)) in a.iter().zip(b).enumerate() {
+        let d = if x.is_nan() && y.is_nan() {
+            0.0
+        } else if x.is_nan() || y.is_nan() {
+            f64::INFINITY
+        } else {
+            (x - y).abs() / scale
+        };
+        if d > tol {
+            over += 1;
+        }
+        if d > worst {
+            worst = d;
+            at = i;
+        }
+    }
+    Row {
+        what,
+        units,
+        a: ra,
+        b: rb,
+        distance: if worst == 0.0 {
+            "identical".into()
+        } else {
+            format!(
+                "max |Δ|/rms {worst:.2e} at {at}; {over} of {} beyond tolerance",
+                a.len()
+            )
+        },
+        agree: over == 0,
+    }
+}
+
+/// Mean and fluctuation of a slice.
+fn mean_fluct(x: &[f64]) -> (f64, f64) {
+    crate::observe::mean_std(x)
+}
+
+/// (mean, se of mean, fluctuation, se of fluctuation) of a series by batch means.
+fn batch_stats(x: &[f64], batches: usize) -> (f64, f64, f64, f64) {
+    let (m, s) = mean_fluct(x);
+    let len = x.len() / batches;
+    let per: Vec<(f64, f64)> = (0..batches)
+        .map(|k| mean_fluct(&x[k * len..(k + 1) * len]))
+        .collect();
+    let ms: Vec<f64> = per.iter().map(|p| p.0).collect();
+    let ss: Vec<f64> = per.iter().map(|p| p.1).collect();
+    let se = |v: &[f64]| crate::sweep::mean_and_standard_error(v).1;
+    (m, se(&ms), s, se(&ss))
+}
+
+/// Compare runs `a` and `b`. `Err` is a one-line reason why an input is unusable (missing, not
+/// HDF5, not a grainbox run, incomplete, truncated, too short for statistics).
+pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
+    let open = |p: &Path| -> Result<RunFile, String> {
+        let f = RunFile::open(p)?;
+        if !f.complete {
+            return Err(format!(
+                "{}: complete = false: the run was killed, failed or is still running",
+                p.display()
+            ));
+        }
+        Ok(f)
+    };
+    let (fa, fb) = (open(a)?, open(b)?);
+    let (sa, sb) = (fa.series()?, fb.series()?);
+    let (qa, qb) = (fa.fields()?, fb.fields()?);
+
+    let mut config_differences = Vec::new();
+    let mut la = Vec::new();
+    let mut lb = Vec::new();
+    flatten("", &fa.config, &mut la);
+    flatten("", &fb.config, &mut lb);
+    let mut keys: Vec<&String> = la.iter().chain(&lb).map(|(k, _)| k).collect();
+    keys.sort();
+    keys.dedup();
+    for k in keys {
+        if k == "output.path" {
+            continue;
+        }
+        let va = la.iter().find(|(q, _)| q == k).map(|(_, v)| v.as_str());
+        let vb = lb.iter().find(|(q, _)| q == k).map(|(_, v)| v.as_str());
+        if va != vb {
+            config_differences.push(format!(
+                "{k}: {} vs {}",
+                va.unwrap_or("(default)"),
+                vb.unwrap_or("(default)")
+            ));
+        }
+    }
+
+    let units = |name: &str| {
+        crate::observe::SERIES
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map_or("", |(_, u)| *u)
+    };
+    let mut samples = Vec::new();
+    if !opts.statistical_only {
+        for ((name, x), (_, y)) in sa.iter().zip(&sb) {
+            samples.push(compare_samples(
+                format!("series {name}"),
+                units(name),
+                x,
+                y,
+                opts.tolerance,
+            ));
+        }
+        for ((name, x), (_, y)) in qa.iter().zip(&qb) {
+            let u = match *name {
+                "density" => "1",
+                "v_y" => "cm/s",
+                _ => "cm^2/s^2",
+            };
+            samples.push(compare_samples(
+                format!("field {name}"),
+                u,
+                x,
+                y,
+                opts.tolerance,
+            ));
+        }
+    }
+
+    // Batches of whole cycles: the fewest cycles of the two runs, at most 20 batches.
+    let spc = |f: &RunFile| f.config_f64("run.samples_per_cycle").unwrap_or(100.0) as usize;
+    let cycles = |f: &RunFile, n: usize| n / spc(f).max(1);
+    let na = sa[0].1.len();
+    let nb = sb[0].1.len();
+    let c = cycles(&fa, na).min(cycles(&fb, nb));
+    if c < 4 {
+        return Err(format!(
+            "{}: {c} measured cycles: at least 4 are needed to estimate statistical errors",
+            if cycles(&fa, na) < 4 { a } else { b }.display()
+        ));
+    }
+    let batches = c.min(20);
+    let mut statistics = Vec::new();
+    for name in ["y_exp", "v_y", "tau", "p_o", "p_o_inst"] {
+        let get = |s: &[(&str, Vec<f64>)], f: &RunFile| {
+            let x = &s
+                .iter()
+                .find(|(n, _)| *n == name)
+                .expect("series present")
+                .1;
+            // Use whole cycles only, so every batch covers the same phases.
+            let keep = (x.len() / spc(f).max(1) / batches) * batches * spc(f).max(1);
+            batch_stats(&x[..keep], batches)
+        };
+        let (ma, ema, fa_, efa) = get(&sa, &fa);
+        let (mb, emb, fb_, efb) = get(&sb, &fb);
+        for (kind, x, ex, y, ey) in [
+            ("mean", ma, ema, mb, emb),
+            ("fluctuation", fa_, efa, fb_, efb),
+        ] {
+            let err = (ex * ex + ey * ey).sqrt();
+            let d = (x - y).abs();
+            let (agree, distance) = if d == 0.0 {
+                (true, "identical".to_string())
+            } else if err > 0.0 && err.is_finite() {
+                let z = d / err;
+                (z <= opts.sigmas, format!("{z:.2} σ (σ = {err:.3e})"))
+            } else {
+                (false, "differs, no statistical error".to_string())
+            };
+            statistics.push(Row {
+                what: format!("{kind} {name}"),
+                units: units(name),
+                a: x,
+                b: y,
+                distance,
+                agree,
+            });
+        }
+    }
+    Ok(Report {
+        samples,
+        statistics,
+        config_differences,
+        batches,
+    })
+}
+
+fn flatten(prefix: &str, t: &toml::Table, out: &mut Vec<(String, String)>) {
+    for (k, v) in t {
+        let key = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
+        match v {
+            toml::Value::Table(sub) => flatten(&key, sub, out),
+            _ => out.push((key, v.to_string())),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn samples_agree_within_tolerance_and_count_outliers() {
+        let a = [1.0, -1.0, 1.0, f64::NAN];
+        let b = [1.0, -1.0 + 1e-12, 1.0, f64::NAN];
+        assert!(compare_samples("x".into(), "", &a, &b, 1e-9).agree);
+        let c = [1.0, -1.0, 1.1, f64::NAN];
+        let r = compare_samples("x".into(), "", &a, &c, 1e-9);
+        assert!(!r.agree);
+        assert!(r.distance.contains("1 of 4"), "{}", r.distance);
+        assert!(!compare_samples("x".into(), "", &a, &a[..3], 1e-9).agree);
+        assert!(!compare_samples("x".into(), "", &a, &[1.0, -1.0, 1.0, 0.0], 1e-9).agree);
+    }
+
+    #[test]
+    fn batch_errors_of_white_noise_scale_as_one_over_root_n() {
+        // Independent uniform values on [0, 1): mean 1/2, std 1/√12; the standard error of the
+        // mean of 20 000 values is 1/√(12 · 20 000) = 2.04e-3.
+        let mut rng = crate::rng::Rng::new(3);
+        let x: Vec<f64> = (0..20_000).map(|_| rng.uniform()).collect();
+        let (m, se, s, _) = batch_stats(&x, 20);
+        assert!((m - 0.5).abs() < 4.0 * se);
+        assert!((s - (1.0f64 / 12.0).sqrt()).abs() < 0.01);
+        let expected = (1.0 / (12.0 * 20_000.0f64)).sqrt();
+        // The batch estimate from 20 batches is good to ~ 1/√(2·19) ≈ 16 %; allow 50 %.
+        assert!((se / expected - 1.0).abs() < 0.5, "se {se} vs {expected}");
+    }
+}
