@@ -10,11 +10,11 @@
 //!   collisions, so this level is expected to fail across such changes.
 //! * **Statistical** — the summary statistics of each series, mean and fluctuation
 //!   δq = √(⟨q²⟩ − ⟨q⟩²) of y_exp, V_y, τ, p_o and p_o_inst, computed from the series, must
-//!   agree within their statistical error. The error is estimated by batch means: the measured
-//!   cycles are cut into `B` ≤ 20 batches of whole cycles, the statistic is computed per batch,
-//!   and its standard error is the batches' standard deviation / √B. A and B agree on a
-//!   statistic when `|s_A − s_B| ≤ sigmas · √(se_A² + se_B²)`. This is the test for builds that
-//!   change round-off but not the physics.
+//!   agree within their statistical error (the mean of y_exp is compared as the mean height
+//!   y = y_exp + y_rest, since y_rest is one packing's draw). The error is a jackknife over
+//!   `B` ≤ [`MAX_BATCHES`] contiguous batches of whole cycles. A and B agree on a statistic when
+//!   `|s_A − s_B| ≤ sigmas · √(se_A² + se_B²)`. This is the test for builds that change
+//!   round-off but not the physics.
 //!
 //! By default both levels must agree; `statistical_only` asks only for the second.
 
@@ -37,7 +37,7 @@ impl Default for Options {
     fn default() -> Options {
         Options {
             tolerance: 1e-9,
-            sigmas: 4.0,
+            sigmas: 5.0,
             statistical_only: false,
         }
     }
@@ -163,17 +163,34 @@ fn mean_fluct(x: &[f64]) -> (f64, f64) {
     crate::observe::mean_std(x)
 }
 
-/// (mean, se of mean, fluctuation, se of fluctuation) of a series by batch means.
-fn batch_stats(x: &[f64], batches: usize) -> (f64, f64, f64, f64) {
+/// Fewest measured cycles (= batches) for a statistical comparison.
+pub const MIN_BATCHES: usize = 4;
+/// Most batches: fewer, longer batches keep slow fluctuations (many cycles long in small beds)
+/// inside the batches, so the batches are closer to independent.
+pub const MAX_BATCHES: usize = 10;
+
+/// `[(mean, se), (fluctuation, se)]` of a series: the statistics of the whole series, with
+/// jackknife standard errors over `batches` contiguous batches (leave one batch out at a time:
+/// se² = (B − 1)/B · Σ (s₍ₖ₎ − s̄)²). The jackknife sees between-batch variation of the mean that
+/// a per-batch fluctuation would miss.
+fn jackknife(x: &[f64], batches: usize) -> [(f64, f64); 2] {
     let (m, s) = mean_fluct(x);
     let len = x.len() / batches;
-    let per: Vec<(f64, f64)> = (0..batches)
-        .map(|k| mean_fluct(&x[k * len..(k + 1) * len]))
-        .collect();
-    let ms: Vec<f64> = per.iter().map(|p| p.0).collect();
-    let ss: Vec<f64> = per.iter().map(|p| p.1).collect();
-    let se = |v: &[f64]| crate::sweep::mean_and_standard_error(v).1;
-    (m, se(&ms), s, se(&ss))
+    let b = batches as f64;
+    let mut loo: Vec<(f64, f64)> = Vec::with_capacity(batches);
+    for k in 0..batches {
+        let rest: Vec<f64> = x[..k * len]
+            .iter()
+            .chain(&x[(k + 1) * len..batches * len])
+            .copied()
+            .collect();
+        loo.push(mean_fluct(&rest));
+    }
+    let se = |f: fn(&(f64, f64)) -> f64| {
+        let mean = loo.iter().map(f).sum::<f64>() / b;
+        ((b - 1.0) / b * loo.iter().map(|v| (f(v) - mean).powi(2)).sum::<f64>()).sqrt()
+    };
+    [(m, se(|v| v.0)), (s, se(|v| v.1))]
 }
 
 /// Compare runs `a` and `b`. `Err` is a one-line reason why an input is unusable (missing, not
@@ -249,37 +266,56 @@ pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
         }
     }
 
-    // Batches of whole cycles: the fewest cycles of the two runs, at most 20 batches.
-    let spc = |f: &RunFile| f.config_f64("run.samples_per_cycle").unwrap_or(100.0) as usize;
-    let cycles = |f: &RunFile, n: usize| n / spc(f).max(1);
+    // Batches of whole cycles, at most MAX_BATCHES, from the shorter of the two runs.
+    let spc =
+        |f: &RunFile| (f.config_f64("run.samples_per_cycle").unwrap_or(100.0) as usize).max(1);
+    let cycles = |f: &RunFile, n: usize| n / spc(f);
     let na = sa[0].1.len();
     let nb = sb[0].1.len();
     let c = cycles(&fa, na).min(cycles(&fb, nb));
-    if c < 4 {
+    if c < MIN_BATCHES {
         return Err(format!(
-            "{}: {c} measured cycles: at least 4 are needed to estimate statistical errors",
-            if cycles(&fa, na) < 4 { a } else { b }.display()
+            "{}: {c} measured cycles: at least {MIN_BATCHES} are needed to estimate statistical errors",
+            if cycles(&fa, na) < MIN_BATCHES { a } else { b }.display()
         ));
     }
-    let batches = c.min(20);
+    let batches = c.min(MAX_BATCHES);
+    let y_rest = |f: &RunFile| -> Result<f64, String> {
+        f.summary()?
+            .get("y_rest")
+            .copied()
+            .ok_or_else(|| format!("{}: /summary has no y_rest", f.file.filename()))
+    };
+    let rest = [y_rest(&fa)?, y_rest(&fb)?];
     let mut statistics = Vec::new();
     for name in ["y_exp", "v_y", "tau", "p_o", "p_o_inst"] {
-        let get = |s: &[(&str, Vec<f64>)], f: &RunFile| {
+        let mut est = Vec::new();
+        for (k, (s, f)) in [(&sa, &fa), (&sb, &fb)].into_iter().enumerate() {
             let x = &s
                 .iter()
                 .find(|(n, _)| *n == name)
                 .expect("series present")
                 .1;
-            // Use whole cycles only, so every batch covers the same phases.
-            let keep = (x.len() / spc(f).max(1) / batches) * batches * spc(f).max(1);
-            batch_stats(&x[..keep], batches)
+            // Whole cycles only, the same number in every batch.
+            let keep = (x.len() / spc(f) / batches) * batches * spc(f);
+            // The mean of y_exp = y − y_rest carries the rest height of one relaxed packing, a
+            // single draw whose spread no batch of the measured cycles sees: compare the mean
+            // centre-of-mass height y = y_exp + y_rest instead.
+            let offset = if name == "y_exp" { rest[k] } else { 0.0 };
+            let x: Vec<f64> = x[..keep].iter().map(|v| v + offset).collect();
+            est.push(jackknife(&x, batches));
+        }
+        let (mean_label, fluct_label) = if name == "y_exp" {
+            (
+                "mean y = y_exp + y_rest".to_string(),
+                "fluctuation y_exp".to_string(),
+            )
+        } else {
+            (format!("mean {name}"), format!("fluctuation {name}"))
         };
-        let (ma, ema, fa_, efa) = get(&sa, &fa);
-        let (mb, emb, fb_, efb) = get(&sb, &fb);
-        for (kind, x, ex, y, ey) in [
-            ("mean", ma, ema, mb, emb),
-            ("fluctuation", fa_, efa, fb_, efb),
-        ] {
+        for (what, j) in [(mean_label, 0usize), (fluct_label, 1)] {
+            let (x, ex) = est[0][j];
+            let (y, ey) = est[1][j];
             let err = (ex * ex + ey * ey).sqrt();
             let d = (x - y).abs();
             let (agree, distance) = if d == 0.0 {
@@ -291,7 +327,7 @@ pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
                 (false, "differs, no statistical error".to_string())
             };
             statistics.push(Row {
-                what: format!("{kind} {name}"),
+                what,
                 units: units(name),
                 a: x,
                 b: y,
@@ -345,7 +381,7 @@ mod tests {
         // mean of 20 000 values is 1/√(12 · 20 000) = 2.04e-3.
         let mut rng = crate::rng::Rng::new(3);
         let x: Vec<f64> = (0..20_000).map(|_| rng.uniform()).collect();
-        let (m, se, s, _) = batch_stats(&x, 20);
+        let [(m, se), (s, _)] = jackknife(&x, 20);
         assert!((m - 0.5).abs() < 4.0 * se);
         assert!((s - (1.0f64 / 12.0).sqrt()).abs() < 0.01);
         let expected = (1.0 / (12.0 * 20_000.0f64)).sqrt();

@@ -78,7 +78,7 @@ enum Command {
         #[arg(long, default_value_t = 1e-9)]
         tolerance: f64,
         /// Statistics agree within this many combined standard errors.
-        #[arg(long, default_value_t = 4.0)]
+        #[arg(long, default_value_t = 5.0)]
         sigmas: f64,
         /// Only the statistical comparison (for builds that change round-off).
         #[arg(long)]

@@ -70,7 +70,8 @@ impl RunFile {
                 "{p}: not an HDF5 file (or truncated before its superblock)"
             ));
         }
-        let file = File::open(path).map_err(|e| format!("{p}: cannot open as HDF5: {e}"))?;
+        let file = File::open(path)
+            .map_err(|e| format!("{p}: cannot open as HDF5 (truncated or corrupt?): {e}"))?;
         let config_text = read_string_attr(&file, "config")
             .map_err(|_| format!("{p}: not a grainbox run file (no root attribute `config`)"))?;
         let complete = file
