@@ -211,10 +211,7 @@ pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
     let (qa, qb) = (fa.fields()?, fb.fields()?);
 
     let mut config_differences = Vec::new();
-    let mut la = Vec::new();
-    let mut lb = Vec::new();
-    flatten("", &fa.config, &mut la);
-    flatten("", &fb.config, &mut lb);
+    let (la, lb) = (flatten(&fa.config), flatten(&fb.config));
     let mut keys: Vec<&String> = la.iter().chain(&lb).map(|(k, _)| k).collect();
     keys.sort();
     keys.dedup();
@@ -344,18 +341,14 @@ pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
     })
 }
 
-fn flatten(prefix: &str, t: &toml::Table, out: &mut Vec<(String, String)>) {
-    for (k, v) in t {
-        let key = if prefix.is_empty() {
-            k.clone()
-        } else {
-            format!("{prefix}.{k}")
-        };
-        match v {
-            toml::Value::Table(sub) => flatten(&key, sub, out),
-            _ => out.push((key, v.to_string())),
-        }
-    }
+/// (dotted key, value as TOML text) of every leaf of a config.
+fn flatten(t: &toml::Table) -> Vec<(String, String)> {
+    let mut leaves = Vec::new();
+    crate::config::leaf_paths("", t, &mut leaves);
+    leaves
+        .into_iter()
+        .map(|(k, v)| (k, v.to_string()))
+        .collect()
 }
 
 #[cfg(test)]

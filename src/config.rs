@@ -220,7 +220,9 @@ struct Sourced {
     origins: BTreeMap<String, Origin>,
 }
 
-fn leaf_paths(prefix: &str, t: &toml::Table, out: &mut Vec<(String, toml::Value)>) {
+/// Every leaf of a TOML table as (dotted key, value), depth first: `[a] b = 1` and `"a.b" = 1`
+/// both give `("a.b", 1)`. Used for `--set` keys, sweep grids and config comparisons.
+pub fn leaf_paths(prefix: &str, t: &toml::Table, out: &mut Vec<(String, toml::Value)>) {
     for (k, v) in t {
         let p = if prefix.is_empty() {
             k.clone()

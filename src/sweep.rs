@@ -58,7 +58,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
 
-use crate::config::Scene;
+use crate::config::{leaf_paths as leaves, Scene};
 use crate::output::H5Writer;
 use crate::protocol::{self, Silent};
 use crate::results::{self, Column, ColumnData, RunFile, Status};
@@ -128,22 +128,6 @@ pub struct Plan {
     pub points: Vec<Point>,
     /// Cluster settings.
     pub slurm: Slurm,
-}
-
-/// Leaves of a TOML table as (dotted key, value): `drive.amplitude = [..]` and
-/// `"drive.amplitude" = [..]` give the same key.
-fn leaves(prefix: &str, t: &toml::Table, out: &mut Vec<(String, toml::Value)>) {
-    for (k, v) in t {
-        let key = if prefix.is_empty() {
-            k.clone()
-        } else {
-            format!("{prefix}.{k}")
-        };
-        match v {
-            toml::Value::Table(sub) => leaves(&key, sub, out),
-            _ => out.push((key, v.clone())),
-        }
-    }
 }
 
 /// A key's values: a list, or one value.
@@ -652,7 +636,15 @@ pub fn run(
                 let Some(&i) = order.get(k) else { break };
                 let point = todo[i];
                 let t0 = Instant::now();
-                let outcome = run_point(point);
+                // A bug in one run must not take the other points down with it.
+                let outcome =
+                    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_point(point)))
+                        .unwrap_or_else(|_| {
+                            Err(format!(
+                                "internal error (panic) while running; {} is incomplete",
+                                point.part_path().display()
+                            ))
+                        });
                 let result = PointResult {
                     index: point.index,
                     seconds: t0.elapsed().as_secs_f64(),
