@@ -450,13 +450,26 @@ fn sweep(args: SweepArgs) -> ExitCode {
         }
     };
     if args.list {
+        use std::io::Write;
+        // writeln! on a locked stdout: `--list | head` must end quietly, not in a panic.
+        let mut out = std::io::stdout().lock();
         for p in plan.shard(args.shard) {
             let status = match grainbox::results::RunFile::status(p.path()) {
                 grainbox::results::Status::Missing => "missing",
                 grainbox::results::Status::Incomplete(_) => "incomplete",
                 grainbox::results::Status::Complete(_) => "complete",
             };
-            println!("{}\t{}\t{}\t{status}", p.index, p.name, p.path().display());
+            if writeln!(
+                out,
+                "{}\t{}\t{}\t{status}",
+                p.index,
+                p.name,
+                p.path().display()
+            )
+            .is_err()
+            {
+                break;
+            }
         }
         return ExitCode::SUCCESS;
     }
