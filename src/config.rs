@@ -316,7 +316,9 @@ struct Sourced {
 /// nesting of the input.
 const MAX_KEY_DEPTH: usize = 3;
 
-fn leaf_paths(prefix: &str, t: &toml::Table, out: &mut Vec<(String, toml::Value)>) {
+/// Every leaf of a TOML table as (dotted key, value), depth first: `[a] b = 1` and `"a.b" = 1`
+/// both give `("a.b", 1)`. Used for `--set` keys, sweep grids and config comparisons.
+pub fn leaf_paths(prefix: &str, t: &toml::Table, out: &mut Vec<(String, toml::Value)>) {
     leaf_paths_at(prefix, 1, t, out)
 }
 
