@@ -90,6 +90,21 @@ enum Command {
     /// Run a parameter sweep (resumable; --shard for job arrays), or emit a Slurm script, or
     /// collect the summary tables.
     Sweep(SweepArgs),
+    /// The paper in one command: the Fig. 1 sweep and the single runs behind Figs. 2-6, their
+    /// analysis and figures, and OUT/index.html with a validation table (resumable).
+    Reproduce {
+        /// Paper file (TOML: fig1 = sweep file, runs = sweep file of the single runs).
+        paper: PathBuf,
+        /// Report directory.
+        #[arg(long, default_value = "report")]
+        out: PathBuf,
+        /// Runs at once (default: all cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Compare two runs: sample by sample within a tolerance, and summary statistics within
     /// their statistical error. Exit 0 agree, 1 differ (with a table), 2 unusable input.
     Compare {
@@ -617,6 +632,12 @@ fn main() -> ExitCode {
         Command::Analyze { file } => analyze(&file),
         Command::Plot { path, out } => plot(&path, &out),
         Command::Sweep(args) => sweep(args),
+        Command::Reproduce {
+            paper,
+            out,
+            jobs,
+            quiet,
+        } => reproduce(&paper, &out, jobs, quiet),
         Command::Compare {
             a,
             b,
@@ -667,6 +688,131 @@ fn main() -> ExitCode {
                         ExitCode::from(1)
                     }
                 }
+            }
+        }
+    }
+}
+
+/// `grainbox reproduce`: both sweeps, analysis, figures, report.
+fn reproduce(path: &Path, out: &Path, jobs: Option<usize>, quiet: bool) -> ExitCode {
+    let paper = match grainbox::reproduce::Paper::load(path, out) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("grainbox: {e}");
+            return ExitCode::from(EXIT_INPUT);
+        }
+    };
+    let jobs = match jobs {
+        Some(0) => {
+            eprintln!("grainbox: --jobs 0: need at least one worker");
+            return ExitCode::from(EXIT_INPUT);
+        }
+        Some(j) => j,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
+    let bar = SweepBar::new(quiet, format!("reproduce {}", path.display()));
+    let report = match grainbox::reproduce::run(&paper, jobs, &|ev| bar.event(ev)) {
+        Ok(r) => r,
+        Err(e) => {
+            bar.bar.abandon();
+            eprintln!("grainbox: {e}");
+            return ExitCode::from(EXIT_RUNTIME);
+        }
+    };
+    bar.bar.finish_and_clear();
+    print!("{}", grainbox::reproduce::checks_table(&report.checks));
+    for f in &report.failed {
+        println!("failed: {f}");
+    }
+    println!(
+        "ran {} runs, skipped {} complete, {} failed; wall {:.1} s; wrote {}",
+        report.ran,
+        report.skipped,
+        report.failed.len(),
+        report.seconds,
+        report.index.display()
+    );
+    if report.failed.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(EXIT_RUNTIME)
+    }
+}
+
+/// The progress of one or more sweeps: one bar (points done, ETA weighted by particle-steps)
+/// and a line per finished point; none per run.
+struct SweepBar {
+    bar: ProgressBar,
+    label: String,
+    /// (points to run, done, failed).
+    counts: std::sync::Mutex<(usize, usize, usize)>,
+}
+
+impl SweepBar {
+    fn new(quiet: bool, label: String) -> SweepBar {
+        let bar = ProgressBar::new(1);
+        if quiet {
+            bar.set_draw_target(ProgressDrawTarget::hidden());
+        }
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{msg} [{bar:40}] elapsed {elapsed_precise} eta {eta_precise}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+        SweepBar {
+            bar,
+            label,
+            counts: std::sync::Mutex::new((0, 0, 0)),
+        }
+    }
+
+    fn event(&self, ev: sweep::Event) {
+        let bar = &self.bar;
+        let mut st = self.counts.lock().unwrap_or_else(|e| e.into_inner());
+        match ev {
+            sweep::Event::Start {
+                to_run,
+                skipped,
+                cost,
+            } => {
+                // suspend + println: the lines reach stdout even when the bar is hidden (no TTY,
+                // Slurm logs), and never interleave with the bar.
+                bar.suspend(|| {
+                    println!(
+                        "{}: {to_run} to run, skipped {skipped} completed",
+                        self.label
+                    )
+                });
+                // Position = particle-steps done, so the ETA weighs long and short points fairly.
+                bar.set_length(cost.max(1.0) as u64);
+                bar.set_position(0);
+                bar.reset_eta();
+                *st = (to_run, 0, 0);
+                bar.set_message(format!("points 0/{to_run}"));
+            }
+            sweep::Event::Done { point, result } => {
+                bar.inc(point.cost() as u64);
+                st.1 += 1;
+                match &result.outcome {
+                    Ok(()) => bar.suspend(|| {
+                        println!(
+                            "ran {} {} ({:.1} s)",
+                            point.index, point.name, result.seconds
+                        )
+                    }),
+                    Err(e) => {
+                        st.2 += 1;
+                        bar.suspend(|| println!("failed {} {}: {e}", point.index, point.name));
+                    }
+                }
+                let failed = if st.2 > 0 {
+                    format!(", {} failed", st.2)
+                } else {
+                    String::new()
+                };
+                bar.set_message(format!("points {}/{}{failed}", st.1, st.0));
             }
         }
     }
@@ -762,76 +908,21 @@ fn sweep(args: SweepArgs) -> ExitCode {
         shard: args.shard,
         force: args.force,
     };
-    let bar = ProgressBar::new(1);
-    if args.quiet {
-        bar.set_draw_target(ProgressDrawTarget::hidden());
-    }
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{msg} [{bar:40}] elapsed {elapsed_precise} eta {eta_precise}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
-    // Position = particle-steps done, so the ETA weighs long and short points fairly.
-    let state = std::sync::Mutex::new((0usize, 0usize, 0usize));
+    let shard = args
+        .shard
+        .map_or(String::new(), |s| format!(" (shard {}/{})", s.index, s.count));
+    let bar = SweepBar::new(args.quiet, format!("sweep {}{shard}", plan.path.display()));
     let t0 = Instant::now();
-    let progress = |ev: sweep::Event| match ev {
-        sweep::Event::Start {
-            to_run,
-            skipped,
-            cost,
-        } => {
-            let shard = args.shard.map_or(String::new(), |s| {
-                format!(" (shard {}/{})", s.index, s.count)
-            });
-            // suspend + println: the lines reach stdout even when the bar is hidden (no TTY,
-            // Slurm logs), and never interleave with the bar.
-            bar.suspend(|| {
-                println!(
-                    "sweep {}{shard}: {to_run} to run, skipped {skipped} completed",
-                    plan.path.display()
-                )
-            });
-            bar.set_length(cost.max(1.0) as u64);
-            if let Ok(mut st) = state.lock() {
-                st.0 = to_run;
-            }
-            bar.set_message(format!("points 0/{to_run}"));
-        }
-        sweep::Event::Done { point, result } => {
-            bar.inc(point.cost() as u64);
-            let mut st = state.lock().unwrap_or_else(|e| e.into_inner());
-            st.1 += 1;
-            match &result.outcome {
-                Ok(()) => bar.suspend(|| {
-                    println!(
-                        "ran {} {} ({:.1} s)",
-                        point.index, point.name, result.seconds
-                    )
-                }),
-                Err(e) => {
-                    st.2 += 1;
-                    bar.suspend(|| println!("failed {} {}: {e}", point.index, point.name));
-                }
-            }
-            let failed = if st.2 > 0 {
-                format!(", {} failed", st.2)
-            } else {
-                String::new()
-            };
-            bar.set_message(format!("points {}/{}{failed}", st.1, st.0));
-        }
-    };
+    let progress = |ev: sweep::Event| bar.event(ev);
     let report = match sweep::run(&plan, &opts, &progress) {
         Ok(r) => r,
         Err(e) => {
-            bar.abandon();
+            bar.bar.abandon();
             eprintln!("grainbox: {e}");
             return ExitCode::from(EXIT_INPUT);
         }
     };
-    bar.finish_and_clear();
+    bar.bar.finish_and_clear();
     let failed = report.failed().count();
     println!(
         "done: ran {} points ({failed} failed), skipped {} completed, wall {:.1} s",
