@@ -84,6 +84,33 @@ pub fn min_image(dx: f64, width: f64) -> f64 {
     }
 }
 
+/// True when some particle moved more than √`limit` (cm) from its reference position.
+#[inline(always)]
+fn moved_beyond(x: &[f64], y: &[f64], x0: &[f64], y0: &[f64], width: f64, limit: f64) -> bool {
+    let n = x.len();
+    let (y, x0, y0) = (&y[..n], &x0[..n], &y0[..n]);
+    let mut moved = 0u64;
+    for i in 0..n {
+        // |min_image(dx)| as min(|dx|, W − |dx|), and an OR of comparisons instead of a maximum
+        // or an early exit: no branch and an integer reduction, so the loop vectorises (x may
+        // lie just outside [0, W) after the predictor; squared, the sign does not matter). A NaN
+        // compares false here and is caught by the health check.
+        let adx = (x[i] - x0[i]).abs();
+        let other = width - adx;
+        let dx = if other < adx { other } else { adx };
+        let dy = y[i] - y0[i];
+        moved |= (dx * dx + dy * dy > limit) as u64;
+    }
+    moved != 0
+}
+
+// The same loop compiled for AVX2, chosen at run time (comparisons only: the same answer).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn moved_avx2(x: &[f64], y: &[f64], x0: &[f64], y0: &[f64], width: f64, limit: f64) -> bool {
+    moved_beyond(x, y, x0, y0, width, limit)
+}
+
 impl Neighbors {
     /// An empty table for `n` particles with the given skin (cm); call [`Neighbors::build`] next.
     pub fn new(n: usize, skin: f64) -> Neighbors {
@@ -102,15 +129,14 @@ impl Neighbors {
         if self.x_ref.len() != n {
             return true;
         }
-        // A branch-free maximum over equal-length slices vectorises; an early exit would not.
-        let (y, x0, y0) = (&y[..n], &self.x_ref[..n], &self.y_ref[..n]);
-        let mut worst = 0.0f64;
-        for i in 0..n {
-            let dx = min_image(x[i] - x0[i], width);
-            let dy = y[i] - y0[i];
-            worst = worst.max(dx * dx + dy * dy);
+        // Vectorised, branch-free (see `moved_beyond`); an early exit would not vectorise.
+        let limit = 0.25 * self.skin * self.skin;
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { moved_avx2(x, y, &self.x_ref, &self.y_ref, width, limit) };
         }
-        worst > 0.25 * self.skin * self.skin
+        moved_beyond(x, y, &self.x_ref, &self.y_ref, width, limit)
     }
 
     /// The contact table: every listed pair with a non-zero δs, sorted by (i, j).
