@@ -483,20 +483,31 @@ impl Simulation {
         let law = self.law;
         let p = &mut self.p;
         let nb = &mut self.nb;
+        checked_table(&nb.start, &nb.nbr, n);
         let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, self.width, self.dt);
         let (fx, fy, tq) = (&mut p.fx[..n], &mut p.fy[..n], &mut p.torque[..n]);
+        let m = nb.nbr.len();
+        let (start, nbr, shear, pair_me) = (
+            &nb.start[..n + 1],
+            &nb.nbr[..m],
+            &mut nb.shear[..m],
+            &self.pair_me[..m],
+        );
         let mut worst = self.worst_overlap;
         let mut ledger = Ledger::default();
         for i in 0..n {
             let (mut fxi, mut fyi, mut ti) = (0.0, 0.0, 0.0);
-            let row = nb.start[i] as usize..nb.start[i + 1] as usize;
-            let pairs = nb.nbr[row.clone()]
-                .iter()
-                .zip(&mut nb.shear[row.clone()])
-                .zip(&self.pair_me[row]);
             let pi = v.particle(i);
-            for ((&j, shear), &m_e) in pairs {
-                let j = j as usize;
+            for k in start[i] as usize..start[i + 1] as usize {
+                // SAFETY: `checked_table` verified that the rows are ordered and end at m, so
+                // k < m, the length of nbr, shear and pair_me; and that every j < n.
+                let (j, shear, m_e) = unsafe {
+                    (
+                        *nbr.get_unchecked(k) as usize,
+                        shear.get_unchecked_mut(k),
+                        *pair_me.get_unchecked(k),
+                    )
+                };
                 let Some((f_x, f_y, f_s)) =
                     v.pair::<FRICTION, LEDGER>(&law, &pi, j, shear, m_e, &mut worst, &mut ledger)
                 else {
@@ -504,11 +515,14 @@ impl Simulation {
                 };
                 fxi += f_x;
                 fyi += f_y;
-                fx[j] -= f_x;
-                fy[j] -= f_y;
-                if FRICTION {
-                    ti += pi.a * f_s;
-                    tq[j] += v.rad[j] * f_s;
+                // SAFETY: j < n (`checked_table`), the length of fx, fy, tq and rad.
+                unsafe {
+                    *fx.get_unchecked_mut(j) -= f_x;
+                    *fy.get_unchecked_mut(j) -= f_y;
+                    if FRICTION {
+                        ti += pi.a * f_s;
+                        *tq.get_unchecked_mut(j) += v.rad.get_unchecked(j) * f_s;
+                    }
                 }
             }
             fx[i] += fxi;
@@ -538,6 +552,7 @@ impl Simulation {
             self.transpose.rebuild(&nb.start, &nb.nbr, n);
             self.transpose_builds = nb.builds;
         }
+        checked_table(&nb.start, &nb.nbr, n);
         let pairs = nb.nbr.len();
         self.pair_buf.resize(pairs, [0.0; 3]);
         let p = &mut self.p;
@@ -756,6 +771,24 @@ impl Simulation {
     }
 }
 
+/// Panic unless the Verlet table is well formed for `n` particles: n + 1 row starts, ordered,
+/// from 0 to the table's length, and every partner index below `n`. The pair kernel then reads
+/// and writes the per-pair and per-particle arrays without bounds checks. The table is public, so
+/// this is checked on every force evaluation (vectorised passes over the table: ~1 % of the loop).
+#[inline]
+fn checked_table(start: &[u32], nbr: &[u32], n: usize) {
+    let max = nbr.iter().fold(0u32, |m, &j| m.max(j));
+    let ordered = start.windows(2).fold(true, |ok, w| ok & (w[0] <= w[1]));
+    assert!(
+        start.len() == n + 1
+            && start[0] == 0
+            && start[n] as usize == nbr.len()
+            && ordered
+            && (nbr.is_empty() || (max as usize) < n),
+        "malformed Verlet table for {n} particles"
+    );
+}
+
 /// Rows of particles handled by one parallel task.
 const PAR_CHUNK: usize = 512;
 
@@ -833,9 +866,13 @@ impl<'a> PairView<'a> {
         worst: &mut (f64, usize),
         ledger: &mut Ledger,
     ) -> Option<(f64, f64, f64)> {
-        let dx = min_image(pi.x - self.x0[j], self.width);
-        let dy = pi.y - self.y0[j];
-        let aj = self.rad[j];
+        debug_assert!(j < self.rad.len());
+        // SAFETY: every caller passes a j from the Verlet table, which `checked_table` has
+        // verified to be < n = the length of every slice of the view.
+        let at = |s: &[f64]| unsafe { *s.get_unchecked(j) };
+        let dx = min_image(pi.x - at(self.x0), self.width);
+        let dy = pi.y - at(self.y0);
+        let aj = at(self.rad);
         let sum = pi.a + aj;
         let d2 = dx * dx + dy * dy;
         if d2 >= sum * sum {
@@ -852,8 +889,8 @@ impl<'a> PairView<'a> {
         let inv_d = 1.0 / d;
         let (nx, ny) = (dx * inv_d, dy * inv_d);
         let (vx, vy) = (
-            pi.vx - self.x1[j] * self.inv_dt,
-            pi.vy - self.y1[j] * self.inv_dt,
+            pi.vx - at(self.x1) * self.inv_dt,
+            pi.vy - at(self.y1) * self.inv_dt,
         );
         let overlap = sum - d;
         let ratio = overlap / pi.a.min(aj);
@@ -863,7 +900,7 @@ impl<'a> PairView<'a> {
         let v_n = vx * nx + vy * ny;
         if FRICTION {
             let (sx, sy) = (ny, -nx); // ŝ: n̂ turned clockwise by π/2
-            let slip = vx * sx + vy * sy + pi.a * pi.w + aj * self.w1[j] * self.inv_dt;
+            let slip = vx * sx + vy * sy + pi.a * pi.w + aj * at(self.w1) * self.inv_dt;
             let old = *shear;
             let c = law.force(overlap, v_n, slip, m_e, old, self.dt);
             *shear = c.shear;
