@@ -275,14 +275,22 @@ impl Simulation {
 
     fn wrap_x(&mut self) {
         let w = self.width;
-        for x in self.p.x.r[0].iter_mut() {
-            if *x >= w {
-                *x -= w;
-            } else if *x < 0.0 {
-                *x += w;
-            }
-            if !(0.0..w).contains(x) {
-                *x = x.rem_euclid(w);
+        let xs = &mut self.p.x.r[0][..];
+        #[cfg(target_arch = "x86_64")]
+        let outside = if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { wrap_avx2(xs, w) }
+        } else {
+            wrap_once(xs, w)
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let outside = wrap_once(xs, w);
+        if outside {
+            // Farther than one period (or NaN): rare, fix one by one.
+            for x in self.p.x.r[0].iter_mut() {
+                if !(0.0..w).contains(x) {
+                    *x = x.rem_euclid(w);
+                }
             }
         }
     }
@@ -405,9 +413,19 @@ impl Simulation {
         if self.trouble.is_some() {
             return;
         }
-        let sum: f64 = self.p.x.r[0].iter().sum::<f64>()
-            + self.p.y.r[0].iter().sum::<f64>()
-            + self.p.y.r[1].iter().sum::<f64>();
+        // Sums in four lanes (so they vectorise): finite exactly when every term is finite
+        // (barring overflow of the sum itself, which is trouble too).
+        let lanes = |v: &[f64]| {
+            let mut acc = [0.0f64; 4];
+            let mut it = v.chunks_exact(4);
+            for c in &mut it {
+                for l in 0..4 {
+                    acc[l] += c[l];
+                }
+            }
+            it.remainder().iter().sum::<f64>() + acc.iter().sum::<f64>()
+        };
+        let sum = lanes(&self.p.x.r[0]) + lanes(&self.p.y.r[0]) + lanes(&self.p.y.r[1]);
         if !sum.is_finite() {
             let p = &self.p;
             let i = (0..p.len())
@@ -769,6 +787,34 @@ impl Simulation {
         }
         e
     }
+}
+
+/// Wrap every x in `xs` by one period W (cm) where it left [0, W); true when some x is still
+/// outside (moved farther than one period: fixed by the caller). Selects, no call in the loop,
+/// so it vectorises; the same bits as the conditional subtraction or addition.
+#[inline(always)]
+fn wrap_once(xs: &mut [f64], w: f64) -> bool {
+    let mut outside = 0u64;
+    for x in xs.iter_mut() {
+        let v = *x;
+        let y = if v >= w {
+            v - w
+        } else if v < 0.0 {
+            v + w
+        } else {
+            v
+        };
+        *x = y;
+        outside |= ((y < 0.0) | (y >= w)) as u64; // a NaN stays NaN: the health check's job
+    }
+    outside != 0
+}
+
+// The same loop compiled for AVX2, chosen at run time.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn wrap_avx2(xs: &mut [f64], w: f64) -> bool {
+    wrap_once(xs, w)
 }
 
 /// Panic unless the Verlet table is well formed for `n` particles: n + 1 row starts, ordered,
