@@ -134,7 +134,8 @@ pub struct RunParams {
 pub struct OutputParams {
     /// HDF5 file to write.
     pub path: PathBuf,
-    /// Number of height bins of the phase-averaged fields.
+    /// Number of height bins of the phase-averaged fields; 0 = no fields (nothing is binned,
+    /// `/fields` holds no datasets, and τ is taken about the whole bed's mean velocity).
     pub y_bins: usize,
     /// Number of phase bins of the phase-averaged fields.
     pub phase_bins: usize,
@@ -575,7 +576,7 @@ impl Scene {
         let y_max = r.non_negative("output.y_max")?;
         let output = OutputParams {
             path: PathBuf::from(r.string("output.path")?),
-            y_bins: r.int("output.y_bins", 1, 1 << 16)? as usize,
+            y_bins: r.int("output.y_bins", 0, 1 << 16)? as usize,
             phase_bins: r.int("output.phase_bins", 1, 1 << 16)? as usize,
             y_max: (y_max > 0.0).then_some(y_max),
         };

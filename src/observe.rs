@@ -4,7 +4,8 @@
 //! (paper: ⟨A⟩ = ∫Aρ / ∫ρ). The local granular temperature is T = ⟨|v − u|²⟩ with u the mean
 //! velocity of the particle's horizontal slab (both components: Haff's ½ρT is the fluctuation
 //! energy density); slabs are the height bins of the field grid, with one extra slab below it and
-//! one above it.
+//! one above it. With `output.y_bins = 0` there is no grid: nothing is binned and the whole bed is
+//! one slab (u = the mean velocity of all particles).
 
 use crate::simulation::Simulation;
 
@@ -86,18 +87,23 @@ pub struct Bins {
 }
 
 impl Bins {
-    /// `n` bins of equal height from `y0` to `y1` (cm).
+    /// `n` bins of equal height from `y0` to `y1` (cm). `n = 0`: no grid (every height is in
+    /// slab 0, see [`Bins::slab`]).
     pub fn new(y0: f64, y1: f64, n: usize) -> Bins {
         Bins {
             y0,
-            dy: (y1 - y0) / n as f64,
+            dy: if n > 0 { (y1 - y0) / n as f64 } else { y1 - y0 },
             n,
         }
     }
 
-    /// Slab index: 0 below the grid, 1..=n inside, n+1 above.
+    /// Slab index: 0 below the grid, 1..=n inside, n+1 above; always 0 without a grid (n = 0:
+    /// the whole bed is one slab).
     #[inline]
     pub fn slab(&self, y: f64) -> usize {
+        if self.n == 0 {
+            return 0;
+        }
         let s = (y - self.y0) / self.dy;
         if s < 0.0 {
             0
@@ -106,8 +112,11 @@ impl Bins {
         }
     }
 
-    /// The n+1 bin edges, cm.
+    /// The n+1 bin edges, cm (none without a grid).
     pub fn edges(&self) -> Vec<f64> {
+        if self.n == 0 {
+            return Vec::new();
+        }
         (0..=self.n).map(|k| self.y0 + k as f64 * self.dy).collect()
     }
 }
@@ -243,6 +252,8 @@ impl Observer {
         self.fields.samples[ph] += 1;
         let ny = bins.n;
         let mut fluct_tot = 0.0;
+        // y_bins = 0: no field grid, nothing to bin (τ alone needs this pass).
+        let binned = ny > 0;
         for i in 0..n {
             let (vx, vy) = sim.velocity(i);
             let m = p.mass[i];
@@ -251,7 +262,7 @@ impl Observer {
             let (ux, uy) = (s[1] / s[0], s[2] / s[0]);
             let f = m * ((vx - ux).powi(2) + (vy - uy).powi(2));
             fluct_tot += f;
-            if (1..=ny).contains(&slab) {
+            if binned && (1..=ny).contains(&slab) {
                 let c = ph * ny + slab - 1;
                 self.fields.mass[c] += m;
                 self.fields.momentum_y[c] += m * vy;
@@ -310,5 +321,9 @@ mod tests {
         assert_eq!(b.slab(0.99), 4);
         assert_eq!(b.slab(3.0), 5);
         assert_eq!(b.edges().len(), 5);
+        // No grid: one slab for every height, no edges.
+        let none = Bins::new(0.0, 1.0, 0);
+        assert_eq!([none.slab(-0.1), none.slab(0.5), none.slab(3.0)], [0, 0, 0]);
+        assert!(none.edges().is_empty());
     }
 }

@@ -2,7 +2,8 @@
 //!
 //! Layout: `/series/<name>` 1-D, appended one cycle at a time and flushed after each block, so a
 //! killed run leaves a readable file holding every flushed sample; `/fields/{density, v_y,
-//! temperature}` `[phase_bins, y_bins]` with `/fields/{y_edges, phase_edges}`; `/summary`
+//! temperature}` `[phase_bins, y_bins]` with `/fields/{y_edges, phase_edges}` (with
+//! `output.y_bins = 0` the `/fields` group holds only a `description` attribute); `/summary`
 //! attributes; root attributes with the provenance and `complete`, written true last. Every
 //! dataset has a `units` attribute. The file format is bounded to HDF5 1.8 so any HDF5 ≥ 1.8
 //! tool (h5dump, h5py, MATLAB, ...) reads it.
@@ -143,6 +144,16 @@ impl H5Writer {
     ) -> hdf5::Result<()> {
         let f = &self.file;
         let g = f.group("fields")?;
+        if bins.n == 0 {
+            // output.y_bins = 0: no fields were binned; the group stays, empty but for this.
+            str_attr(
+                &g,
+                "description",
+                "output.y_bins = 0: no phase-averaged fields (tau is taken about the whole \
+                 bed's mean velocity)",
+            )?;
+            return self.finish_summary(summary, steps, wall_seconds);
+        }
         let shape = [phase_edges.len() - 1, bins.n];
         fixed(&g, "density", &shape, &fields.density, "1 (area fraction)")?;
         fixed(&g, "v_y", &shape, &fields.v_y, "cm/s")?;
@@ -156,6 +167,12 @@ impl H5Writer {
             "phase-averaged over the measured cycles; axis 0 = phase bin, axis 1 = height bin; \
              temperature T = <|v-u|^2> (both components, u = slab mean velocity), mass-weighted",
         )?;
+        self.finish_summary(summary, steps, wall_seconds)
+    }
+
+    /// The summary and run attributes, then `complete = true`, and close.
+    fn finish_summary(self, summary: &Summary, steps: u64, wall_seconds: f64) -> hdf5::Result<()> {
+        let f = &self.file;
         let s = f.group("summary")?;
         for (name, mean, std) in &summary.stats {
             scalar_attr(&s, &format!("{name}_mean"), *mean)?;

@@ -131,3 +131,35 @@ fn zero_relax_and_warmup_are_allowed() {
     assert!((sink.samples[0].t - 1e-4).abs() < 1e-12);
     assert_eq!(out.steps, 4000);
 }
+
+/// `output.y_bins = 0` bins nothing and leaves the dynamics alone: the same trajectory (y_exp,
+/// p_o bit for bit), no field cells, and τ taken about the whole bed's mean velocity, which by
+/// the law of total variance is at least τ about the slab means (within-slab + between-slab
+/// fluctuation) in every sample.
+#[test]
+fn zero_y_bins_means_no_fields_and_one_slab() {
+    let common = [
+        "run.relax_steps=4000",
+        "run.warmup_cycles=0",
+        "run.measure_cycles=2",
+    ];
+    let go = |y_bins: &str| {
+        let mut sets = common.to_vec();
+        sets.push(y_bins);
+        let scene = quick(&sets);
+        let sim = protocol::build(&scene).unwrap();
+        protocol::run(&scene, sim, &mut Memory::default(), &mut Silent).unwrap()
+    };
+    let (binned, none) = (go("output.y_bins=40"), go("output.y_bins=0"));
+    assert!(none.fields.mass.is_empty() && none.field_values.density.is_empty());
+    assert!(none.fields.bins.edges().is_empty());
+    assert_eq!(binned.samples.len(), none.samples.len());
+    let mut strictly = 0;
+    for (b, n) in binned.samples.iter().zip(&none.samples) {
+        assert_eq!((b.y_exp, b.p_o), (n.y_exp, n.p_o));
+        assert!(n.tau >= b.tau * (1.0 - 1e-12), "{} < {}", n.tau, b.tau);
+        strictly += (n.tau > b.tau * 1.001) as usize;
+    }
+    // The bed moves as a whole and its slabs differ: the between-slab part is not zero.
+    assert!(strictly > none.samples.len() / 2, "{strictly}");
+}
