@@ -70,6 +70,24 @@ const INTEGRATORS: [(Integrator, &str); 2] = [
     (Integrator::VelocityVerlet, "Verlet"),
 ];
 
+/// The variants measured: each integrator with the paper's law, and with
+/// `contact.onset_correction = true`.
+const VARIANTS: [(Integrator, bool); 4] = [
+    (Integrator::Gear5, false),
+    (Integrator::VelocityVerlet, false),
+    (Integrator::Gear5, true),
+    (Integrator::VelocityVerlet, true),
+];
+
+/// A variant's name in the tables.
+fn label(i: Integrator, onset: bool) -> String {
+    if onset {
+        format!("{} + onset corr.", name(i))
+    } else {
+        name(i).to_string()
+    }
+}
+
 fn name(i: Integrator) -> &'static str {
     INTEGRATORS.iter().find(|(j, _)| *j == i).unwrap().1
 }
@@ -84,6 +102,8 @@ fn config_key(i: Integrator) -> &'static str {
 /// One (integrator, dt) row of the collision measurements.
 struct CollisionRow {
     integrator: Integrator,
+    /// `contact.onset_correction`.
+    onset: bool,
     dt: f64,
     pp: accuracy::RestitutionError,
     wall: accuracy::RestitutionError,
@@ -102,6 +122,8 @@ impl CollisionRow {
 /// One scene run.
 struct SceneRow {
     integrator: Integrator,
+    /// `contact.onset_correction`.
+    onset: bool,
     dt: f64,
     /// Wall seconds per simulated second (whole protocol, or up to the breakdown).
     cost: f64,
@@ -139,7 +161,7 @@ impl Progress for Recorder {
     }
 }
 
-fn scene_for(dt: f64, integrator: Integrator, cycles: u64) -> Scene {
+fn scene_for(dt: f64, integrator: Integrator, onset: bool, cycles: u64) -> Scene {
     let sets = [
         format!("run.dt={dt:e}"),
         format!("run.relax_steps={}", (RELAX_TIME / dt).round() as u64),
@@ -147,12 +169,13 @@ fn scene_for(dt: f64, integrator: Integrator, cycles: u64) -> Scene {
         format!("run.measure_cycles={cycles}"),
         format!("run.samples_per_cycle={SAMPLES_PER_CYCLE}"),
         format!("run.integrator=\"{}\"", config_key(integrator)),
+        format!("contact.onset_correction={onset}"),
     ];
     Scene::from_toml(SCENE, Origin::Default, &sets).expect("bench scene is valid")
 }
 
-fn run_scene(dt: f64, integrator: Integrator, cycles: u64) -> SceneRow {
-    let scene = scene_for(dt, integrator, cycles);
+fn run_scene(dt: f64, integrator: Integrator, onset: bool, cycles: u64) -> SceneRow {
+    let scene = scene_for(dt, integrator, onset, cycles);
     let period = 1.0 / scene.drive.frequency;
     let relax_time = scene.run.relax_steps as f64 * dt;
     let sim = protocol::build(&scene).expect("insertion");
@@ -181,6 +204,7 @@ fn run_scene(dt: f64, integrator: Integrator, cycles: u64) -> SceneRow {
             let p_rel: Vec<f64> = p.iter().map(|v| v / w - 1.0).collect();
             SceneRow {
                 integrator,
+                onset,
                 dt,
                 cost: wall / simulated,
                 cpu_cost: cpu / simulated,
@@ -207,6 +231,7 @@ fn run_scene(dt: f64, integrator: Integrator, cycles: u64) -> SceneRow {
             };
             SceneRow {
                 integrator,
+                onset,
                 dt,
                 cost: wall / simulated,
                 cpu_cost: cpu / simulated,
@@ -302,7 +327,7 @@ fn main() {
         cycles >= BLOCKS as u64 && cycles % BLOCKS as u64 == 0,
         "ACCURACY_CYCLES must be a multiple of {BLOCKS}"
     );
-    let base = scene_for(5e-6, Integrator::Gear5, cycles);
+    let base = scene_for(5e-6, Integrator::Gear5, false, cycles);
     let law = CundallStrack::from(&base.contact);
     let disk = Disk {
         radius: base.particles.radius.mean,
@@ -326,9 +351,14 @@ fn main() {
 
     // 1–2. Collisions and energy, doubling until the integrator breaks down or gives nonsense.
     let mut rows: Vec<CollisionRow> = Vec::new();
-    for (integrator, _) in INTEGRATORS {
+    for (integrator, onset) in VARIANTS {
+        let law = CundallStrack {
+            onset_correction: onset,
+            ..law
+        };
         let mut dt = BASE_DTS[0];
-        let mut energy_ok = true;
+        // The energy test has its own elastic law (accuracy::energy_drift): paper law only.
+        let mut energy_ok = !onset;
         let mut k = 0;
         loop {
             let pp =
@@ -341,6 +371,7 @@ fn main() {
             }
             let row = CollisionRow {
                 integrator,
+                onset,
                 dt,
                 pp,
                 wall,
@@ -349,7 +380,7 @@ fn main() {
             let stop = k + 1 >= BASE_DTS.len() && row.broken();
             eprintln!(
                 "collisions {:<6} dt {dt:.3e}: pp worst {} wall worst {} energy {}",
-                name(integrator),
+                label(integrator, onset),
                 sci(row.pp.worst),
                 sci(row.wall.worst),
                 row.energy.map_or("-".into(), |e| sci(e.per_collision))
@@ -415,13 +446,13 @@ fn main() {
     // 5. The scene, up to the breakdown (or dt = 2e-4 s, the sampling interval).
     let interval = 1.0 / (base.drive.frequency * SAMPLES_PER_CYCLE as f64);
     let mut scenes: Vec<SceneRow> = Vec::new();
-    for (integrator, _) in INTEGRATORS {
+    for (integrator, onset) in VARIANTS {
         for dt in ladder(interval) {
             let t = Instant::now();
-            let row = run_scene(dt, integrator, cycles);
+            let row = run_scene(dt, integrator, onset, cycles);
             eprintln!(
                 "scene {:<6} dt {dt:.3e}: {:.1} s wall, {:.2} wall-s per simulated s{}",
-                name(integrator),
+                label(integrator, onset),
                 t.elapsed().as_secs_f64(),
                 row.cost,
                 row.failure
@@ -437,19 +468,19 @@ fn main() {
     }
     let reference = scenes
         .iter()
-        .find(|r| r.integrator == Integrator::Gear5 && r.dt == REF_DT)
+        .find(|r| r.integrator == Integrator::Gear5 && !r.onset && r.dt == REF_DT)
         .and_then(|r| r.obs)
         .expect("the reference run must succeed");
     // Run-to-run spread: the paper-dt run and replicas with dt·(1 + k·1e-7).
     let mut replica_obs: Vec<[Estimate; 4]> = scenes
         .iter()
-        .filter(|r| r.integrator == Integrator::Gear5 && r.dt == REPLICA_DT)
+        .filter(|r| r.integrator == Integrator::Gear5 && !r.onset && r.dt == REPLICA_DT)
         .filter_map(|r| r.obs)
         .collect();
     for k in 1..=REPLICAS {
         let dt = REPLICA_DT * (1.0 + k as f64 * 1e-7);
         let t = Instant::now();
-        let r = run_scene(dt, Integrator::Gear5, cycles);
+        let r = run_scene(dt, Integrator::Gear5, false, cycles);
         eprintln!("replica {k} dt {dt:e}: {:.1} s", t.elapsed().as_secs_f64());
         replica_obs.extend(r.obs);
     }
@@ -507,9 +538,9 @@ fn main() {
          scene wall (CPU) s per simulated s | z: ȳ_exp, δy_exp, δp_o, p̄_o |\n|---|---|---|---|---|---|---|"
     );
     for r in &rows {
-        let scene = scenes
-            .iter()
-            .find(|s| s.integrator == r.integrator && (s.dt / r.dt - 1.0).abs() < 1e-9);
+        let scene = scenes.iter().find(|s| {
+            s.integrator == r.integrator && s.onset == r.onset && (s.dt / r.dt - 1.0).abs() < 1e-9
+        });
         let (cost, zs) = match scene {
             Some(s) => (
                 format!("{:.2} ({:.2})", s.cost, s.cpu_cost),
@@ -529,7 +560,7 @@ fn main() {
         let _ = writeln!(
             md,
             "| {} | {} | {} | {} | {energy} | {cost} | {zs} |",
-            name(r.integrator),
+            label(r.integrator, r.onset),
             short_dt(r.dt),
             sci(r.pp.worst),
             sci(r.wall.worst)
@@ -567,7 +598,7 @@ fn main() {
         let _ = writeln!(
             md,
             "| {} | {} | {:.1}, {:.1} | {} | {:.2} [{:.2}] | {} | {} | {} | {:.2} [{:.2}] | {} | {} | {ea} | {en} |",
-            name(r.integrator),
+            label(r.integrator, r.onset),
             short_dt(r.dt),
             pp_truth.contact_time / r.dt,
             wall_truth.contact_time / r.dt,
@@ -613,7 +644,10 @@ fn main() {
         let small: Vec<&CollisionRow> = rows
             .iter()
             .filter(|r| {
-                r.integrator == integrator && r.dt >= 2.5e-6 * 0.999 && r.dt <= 4e-5 * 1.001
+                r.integrator == integrator
+                    && !r.onset
+                    && r.dt >= 2.5e-6 * 0.999
+                    && r.dt <= 4e-5 * 1.001
             })
             .collect();
         let pick = |f: &dyn Fn(&CollisionRow) -> f64| -> Vec<(f64, f64)> {
@@ -736,7 +770,7 @@ fn main() {
         let cells = match (&r.obs, &r.failure) {
             (Some(o), _) => (0..4)
                 .map(|k| {
-                    let z = if r.integrator == Integrator::Gear5 && r.dt == REF_DT {
+                    let z = if r.integrator == Integrator::Gear5 && !r.onset && r.dt == REF_DT {
                         " [ref]".to_string()
                     } else {
                         let d = o[k].value - reference[k].value;
@@ -755,7 +789,7 @@ fn main() {
         let _ = writeln!(
             md,
             "| {} | {} | {:.2} | {:.2} | {cells} |",
-            name(r.integrator),
+            label(r.integrator, r.onset),
             short_dt(r.dt),
             r.cost,
             r.cpu_cost
@@ -826,24 +860,26 @@ fn plot(
 ) -> Result<(), Box<dyn std::error::Error>> {
     plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
         .map_err(|_| "cannot load the embedded font")?;
-    let mut series: Vec<(Integrator, Vec<PlotPoint>)> = Vec::new();
-    for (integrator, _) in INTEGRATORS {
+    let mut series: Vec<((Integrator, bool), Vec<PlotPoint>)> = Vec::new();
+    for (integrator, onset) in VARIANTS {
         let mut pts = Vec::new();
-        for r in rows.iter().filter(|r| r.integrator == integrator) {
+        for r in rows
+            .iter()
+            .filter(|r| r.integrator == integrator && r.onset == onset)
+        {
             let worst = r.worst();
             if !(worst.is_finite() && worst > 0.0) {
                 continue;
             }
-            if let Some(s) = scenes
-                .iter()
-                .find(|s| s.integrator == integrator && (s.dt / r.dt - 1.0).abs() < 1e-9)
-            {
+            if let Some(s) = scenes.iter().find(|s| {
+                s.integrator == integrator && s.onset == onset && (s.dt / r.dt - 1.0).abs() < 1e-9
+            }) {
                 if s.cost.is_finite() && s.cost > 0.0 {
                     pts.push((s.cost, worst, r.dt, s.failure.is_some()));
                 }
             }
         }
-        series.push((integrator, pts));
+        series.push(((integrator, onset), pts));
     }
     let all: Vec<&(f64, f64, f64, bool)> = series.iter().flat_map(|s| s.1.iter()).collect();
     let (xmin, xmax) = all.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| {
@@ -877,12 +913,17 @@ fn plot(
         .x_label_formatter(&|x| format!("{x:.1}"))
         .y_label_formatter(&|y| format!("{y:.0e}"))
         .draw()?;
-    let colors = [RGBColor(31, 119, 180), RGBColor(214, 39, 40)];
-    for ((integrator, pts), color) in series.iter().zip(colors) {
+    let colors = [
+        RGBColor(31, 119, 180),
+        RGBColor(214, 39, 40),
+        RGBColor(44, 160, 44),
+        RGBColor(148, 103, 189),
+    ];
+    for (((integrator, onset), pts), color) in series.iter().zip(colors) {
         let line: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, p.1)).collect();
         chart
             .draw_series(LineSeries::new(line.clone(), color.stroke_width(2)))?
-            .label(name(*integrator))
+            .label(label(*integrator, *onset))
             .legend(move |(x, y)| {
                 PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(2))
             });

@@ -215,16 +215,16 @@ impl Neighbors {
         for i in 0..n {
             row.clear();
             let c = cells[i];
-            let (cx, cy) = ((c % nx) as isize, (c / nx) as isize);
-            for oy in -1..=1isize {
-                let yy = cy + oy;
-                if yy < 0 || yy >= ny as isize {
-                    continue;
-                }
-                let xs: &[isize] = if nx == 1 { &[0] } else { &[-1, 0, 1] };
-                for &ox in xs {
-                    let xx = (cx + ox).rem_euclid(nx as isize);
-                    let cell = yy as usize * nx + xx as usize;
+            let (cx, cy) = (c % nx, c / nx);
+            // The columns left, here and right (periodic), without a division per cell; with a
+            // single column only that one (the x search then covers the whole width).
+            let left = if cx == 0 { nx - 1 } else { cx - 1 };
+            let right = if cx + 1 == nx { 0 } else { cx + 1 };
+            let cols = [cx, left, right];
+            let cols = &cols[..if nx == 1 { 1 } else { 3 }];
+            for yy in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
+                for &xx in cols {
+                    let cell = yy * nx + xx;
                     for &j in &sorted[count[cell] as usize..count[cell + 1] as usize] {
                         let j = j as usize;
                         if j <= i {
