@@ -470,10 +470,11 @@ impl Simulation {
     /// Forces and torques at the predicted state (time `t`), into `p.fx`, `p.fy`, `p.torque`.
     pub fn forces(&mut self, t: f64) {
         let p = &mut self.p;
-        for i in 0..p.len() {
-            p.fx[i] = 0.0;
-            p.fy[i] = -p.mass[i] * self.gravity;
-            p.torque[i] = 0.0;
+        let g = self.gravity;
+        p.fx.fill(0.0);
+        p.torque.fill(0.0);
+        for (f, m) in p.fy.iter_mut().zip(&p.mass) {
+            *f = -m * g;
         }
         self.worst_overlap = (0.0, 0);
         // The law's variants are resolved once here, not per pair: no shear bookkeeping without
