@@ -514,10 +514,13 @@ fn main() {
     // Tables.
     let z_of = |r: &SceneRow, k: usize| -> String {
         match &r.obs {
-            Some(o) if !(r.integrator == Integrator::Gear5 && r.dt == REF_DT) => format!(
-                "{:+.1}",
-                (o[k].value - reference[k].value) / (std::f64::consts::SQRT_2 * spread[k].stderr)
-            ),
+            Some(o) if !(r.integrator == Integrator::Gear5 && !r.onset && r.dt == REF_DT) => {
+                format!(
+                    "{:+.1}",
+                    (o[k].value - reference[k].value)
+                        / (std::f64::consts::SQRT_2 * spread[k].stderr)
+                )
+            }
             Some(_) => "ref".into(),
             None => "broke".into(),
         }
@@ -874,8 +877,15 @@ fn plot(
             if let Some(s) = scenes.iter().find(|s| {
                 s.integrator == integrator && s.onset == onset && (s.dt / r.dt - 1.0).abs() < 1e-9
             }) {
-                if s.cost.is_finite() && s.cost > 0.0 {
-                    pts.push((s.cost, worst, r.dt, s.failure.is_some()));
+                // On-CPU time where available: on a shared machine the wall time also counts
+                // the other processes' turns on the core.
+                let cost = if s.cpu_cost.is_finite() && s.cpu_cost > 0.0 {
+                    s.cpu_cost
+                } else {
+                    s.cost
+                };
+                if cost.is_finite() && cost > 0.0 {
+                    pts.push((cost, worst, r.dt, s.failure.is_some()));
                 }
             }
         }
@@ -904,7 +914,7 @@ fn plot(
         )?;
     chart
         .configure_mesh()
-        .x_desc("wall-clock seconds per simulated second (s/s)")
+        .x_desc("on-CPU seconds per simulated second (s/s; wall-clock where unavailable)")
         .y_desc("worst |e − e_analytic| over 20 onset phases (max of pp, wall)")
         .axis_desc_style(("sans-serif", 20))
         .label_style(("sans-serif", 16))

@@ -121,7 +121,9 @@ pub struct RunParams {
     pub measure_cycles: u64,
     /// Samples per cycle of the time series.
     pub samples_per_cycle: u64,
-    /// Verlet skin, cm (pairs closer than a_i + a_j + skin are listed).
+    /// Verlet skin, cm (pairs closer than a_i + a_j + skin are listed). Default 0.04 cm, chosen
+    /// by measurement (BENCHMARKS.md: 9.6 % fewer instructions per vibrating step than 0.02 cm
+    /// at N = 1,000, the rebuilds being rarer).
     pub skin: f64,
     /// Time integrator (`"gear5"`, the paper's, or `"verlet"`).
     pub integrator: crate::simulation::Integrator,
@@ -187,7 +189,7 @@ const SCHEMA: &[(&str, Kind, Option<&str>)] = &[
     ("run.warmup_cycles", Kind::Int, None),
     ("run.measure_cycles", Kind::Int, None),
     ("run.samples_per_cycle", Kind::Int, Some("100")),
-    ("run.skin", Kind::Float, Some("0.02")),
+    ("run.skin", Kind::Float, Some("0.04")),
     ("run.integrator", Kind::Str, Some("\"gear5\"")),
     ("run.max_overlap", Kind::Float, Some("0.5")),
     ("output.path", Kind::Str, None),
