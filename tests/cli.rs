@@ -324,3 +324,32 @@ fn same_seed_same_series_other_seed_differs() {
     }
     assert_ne!(a[2], c[2], "a different seed gave the same y_exp");
 }
+
+/// `output.y_bins = 0`: a complete file whose `/fields` group holds no datasets, only a
+/// description; the series and summary are all there.
+#[test]
+fn zero_y_bins_writes_no_field_datasets() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("nofields.h5");
+    let cfg = config("quick.toml");
+    let mut args = vec![
+        "run",
+        cfg.to_str().unwrap(),
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "output.y_bins=0",
+    ];
+    args.extend_from_slice(&SHORT);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let f = hdf5::File::open(&out).unwrap();
+    let complete: bool = f.attr("complete").unwrap().read_scalar().unwrap();
+    assert!(complete);
+    let fields = f.group("fields").unwrap();
+    assert!(fields.member_names().unwrap().is_empty());
+    assert!(fields.attr("description").is_ok());
+    assert_eq!(read_series(&f, "tau").len(), 4 * 100);
+    assert!(f.group("summary").unwrap().attr("tau_mean").is_ok());
+}
