@@ -168,7 +168,9 @@ pub struct RunParams {
     pub measure_cycles: u64,
     /// Samples per cycle of the time series.
     pub samples_per_cycle: u64,
-    /// Verlet skin, cm (pairs closer than a_i + a_j + skin are listed).
+    /// Verlet skin, cm (pairs closer than a_i + a_j + skin are listed). Default 0.04 cm, chosen
+    /// by measurement (BENCHMARKS.md: 9.6 % fewer instructions per vibrating step than 0.02 cm
+    /// at N = 1,000, the rebuilds being rarer).
     pub skin: f64,
     /// Time integrator (`"gear5"`, the paper's, or `"verlet"`).
     pub integrator: crate::simulation::Integrator,
@@ -186,7 +188,8 @@ pub struct RunParams {
 pub struct OutputParams {
     /// HDF5 file to write.
     pub path: PathBuf,
-    /// Number of height bins of the phase-averaged fields.
+    /// Number of height bins of the phase-averaged fields; 0 = no fields (nothing is binned,
+    /// `/fields` holds no datasets, and τ is taken about the whole bed's mean velocity).
     pub y_bins: usize,
     /// Number of phase bins of the phase-averaged fields.
     pub phase_bins: usize,
@@ -262,7 +265,7 @@ const SCHEMA: &[(&str, Kind, Option<&str>)] = &[
     ("run.warmup_cycles", Kind::Int, None),
     ("run.measure_cycles", Kind::Int, None),
     ("run.samples_per_cycle", Kind::Int, Some("100")),
-    ("run.skin", Kind::Float, Some("0.02")),
+    ("run.skin", Kind::Float, Some("0.04")),
     ("run.integrator", Kind::Str, Some("\"gear5\"")),
     ("run.max_overlap", Kind::Float, Some("0.5")),
     ("run.checkpoint_every", Kind::Int, Some("0")),
@@ -697,7 +700,7 @@ impl Scene {
         let y_max = r.non_negative("output.y_max")?;
         let output = OutputParams {
             path: PathBuf::from(r.string("output.path")?),
-            y_bins: r.int("output.y_bins", 1, 1 << 16)? as usize,
+            y_bins: r.int("output.y_bins", 0, 1 << 16)? as usize,
             phase_bins: r.int("output.phase_bins", 1, 1 << 16)? as usize,
             y_max: (y_max > 0.0).then_some(y_max),
         };

@@ -275,14 +275,22 @@ impl Simulation {
 
     fn wrap_x(&mut self) {
         let w = self.width;
-        for x in self.p.x.r[0].iter_mut() {
-            if *x >= w {
-                *x -= w;
-            } else if *x < 0.0 {
-                *x += w;
-            }
-            if !(0.0..w).contains(x) {
-                *x = x.rem_euclid(w);
+        let xs = &mut self.p.x.r[0][..];
+        #[cfg(target_arch = "x86_64")]
+        let outside = if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { wrap_avx2(xs, w) }
+        } else {
+            wrap_once(xs, w)
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let outside = wrap_once(xs, w);
+        if outside {
+            // Farther than one period (or NaN): rare, fix one by one.
+            for x in self.p.x.r[0].iter_mut() {
+                if !(0.0..w).contains(x) {
+                    *x = x.rem_euclid(w);
+                }
             }
         }
     }
@@ -405,9 +413,19 @@ impl Simulation {
         if self.trouble.is_some() {
             return;
         }
-        let sum: f64 = self.p.x.r[0].iter().sum::<f64>()
-            + self.p.y.r[0].iter().sum::<f64>()
-            + self.p.y.r[1].iter().sum::<f64>();
+        // Sums in four lanes (so they vectorise): finite exactly when every term is finite
+        // (barring overflow of the sum itself, which is trouble too).
+        let lanes = |v: &[f64]| {
+            let mut acc = [0.0f64; 4];
+            let mut it = v.chunks_exact(4);
+            for c in &mut it {
+                for l in 0..4 {
+                    acc[l] += c[l];
+                }
+            }
+            it.remainder().iter().sum::<f64>() + acc.iter().sum::<f64>()
+        };
+        let sum = lanes(&self.p.x.r[0]) + lanes(&self.p.y.r[0]) + lanes(&self.p.y.r[1]);
         if !sum.is_finite() {
             let p = &self.p;
             let i = (0..p.len())
@@ -452,10 +470,11 @@ impl Simulation {
     /// Forces and torques at the predicted state (time `t`), into `p.fx`, `p.fy`, `p.torque`.
     pub fn forces(&mut self, t: f64) {
         let p = &mut self.p;
-        for i in 0..p.len() {
-            p.fx[i] = 0.0;
-            p.fy[i] = -p.mass[i] * self.gravity;
-            p.torque[i] = 0.0;
+        let g = self.gravity;
+        p.fx.fill(0.0);
+        p.torque.fill(0.0);
+        for (f, m) in p.fy.iter_mut().zip(&p.mass) {
+            *f = -m * g;
         }
         self.worst_overlap = (0.0, 0);
         // The law's variants are resolved once here, not per pair: no shear bookkeeping without
@@ -483,20 +502,31 @@ impl Simulation {
         let law = self.law;
         let p = &mut self.p;
         let nb = &mut self.nb;
+        checked_table(&nb.start, &nb.nbr, n);
         let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, self.width, self.dt);
         let (fx, fy, tq) = (&mut p.fx[..n], &mut p.fy[..n], &mut p.torque[..n]);
+        let m = nb.nbr.len();
+        let (start, nbr, shear, pair_me) = (
+            &nb.start[..n + 1],
+            &nb.nbr[..m],
+            &mut nb.shear[..m],
+            &self.pair_me[..m],
+        );
         let mut worst = self.worst_overlap;
         let mut ledger = Ledger::default();
         for i in 0..n {
             let (mut fxi, mut fyi, mut ti) = (0.0, 0.0, 0.0);
-            let row = nb.start[i] as usize..nb.start[i + 1] as usize;
-            let pairs = nb.nbr[row.clone()]
-                .iter()
-                .zip(&mut nb.shear[row.clone()])
-                .zip(&self.pair_me[row]);
             let pi = v.particle(i);
-            for ((&j, shear), &m_e) in pairs {
-                let j = j as usize;
+            for k in start[i] as usize..start[i + 1] as usize {
+                // SAFETY: `checked_table` verified that the rows are ordered and end at m, so
+                // k < m, the length of nbr, shear and pair_me; and that every j < n.
+                let (j, shear, m_e) = unsafe {
+                    (
+                        *nbr.get_unchecked(k) as usize,
+                        shear.get_unchecked_mut(k),
+                        *pair_me.get_unchecked(k),
+                    )
+                };
                 let Some((f_x, f_y, f_s)) =
                     v.pair::<FRICTION, LEDGER>(&law, &pi, j, shear, m_e, &mut worst, &mut ledger)
                 else {
@@ -504,11 +534,14 @@ impl Simulation {
                 };
                 fxi += f_x;
                 fyi += f_y;
-                fx[j] -= f_x;
-                fy[j] -= f_y;
-                if FRICTION {
-                    ti += pi.a * f_s;
-                    tq[j] += v.rad[j] * f_s;
+                // SAFETY: j < n (`checked_table`), the length of fx, fy, tq and rad.
+                unsafe {
+                    *fx.get_unchecked_mut(j) -= f_x;
+                    *fy.get_unchecked_mut(j) -= f_y;
+                    if FRICTION {
+                        ti += pi.a * f_s;
+                        *tq.get_unchecked_mut(j) += v.rad.get_unchecked(j) * f_s;
+                    }
                 }
             }
             fx[i] += fxi;
@@ -538,6 +571,7 @@ impl Simulation {
             self.transpose.rebuild(&nb.start, &nb.nbr, n);
             self.transpose_builds = nb.builds;
         }
+        checked_table(&nb.start, &nb.nbr, n);
         let pairs = nb.nbr.len();
         self.pair_buf.resize(pairs, [0.0; 3]);
         let p = &mut self.p;
@@ -756,6 +790,52 @@ impl Simulation {
     }
 }
 
+/// Wrap every x in `xs` by one period W (cm) where it left [0, W); true when some x is still
+/// outside (moved farther than one period: fixed by the caller). Selects, no call in the loop,
+/// so it vectorises; the same bits as the conditional subtraction or addition.
+#[inline(always)]
+fn wrap_once(xs: &mut [f64], w: f64) -> bool {
+    let mut outside = 0u64;
+    for x in xs.iter_mut() {
+        let v = *x;
+        let y = if v >= w {
+            v - w
+        } else if v < 0.0 {
+            v + w
+        } else {
+            v
+        };
+        *x = y;
+        outside |= ((y < 0.0) | (y >= w)) as u64; // a NaN stays NaN: the health check's job
+    }
+    outside != 0
+}
+
+// The same loop compiled for AVX2, chosen at run time.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn wrap_avx2(xs: &mut [f64], w: f64) -> bool {
+    wrap_once(xs, w)
+}
+
+/// Panic unless the Verlet table is well formed for `n` particles: n + 1 row starts, ordered,
+/// from 0 to the table's length, and every partner index below `n`. The pair kernel then reads
+/// and writes the per-pair and per-particle arrays without bounds checks. The table is public, so
+/// this is checked on every force evaluation (vectorised passes over the table: ~1 % of the loop).
+#[inline]
+fn checked_table(start: &[u32], nbr: &[u32], n: usize) {
+    let max = nbr.iter().fold(0u32, |m, &j| m.max(j));
+    let ordered = start.windows(2).fold(true, |ok, w| ok & (w[0] <= w[1]));
+    assert!(
+        start.len() == n + 1
+            && start[0] == 0
+            && start[n] as usize == nbr.len()
+            && ordered
+            && (nbr.is_empty() || (max as usize) < n),
+        "malformed Verlet table for {n} particles"
+    );
+}
+
 /// Rows of particles handled by one parallel task.
 const PAR_CHUNK: usize = 512;
 
@@ -833,9 +913,13 @@ impl<'a> PairView<'a> {
         worst: &mut (f64, usize),
         ledger: &mut Ledger,
     ) -> Option<(f64, f64, f64)> {
-        let dx = min_image(pi.x - self.x0[j], self.width);
-        let dy = pi.y - self.y0[j];
-        let aj = self.rad[j];
+        debug_assert!(j < self.rad.len());
+        // SAFETY: every caller passes a j from the Verlet table, which `checked_table` has
+        // verified to be < n = the length of every slice of the view.
+        let at = |s: &[f64]| unsafe { *s.get_unchecked(j) };
+        let dx = min_image(pi.x - at(self.x0), self.width);
+        let dy = pi.y - at(self.y0);
+        let aj = at(self.rad);
         let sum = pi.a + aj;
         let d2 = dx * dx + dy * dy;
         if d2 >= sum * sum {
@@ -852,8 +936,8 @@ impl<'a> PairView<'a> {
         let inv_d = 1.0 / d;
         let (nx, ny) = (dx * inv_d, dy * inv_d);
         let (vx, vy) = (
-            pi.vx - self.x1[j] * self.inv_dt,
-            pi.vy - self.y1[j] * self.inv_dt,
+            pi.vx - at(self.x1) * self.inv_dt,
+            pi.vy - at(self.y1) * self.inv_dt,
         );
         let overlap = sum - d;
         let ratio = overlap / pi.a.min(aj);
@@ -863,7 +947,7 @@ impl<'a> PairView<'a> {
         let v_n = vx * nx + vy * ny;
         if FRICTION {
             let (sx, sy) = (ny, -nx); // ŝ: n̂ turned clockwise by π/2
-            let slip = vx * sx + vy * sy + pi.a * pi.w + aj * self.w1[j] * self.inv_dt;
+            let slip = vx * sx + vy * sy + pi.a * pi.w + aj * at(self.w1) * self.inv_dt;
             let old = *shear;
             let c = law.force(overlap, v_n, slip, m_e, old, self.dt);
             *shear = c.shear;
