@@ -1359,7 +1359,8 @@ mod tests {
     /// process's peak RSS by 3.8 MB against an estimate of 3.8 MB, see RELIABILITY.md).
     #[test]
     fn count_beyond_memory_is_refused_with_the_estimate() {
-        let e = load(&["particles.count=1000000000"]).unwrap_err();
+        // At the skin the 1.95 pairs per disk were measured with (the default is now 0.04 cm).
+        let e = load(&["particles.count=1000000000", "run.skin=0.02"]).unwrap_err();
         assert_eq!(e.key, "particles.count", "{e}");
         let msg = e.to_string();
         if let Some((limit, source)) = machine_memory() {
@@ -1387,7 +1388,7 @@ mod tests {
             "{reason}"
         );
         // The check itself, with a machine of a given size.
-        let s = load(&[]).unwrap();
+        let s = load(&["run.skin=0.02"]).unwrap();
         let est = MemoryEstimate::of(100, &s.particles.radius, s.run.skin, &s.output, &s.run);
         // 100 disks, 2000 samples of 56 B, 40 x 100 field cells of 56 B.
         let pairs = 0.5 * 0.84 * (0.2f64 + 0.02).powi(2) / (0.01 + 0.0004);

@@ -908,9 +908,9 @@ fn sweep(args: SweepArgs) -> ExitCode {
         shard: args.shard,
         force: args.force,
     };
-    let shard = args
-        .shard
-        .map_or(String::new(), |s| format!(" (shard {}/{})", s.index, s.count));
+    let shard = args.shard.map_or(String::new(), |s| {
+        format!(" (shard {}/{})", s.index, s.count)
+    });
     let bar = SweepBar::new(args.quiet, format!("sweep {}{shard}", plan.path.display()));
     let t0 = Instant::now();
     let progress = |ev: sweep::Event| bar.event(ev);

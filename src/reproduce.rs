@@ -136,7 +136,10 @@ fn cycles_from_zero(phase: f64) -> f64 {
 fn by_x(points: &[SweepPoint], q: fn(&SweepPoint) -> f64) -> BTreeMap<i64, Vec<(f64, f64)>> {
     let mut acc: BTreeMap<(i64, i64), (f64, usize, f64)> = BTreeMap::new();
     for p in points {
-        let key = ((p.af() * 1e9).round() as i64, (p.frequency * 1e6).round() as i64);
+        let key = (
+            (p.af() * 1e9).round() as i64,
+            (p.frequency * 1e6).round() as i64,
+        );
         let e = acc.entry(key).or_insert((0.0, 0, p.frequency));
         e.0 += q(p);
         e.1 += 1;
@@ -359,7 +362,11 @@ pub fn checks(singles: &[Single], fig1: &[SweepPoint]) -> Vec<Check> {
         }),
     );
     for (row, name, q) in [
-        (24, "δτ", (|p: &SweepPoint| p.dtau) as fn(&SweepPoint) -> f64),
+        (
+            24,
+            "δτ",
+            (|p: &SweepPoint| p.dtau) as fn(&SweepPoint) -> f64,
+        ),
         (25, "δV_y", |p: &SweepPoint| p.dv_y),
     ] {
         push(
@@ -371,7 +378,12 @@ pub fn checks(singles: &[Single], fig1: &[SweepPoint]) -> Vec<Check> {
             } else {
                 None
             }
-            .map(|w| (format!("largest max/min over f at one Af: {w:.2}"), w >= 2.0)),
+            .map(|w| {
+                (
+                    format!("largest max/min over f at one Af: {w:.2}"),
+                    w >= 2.0,
+                )
+            }),
         );
     }
     out
@@ -436,8 +448,8 @@ pub fn run(
         let analysis = RunAnalysis::compute(&file).map_err(err)?;
         runfile::write_analysis(p.path(), &analysis.record()).map_err(err)?;
         let dir = paper.out.join(&p.name);
-        let figs = figures::plot_run(&analysis, &format!("grainbox: {}", p.name), &dir)
-            .map_err(err)?;
+        let figs =
+            figures::plot_run(&analysis, &format!("grainbox: {}", p.name), &dir).map_err(err)?;
         figures.push((p.name.clone(), figs));
         singles.push(Single {
             name: p.name.clone(),

@@ -458,3 +458,26 @@ fn zero_y_bins_writes_no_field_datasets() {
     assert_eq!(read_series(&f, "tau").len(), 4 * 100);
     assert!(f.group("summary").unwrap().attr("tau_mean").is_ok());
 }
+
+/// A reader that closes the pipe early (`grainbox check … | head -1`) ends the program quietly:
+/// no "internal error", no panic message on stderr.
+#[test]
+fn output_into_a_closed_pipe_ends_quietly() {
+    use std::process::Stdio;
+    let mut child = bin()
+        .arg("check")
+        .arg(config("quick.toml"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Close our end before the program prints (it validates and derives first), so that every
+    // write it makes meets a closed pipe.
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !err.contains("internal error") && !err.contains("panicked"),
+        "{err}"
+    );
+}

@@ -320,25 +320,61 @@ fn finish(child: Child) -> (i32, String) {
     (code, String::from_utf8_lossy(&o.stderr).into_owned())
 }
 
-fn reference(dir: &Path) -> (Vec<(String, Vec<u64>)>, Duration) {
+fn reference(dir: &Path) -> Vec<(String, Vec<u64>)> {
     let out = dir.join("reference.h5");
-    let t = Instant::now();
     let (code, err) = finish(grainbox_run(&out, &[]).spawn().unwrap());
     assert_eq!(code, 0, "{err}");
-    let took = t.elapsed();
     let (c, complete) = contents(&out);
     assert!(complete);
     assert!(
         !checkpoint::path_for(&out).exists(),
         "a complete run leaves no checkpoint"
     );
-    (c, took)
+    c
 }
 
-/// Deterministic fractions in [0.15, 0.85) of the run's duration at which to hit it.
-fn moments(n: usize, seed: u64) -> Vec<f64> {
+/// Steps of the CLI scene: 2000 relaxing, 2000 warming up, 40 × 2000 measuring.
+const CLI_STEPS: u64 = 84_000;
+
+/// Deterministic target steps spread over the run's warm-up and measurement (checkpoints, hence
+/// the first moment a hit can be placed, come every 2000 steps: the end of relaxation), before its
+/// last tenth. Stops during relaxation are tested through the library above.
+fn moments(n: usize, seed: u64) -> Vec<u64> {
     let mut rng = grainbox::rng::Rng::new(seed);
-    (0..n).map(|_| 0.15 + 0.7 * rng.uniform()).collect()
+    let mut m: Vec<u64> = (0..n)
+        .map(|_| (1000.0 + rng.uniform() * 0.9 * CLI_STEPS as f64) as u64)
+        .collect();
+    m.sort_unstable();
+    m
+}
+
+/// The scene the CLI runs for `out`, to read its checkpoints.
+fn cli_scene(out: &Path) -> Scene {
+    let sets: Vec<String> = CLI_SETS.iter().map(|s| s.to_string()).collect();
+    Scene::load(&config(), &sets)
+        .unwrap()
+        .with_output_path(out.to_path_buf())
+}
+
+/// Wait until the running `child` has checkpointed at or beyond `step` (checkpoints come every
+/// 2000 steps), so that the hit lands at a chosen point of the simulation whatever the machine's
+/// speed. False if the child ended first.
+fn wait_for_step(child: &mut Child, out: &Path, step: u64) -> bool {
+    let scene = cli_scene(out);
+    let ckpt = checkpoint::path_for(out);
+    let t = Instant::now();
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            return false;
+        }
+        if let Ok((st, _)) = checkpoint::load(&scene, &ckpt) {
+            if st.sim.steps >= step {
+                return true;
+            }
+        }
+        assert!(t.elapsed() < Duration::from_secs(120), "no progress");
+        std::thread::sleep(Duration::from_millis(2));
+    }
 }
 
 /// Resume `out` and check it ends complete and bit-identical to `want`.
@@ -353,34 +389,30 @@ fn resume_matches(out: &Path, want: &[(String, Vec<u64>)], what: &str) {
     );
 }
 
-/// SIGINT and SIGTERM: exit 130 with a one-line resume hint, `complete = false`, a checkpoint;
-/// `--resume` then finishes bit-identical to an uninterrupted run. Moments are fractions of the
-/// reference run's duration; a run that finished first is simply not counted.
+/// SIGINT and SIGTERM at chosen steps (real child processes): exit 130 with a one-line resume
+/// hint, `complete = false`, a checkpoint; `--resume` then finishes bit-identical to an
+/// uninterrupted run.
 #[test]
 fn signals_stop_cleanly_and_resume_is_bit_identical() {
     let dir = tempfile::tempdir().unwrap();
-    let (want, took) = reference(dir.path());
-    let mut interrupted = 0;
-    for (k, frac) in moments(12, 11).into_iter().enumerate() {
-        if interrupted == 4 {
-            break;
-        }
+    let want = reference(dir.path());
+    for (k, step) in moments(4, 11).into_iter().enumerate() {
         let sig = if k % 2 == 0 {
             libc::SIGINT
         } else {
             libc::SIGTERM
         };
         let out = dir.path().join(format!("sig{k}.h5"));
-        let child = grainbox_run(&out, &[]).spawn().unwrap();
-        std::thread::sleep(took.mul_f64(frac * 0.7));
+        let mut child = grainbox_run(&out, &[]).spawn().unwrap();
+        assert!(
+            wait_for_step(&mut child, &out, step),
+            "ended before step {step}"
+        );
         unsafe {
             libc::kill(child.id() as i32, sig);
         }
         let (code, err) = finish(child);
-        if code != 130 {
-            continue; // finished first, or hit before the handler was installed
-        }
-        interrupted += 1;
+        assert_eq!(code, 130, "{err}");
         assert!(
             err.contains("interrupted at step") && err.contains("--resume"),
             "{err}"
@@ -389,41 +421,31 @@ fn signals_stop_cleanly_and_resume_is_bit_identical() {
         let (_, complete) = contents(&out);
         assert!(!complete);
         assert!(checkpoint::path_for(&out).exists());
-        resume_matches(&out, &want, &format!("signal {sig} at {frac:.2}"));
+        resume_matches(&out, &want, &format!("signal {sig} after step {step}"));
     }
-    assert!(interrupted >= 2, "only {interrupted} runs were interrupted");
 }
 
-/// SIGKILL at random moments: the file opens with the HDF5 library, holds whole flushed cycles
-/// only, says `complete = false`; `--resume` finishes it bit-identical.
+/// SIGKILL at chosen steps (real child processes): the file opens with the HDF5 library, holds
+/// whole flushed cycles only, says `complete = false`; `--resume` finishes it bit-identical.
 #[test]
 fn sigkill_leaves_a_readable_file_and_resume_finishes_it() {
     let dir = tempfile::tempdir().unwrap();
-    let (want, took) = reference(dir.path());
-    let mut killed = 0;
-    for (k, frac) in moments(12, 23).into_iter().enumerate() {
-        if killed == 5 {
-            break;
-        }
+    let want = reference(dir.path());
+    for (k, step) in moments(5, 23).into_iter().enumerate() {
         let out = dir.path().join(format!("kill{k}.h5"));
         let mut child = grainbox_run(&out, &[]).spawn().unwrap();
-        std::thread::sleep(took.mul_f64(frac * 0.7));
+        assert!(
+            wait_for_step(&mut child, &out, step),
+            "ended before step {step}"
+        );
         child.kill().unwrap(); // SIGKILL
-        let (code, _) = finish(child);
-        if code == 0 {
-            continue;
-        }
-        if out.exists() {
-            // Killed after the file was created (before that there is nothing to check).
-            killed += 1;
-            let (_, complete) = contents(&out);
-            assert!(!complete);
-            let n = rows(&out);
-            assert!(n % 100 == 0 && n <= CLI_ROWS, "{n} rows: whole cycles only");
-        }
-        resume_matches(&out, &want, &format!("SIGKILL at {frac:.2}"));
+        let _ = finish(child);
+        let (_, complete) = contents(&out);
+        assert!(!complete);
+        let n = rows(&out);
+        assert!(n % 100 == 0 && n <= CLI_ROWS, "{n} rows: whole cycles only");
+        resume_matches(&out, &want, &format!("SIGKILL after step {step}"));
     }
-    assert!(killed >= 3, "only {killed} runs were killed");
 }
 
 #[test]

@@ -41,10 +41,17 @@ fn reproduce_runs_everything_writes_the_report_and_resumes() {
     };
     let o = run();
     let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{stdout}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     assert!(stdout.contains("ran 14 runs, skipped 0"), "{stdout}");
     for row in [1, 2, 4, 5, 9, 11, 12, 14, 22, 23, 24, 25] {
-        assert!(stdout.contains(&format!("row {row:>2}  ")), "row {row} missing:\n{stdout}");
+        assert!(
+            stdout.contains(&format!("row {row:>2}  ")),
+            "row {row} missing:\n{stdout}"
+        );
     }
     // Row 18 needs f = 50 and 100 at A = 0.01 among the single runs: reported as not run.
     assert!(stdout.contains("row 18  not run"), "{stdout}");
@@ -75,7 +82,10 @@ fn a_bad_paper_file_is_refused_with_one_line() {
     for (text, needle) in [
         ("runs = \"x.toml\"\n", "fig1: missing"),
         ("fig1 = 3\nruns = \"x.toml\"\n", "fig1 = 3"),
-        ("fig1 = \"a.toml\"\nruns = \"b.toml\"\nextra = 1\n", "extra: unknown key"),
+        (
+            "fig1 = \"a.toml\"\nruns = \"b.toml\"\nextra = 1\n",
+            "extra: unknown key",
+        ),
         ("fig1 = \n", "paper.toml"),
     ] {
         std::fs::write(&p, text).unwrap();
