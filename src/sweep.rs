@@ -540,13 +540,21 @@ impl Report {
 }
 
 /// Whether a complete file holds this point's configuration (the stored effective TOML equals
-/// the point's, compared as parsed tables).
+/// the point's, compared as parsed tables) — apart from `output.path`, which says where the run
+/// was written, not what was run: the same sweep reached with a relative or an absolute `--out`
+/// (as `--emit-slurm` writes it) must recognise its own runs.
 fn same_config(file: &RunFile, point: &Point) -> bool {
+    let without_path = |mut t: toml::Table| {
+        if let Some(toml::Value::Table(o)) = t.get_mut("output") {
+            o.remove("path");
+        }
+        t
+    };
     point
         .scene
         .effective_toml
         .parse::<toml::Table>()
-        .is_ok_and(|t| t == file.config)
+        .is_ok_and(|t| without_path(t) == without_path(file.config.clone()))
 }
 
 /// Run one point: `<name>.h5.part`, renamed to `<name>.h5` once complete.

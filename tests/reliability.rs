@@ -534,6 +534,11 @@ fn full_disk_ends_the_run_with_an_error_and_nothing_complete() {
         .status()
         .is_ok_and(|s| s.success());
     if !ok {
+        // CI sets GRAINBOX_REQUIRE_TMPFS=1: there the test must run, not pass by skipping.
+        assert!(
+            std::env::var_os("GRAINBOX_REQUIRE_TMPFS").is_none(),
+            "GRAINBOX_REQUIRE_TMPFS is set but a tmpfs cannot be mounted here"
+        );
         eprintln!(
             "full_disk: cannot mount a tmpfs here (not root?): only the injected fault is tested"
         );

@@ -167,6 +167,21 @@ fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
 }
 
 fn summary_has_a_row_per_run_and_seed_means(out: &Path) {
+    // The same directory spelled relatively (the runs were made with an absolute --out, as an
+    // --emit-slurm script does): the sweep recognises its own runs.
+    let o = bin()
+        .current_dir(out.parent().unwrap())
+        .args(["sweep", quick_sweep().to_str().unwrap(), "--out"])
+        .arg(out.file_name().unwrap())
+        .arg("--summary")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("12 of 12 points complete"),
+        "{}",
+        text(&o)
+    );
     let o = run(&[
         "sweep",
         quick_sweep().to_str().unwrap(),
