@@ -18,12 +18,17 @@ pub enum Origin {
     Set,
     /// The built-in default.
     Default,
+    /// The `config` attribute of a run file: a scene that has run. Read back with the same
+    /// parsing and typing, but without the checks that depend on this machine or on today's
+    /// policy (the memory estimate, the dt stability limit), so that a run made on a bigger node
+    /// or by an older grainbox can still be analysed here.
+    Stored(String),
 }
 
 impl fmt::Display for Origin {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Origin::File(p) => write!(f, "{p}"),
+            Origin::File(p) | Origin::Stored(p) => write!(f, "{p}"),
             Origin::Set => write!(f, "--set"),
             Origin::Default => write!(f, "default"),
         }
@@ -571,6 +576,7 @@ impl Scene {
 
     /// Validate TOML text (with `--set` overrides) into a scene. `origin` names the text in errors.
     pub fn from_toml(text: &str, origin: Origin, sets: &[String]) -> Result<Scene, ConfigError> {
+        let ran = matches!(origin, Origin::Stored(_));
         let mut src = Sourced::from_text(text, origin)?;
         for kv in sets {
             src.apply_set(kv)?;
@@ -707,7 +713,8 @@ impl Scene {
 
         // Memory first: a count the machine cannot hold is the reason, whatever else is wrong.
         let mem = MemoryEstimate::of(count, &radius, run.skin, &output, &run);
-        if let Err((key, reason)) = mem.check(machine_memory()) {
+        let machine = if ran { None } else { machine_memory() };
+        if let Err((key, reason)) = mem.check(machine) {
             let (v, o) = r.raw(key)?;
             return Err(r.bad(key, &v, o, reason));
         }
@@ -827,7 +834,7 @@ impl Scene {
         }
 
         let limit = DtLimit::of(density, &radius, &contact, run.integrator);
-        if limit.dt_max.is_nan() || run.dt > limit.dt_max {
+        if !ran && (limit.dt_max.is_nan() || run.dt > limit.dt_max) {
             let (_, v, o) = r.f64("run.dt")?;
             return Err(r.bad("run.dt", &v, o, limit.refusal(run.dt)));
         }
@@ -1351,6 +1358,26 @@ mod tests {
                 assert!(e.reason.contains("finite"), "{e}");
             }
         }
+    }
+
+    /// A run file's stored config is read without this machine's memory check or today's dt
+    /// policy: a run that was allowed where it ran can be analysed anywhere.
+    #[test]
+    fn a_stored_config_skips_machine_and_policy_checks() {
+        let sets = vec!["run.dt=8e-5".to_string()];
+        let e = Scene::from_toml(BASE, Origin::File("quick.toml".into()), &sets).unwrap_err();
+        assert_eq!(e.key, "run.dt", "{e}");
+        let stored = Origin::Stored("run.h5:/config".into());
+        assert_eq!(
+            Scene::from_toml(BASE, stored.clone(), &sets)
+                .unwrap()
+                .run
+                .dt,
+            8e-5
+        );
+        // Structural limits still hold: indices are u32.
+        let huge = vec!["particles.count=4294967295".to_string()];
+        assert!(Scene::from_toml(BASE, stored, &huge).is_err());
     }
 
     /// N beyond the machine's memory is refused, with the estimate in the message; the estimate's

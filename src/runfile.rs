@@ -120,7 +120,7 @@ impl RunFile {
             })?;
         let scene = Scene::from_toml(
             &text,
-            Origin::File(format!("{}:/config", path.display())),
+            Origin::Stored(format!("{}:/config", path.display())),
             &[],
         )
         .map_err(|e| bad(format!("stored config is not valid for this grainbox: {e}")))?;
