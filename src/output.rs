@@ -41,7 +41,8 @@ fn err(e: impl std::fmt::Display, what: &str, path: &Path) -> String {
     format!("{}: {what}: {e}", path.display())
 }
 
-fn str_attr(loc: &Location, name: &str, value: &str) -> hdf5::Result<()> {
+/// Write (create) a scalar string attribute; a string HDF5 cannot hold becomes `<not representable>`.
+pub(crate) fn str_attr(loc: &Location, name: &str, value: &str) -> hdf5::Result<()> {
     let v: VarLenUnicode = value
         .parse()
         .unwrap_or_else(|_| "<not representable>".parse().unwrap_or_default());
@@ -51,7 +52,8 @@ fn str_attr(loc: &Location, name: &str, value: &str) -> hdf5::Result<()> {
         .write_scalar(&v)
 }
 
-fn scalar_attr<T: H5Type>(loc: &Location, name: &str, value: T) -> hdf5::Result<()> {
+/// Write a scalar attribute, replacing an existing one of that name.
+pub(crate) fn scalar_attr<T: H5Type>(loc: &Location, name: &str, value: T) -> hdf5::Result<()> {
     // Attributes may be rewritten (e.g. `complete`), so replace an existing one.
     if loc.attr(name).is_ok() {
         loc.delete_attr(name)?;

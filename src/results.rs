@@ -248,10 +248,19 @@ pub fn csv(columns: &[Column]) -> String {
 /// `units` attribute, and a `description` attribute on each group.
 pub fn write_h5_tables(path: &Path, tables: &[(&str, &str, &[Column])]) -> Result<(), String> {
     let e = |e: hdf5::Error| format!("{}: cannot write: {e}", path.display());
-    let file = File::create(path).map_err(e)?;
+    // Bounded to the HDF5 1.8 format like every other file grainbox writes.
+    let file = File::with_options()
+        .with_fapl(|p| {
+            p.libver_bounds(
+                hdf5::file::LibraryVersion::Earliest,
+                hdf5::file::LibraryVersion::V18,
+            )
+        })
+        .create(path)
+        .map_err(e)?;
     for (group, description, columns) in tables {
         let g = file.create_group(group).map_err(e)?;
-        put_str_attr(&g, "description", description).map_err(e)?;
+        crate::output::str_attr(&g, "description", description).map_err(e)?;
         for c in columns.iter() {
             let ds = match &c.data {
                 ColumnData::Num(v) => {
@@ -275,18 +284,10 @@ pub fn write_h5_tables(path: &Path, tables: &[(&str, &str, &[Column])]) -> Resul
                     ds
                 }
             };
-            put_str_attr(&ds, "units", &c.units).map_err(e)?;
+            crate::output::str_attr(&ds, "units", &c.units).map_err(e)?;
         }
     }
     file.close().map_err(e)
-}
-
-fn put_str_attr(loc: &hdf5::Location, name: &str, value: &str) -> hdf5::Result<()> {
-    let v: VarLenUnicode = value.parse().unwrap_or_default();
-    loc.new_attr::<VarLenUnicode>()
-        .shape(())
-        .create(name)?
-        .write_scalar(&v)
 }
 
 #[cfg(test)]

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use hdf5::file::LibraryVersion;
 use hdf5::types::VarLenUnicode;
-use hdf5::{File, Group, H5Type, Location};
+use hdf5::{File, Group, Location};
 
 use crate::analysis::Map;
 use crate::config::{Origin, Scene};
@@ -232,23 +232,6 @@ pub struct AnalysisRecord {
     pub notes: Vec<(String, String)>,
 }
 
-fn write_str(loc: &Location, name: &str, value: &str) -> hdf5::Result<()> {
-    let v: VarLenUnicode = value
-        .parse()
-        .unwrap_or_else(|_| "<not representable>".parse().unwrap_or_default());
-    loc.new_attr::<VarLenUnicode>()
-        .shape(())
-        .create(name)?
-        .write_scalar(&v)
-}
-
-fn write_scalar<T: H5Type>(loc: &Location, name: &str, value: T) -> hdf5::Result<()> {
-    loc.new_attr::<T>()
-        .shape(())
-        .create(name)?
-        .write_scalar(&value)
-}
-
 /// Replace `/analysis` in `path` with `record` (re-running gives the same group, not a second
 /// one). Format bounded to HDF5 1.8 like the rest of the file.
 pub fn write_analysis(path: &Path, record: &AnalysisRecord) -> Result<(), String> {
@@ -266,16 +249,16 @@ pub fn write_analysis(path: &Path, record: &AnalysisRecord) -> Result<(), String
                 .shape([data.len()])
                 .create(name.as_str())?;
             ds.write_raw(data)?;
-            write_str(&ds, "units", units)?;
+            crate::output::str_attr(&ds, "units", units)?;
         }
         for (name, value, units) in &record.scalars {
-            write_scalar(&g, name, *value)?;
-            write_str(&g, &format!("{name}_units"), units)?;
+            crate::output::scalar_attr(&g, name, *value)?;
+            crate::output::str_attr(&g, &format!("{name}_units"), units)?;
         }
         for (name, text) in &record.notes {
-            write_str(&g, name, text)?;
+            crate::output::str_attr(&g, name, text)?;
         }
-        write_str(&g, "version", crate::VERSION)?;
+        crate::output::str_attr(&g, "version", crate::VERSION)?;
         file.flush()?;
         file.close()
     };
