@@ -431,6 +431,8 @@ fn signals_stop_cleanly_and_resume_is_bit_identical() {
 fn sigkill_leaves_a_readable_file_and_resume_finishes_it() {
     let dir = tempfile::tempdir().unwrap();
     let want = reference(dir.path());
+    let mut jitter = grainbox::rng::Rng::new(5);
+    let mut finished = 0;
     for (k, step) in moments(5, 23).into_iter().enumerate() {
         let out = dir.path().join(format!("kill{k}.h5"));
         let mut child = grainbox_run(&out, &[]).spawn().unwrap();
@@ -438,14 +440,22 @@ fn sigkill_leaves_a_readable_file_and_resume_finishes_it() {
             wait_for_step(&mut child, &out, step),
             "ended before step {step}"
         );
+        // Then up to about a cycle more, so that the kill lands anywhere in a cycle (mid-step,
+        // mid-flush, mid-checkpoint), not just after a checkpoint.
+        std::thread::sleep(Duration::from_micros((jitter.uniform() * 20_000.0) as u64));
         child.kill().unwrap(); // SIGKILL
-        let _ = finish(child);
+        let (code, _) = finish(child);
+        if code == 0 {
+            finished += 1; // the jitter outlasted the run: nothing was killed
+            continue;
+        }
         let (_, complete) = contents(&out);
         assert!(!complete);
         let n = rows(&out);
         assert!(n % 100 == 0 && n <= CLI_ROWS, "{n} rows: whole cycles only");
         resume_matches(&out, &want, &format!("SIGKILL after step {step}"));
     }
+    assert!(finished <= 1, "{finished} of 5 runs ended before the kill");
 }
 
 #[test]
