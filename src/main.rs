@@ -13,7 +13,7 @@ use grainbox::analysis::run::RunAnalysis;
 use grainbox::compare;
 use grainbox::config::Scene;
 use grainbox::figures;
-use grainbox::output::{self, H5Writer};
+use grainbox::output::H5Writer;
 use grainbox::protocol::{self, Phase, Progress};
 use grainbox::runfile::RunFile;
 use grainbox::sweep;
@@ -311,7 +311,10 @@ fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
         }
     } else {
         if resume {
-            if output::is_complete(&path) {
+            if matches!(
+                grainbox::results::RunFile::status(&path),
+                grainbox::results::Status::Complete(_)
+            ) {
                 eprintln!(
                     "grainbox: {} is complete and has no checkpoint: nothing to resume",
                     path.display()

@@ -204,13 +204,6 @@ impl H5Writer {
     }
 }
 
-/// True when `path` is a grainbox file whose run finished (`complete = true`).
-pub fn is_complete(path: &Path) -> bool {
-    File::open(path)
-        .and_then(|f| f.attr("complete")?.read_scalar::<bool>())
-        .unwrap_or(false)
-}
-
 impl H5Writer {
     /// The run failed: record why in the `error` attribute, flush, and leave `complete = false`.
     pub fn abort(self, message: &str) -> Result<(), String> {
