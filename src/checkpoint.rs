@@ -7,7 +7,7 @@
 //! counter (it schedules the spatial renumbering), clock, step counter, plate phase origin,
 //! impulse counter, energy ledger, and the observer's accumulators. What is not stored is either
 //! set from the scene (law, geometry, dt, integrator, limits) or a cache rebuilt on demand (the
-//! parallel loop's transpose, scratch buffers). Numbers are stored as their IEEE-754 bits, so a
+//! parallel loop's split of the table, scratch buffers). Numbers are stored as their IEEE-754 bits, so a
 //! read gives back the same bits, and write → read → write gives the same bytes.
 //!
 //! Layout: magic, format version, program version and git revision, a fingerprint of the scene,

@@ -86,39 +86,63 @@ impl Gear {
 
     /// Taylor predictor, all coordinates.
     pub fn predict(&mut self) {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            unsafe { predict_avx2(&mut self.r) };
-            return;
-        }
-        predict_kernel(&mut self.r);
+        predict_block(orders(&mut self.r));
     }
 
     /// Corrector, all coordinates: `force[i] * inv_mass[i]` is the acceleration at the predicted
     /// state (s⁻² times the coordinate's unit).
     pub fn correct(&mut self, force: &[f64], inv_mass: &[f64], dt: f64) {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            unsafe { correct_avx2(&mut self.r, force, inv_mass, dt) };
-            return;
-        }
-        correct_kernel(&mut self.r, force, inv_mass, dt);
+        correct_block(orders(&mut self.r), force, inv_mass, dt);
     }
+
+    /// The six orders cut into consecutive blocks of `size` particles (the last may be shorter),
+    /// for loops that hand the blocks to different threads.
+    pub fn blocks_mut(&mut self, size: usize) -> Vec<[&mut [f64]; 6]> {
+        let [r0, r1, r2, r3, r4, r5] = &mut self.r;
+        r0.chunks_mut(size)
+            .zip(r1.chunks_mut(size))
+            .zip(r2.chunks_mut(size))
+            .zip(r3.chunks_mut(size))
+            .zip(r4.chunks_mut(size))
+            .zip(r5.chunks_mut(size))
+            .map(|(((((a, b), c), d), e), f)| [a, b, c, d, e, f])
+            .collect()
+    }
+}
+
+/// Taylor predictor on one block of the six orders (all of the same length).
+pub fn predict_block(r: [&mut [f64]; 6]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        unsafe { predict_avx2(r) };
+        return;
+    }
+    predict_kernel(r);
+}
+
+/// Corrector on one block of the six orders; `force` and `inv_mass` hold the block's particles.
+pub fn correct_block(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f64) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        unsafe { correct_avx2(r, force, inv_mass, dt) };
+        return;
+    }
+    correct_kernel(r, force, inv_mass, dt);
 }
 
 // The same loops compiled twice: for the baseline x86-64 (SSE2) and for AVX2, chosen at run time.
 // Only the vector width differs (no FMA contraction), so both give bit-identical results.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn predict_avx2(r: &mut [Vec<f64>; 6]) {
+unsafe fn predict_avx2(r: [&mut [f64]; 6]) {
     predict_kernel(r)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn correct_avx2(r: &mut [Vec<f64>; 6], force: &[f64], inv_mass: &[f64], dt: f64) {
+unsafe fn correct_avx2(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f64) {
     correct_kernel(r, force, inv_mass, dt)
 }
 
@@ -126,21 +150,20 @@ unsafe fn correct_avx2(r: &mut [Vec<f64>; 6], force: &[f64], inv_mass: &[f64], d
 /// vectorises the loops over them.
 #[inline(always)]
 fn orders(r: &mut [Vec<f64>; 6]) -> [&mut [f64]; 6] {
-    let n = r[0].len();
     let [r0, r1, r2, r3, r4, r5] = r;
-    [
-        &mut r0[..n],
-        &mut r1[..n],
-        &mut r2[..n],
-        &mut r3[..n],
-        &mut r4[..n],
-        &mut r5[..n],
-    ]
+    [r0, r1, r2, r3, r4, r5].map(|v| &mut v[..])
+}
+
+/// The orders cut to the first one's length (one bounds check covers the loop).
+#[inline(always)]
+fn same_length(r: [&mut [f64]; 6]) -> [&mut [f64]; 6] {
+    let n = r[0].len();
+    r.map(|v| &mut v[..n])
 }
 
 #[inline(always)]
-fn predict_kernel(r: &mut [Vec<f64>; 6]) {
-    let [r0, r1, r2, r3, r4, r5] = orders(r);
+fn predict_kernel(r: [&mut [f64]; 6]) {
+    let [r0, r1, r2, r3, r4, r5] = same_length(r);
     for i in 0..r0.len() {
         let (b1, b2, b3, b4, b5) = (r1[i], r2[i], r3[i], r4[i], r5[i]);
         r0[i] += b1 + b2 + b3 + b4 + b5;
@@ -152,10 +175,10 @@ fn predict_kernel(r: &mut [Vec<f64>; 6]) {
 }
 
 #[inline(always)]
-fn correct_kernel(r: &mut [Vec<f64>; 6], force: &[f64], inv_mass: &[f64], dt: f64) {
+fn correct_kernel(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f64) {
     let h = 0.5 * dt * dt;
     let c = GEAR5_CORRECTOR;
-    let [r0, r1, r2, r3, r4, r5] = orders(r);
+    let [r0, r1, r2, r3, r4, r5] = same_length(r);
     let n = r0.len();
     let (force, inv_mass) = (&force[..n], &inv_mass[..n]);
     for i in 0..n {

@@ -57,15 +57,18 @@ pub struct Domain {
     pub top_lowest: f64,
 }
 
-/// A permutation that orders particles by cell (rows of cells bottom to top, then x), so that
-/// particles that interact sit close in memory. `reach` is the cell size, cm.
+/// A permutation that orders particles by cell — columns of cells left to right, each bottom to
+/// top — so that particles that interact sit close in memory (a partner is at most about two
+/// columns of cells away in the order), and consecutive index ranges are vertical strips of the
+/// bed, alike in contacts, which the parallel pair loop splits between threads. `reach` is the
+/// cell size, cm.
 pub fn spatial_order(x: &[f64], y: &[f64], width: f64, reach: f64) -> Vec<u32> {
     let y_min = y.iter().cloned().fold(f64::INFINITY, f64::min);
     let nx = ((width / reach).floor() as u64).max(1);
     let key = |i: usize| {
         let cx = ((x[i] / width * nx as f64) as u64).min(nx - 1);
         let cy = ((y[i] - y_min) / reach) as u64;
-        cy * nx + cx
+        (cx, cy)
     };
     let mut order: Vec<u32> = (0..x.len() as u32).collect();
     order.sort_by_key(|&i| (key(i as usize), i));
@@ -139,6 +142,24 @@ impl Neighbors {
         moved_beyond(x, y, &self.x_ref, &self.y_ref, width, limit)
     }
 
+    /// True when some particle of the block starting at particle `first` (positions `x`, `y`)
+    /// has moved more than half the skin since the last build; true as well when the last build
+    /// did not cover the block. The same test as [`Neighbors::needs_rebuild`], for parallel loops.
+    pub fn block_moved(&self, first: usize, x: &[f64], y: &[f64], width: f64) -> bool {
+        let end = first + x.len();
+        if self.x_ref.len() < end || y.len() != x.len() {
+            return true;
+        }
+        let (x0, y0) = (&self.x_ref[first..end], &self.y_ref[first..end]);
+        let limit = 0.25 * self.skin * self.skin;
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { moved_avx2(x, y, x0, y0, width, limit) };
+        }
+        moved_beyond(x, y, x0, y0, width, limit)
+    }
+
     /// The contact table: every listed pair with a non-zero δs, sorted by (i, j).
     pub fn contacts(&self) -> Vec<Contact> {
         let mut out = Vec::new();
@@ -160,11 +181,12 @@ impl Neighbors {
     /// and radii `a`, carrying every contact's δs over.
     pub fn build(&mut self, x: &[f64], y: &[f64], a: &[f64], dom: &Domain) {
         let history = self.contacts();
-        self.build_with(x, y, a, dom, &history);
+        self.build_with(x, y, a, dom, &history, false);
     }
 
     /// Rebuild as [`Neighbors::build`], taking the contact table from `history` (sorted by
     /// (i, j), i < j) instead of the current rows: used after the particles were renumbered.
+    /// With `parallel` the rows are searched on all rayon threads (the same table).
     pub fn build_with(
         &mut self,
         x: &[f64],
@@ -172,6 +194,7 @@ impl Neighbors {
         a: &[f64],
         dom: &Domain,
         history: &[Contact],
+        parallel: bool,
     ) {
         let n = x.len();
         let a_max = a.iter().cloned().fold(0.0, f64::max);
@@ -207,41 +230,65 @@ impl Neighbors {
             fill[c] += 1;
         }
 
-        self.start.clear();
-        self.nbr.clear();
-        self.start.push(0);
         let skin = self.skin;
-        let mut row: Vec<u32> = Vec::with_capacity(32);
-        for i in 0..n {
-            row.clear();
-            let c = cells[i];
-            let (cx, cy) = (c % nx, c / nx);
-            // The columns left, here and right (periodic), without a division per cell; with a
-            // single column only that one (the x search then covers the whole width).
-            let left = if cx == 0 { nx - 1 } else { cx - 1 };
-            let right = if cx + 1 == nx { 0 } else { cx + 1 };
-            let cols = [cx, left, right];
-            let cols = &cols[..if nx == 1 { 1 } else { 3 }];
-            for yy in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
-                for &xx in cols {
-                    let cell = yy * nx + xx;
-                    for &j in &sorted[count[cell] as usize..count[cell + 1] as usize] {
-                        let j = j as usize;
-                        if j <= i {
-                            continue;
-                        }
-                        let dx = min_image(x[i] - x[j], dom.width);
-                        let dy = y[i] - y[j];
-                        let cut = a[i] + a[j] + skin;
-                        if dx * dx + dy * dy < cut * cut {
-                            row.push(j as u32);
+        // Rows `rows` of the table: partners appended to `nbr`, each row's end to `ends`.
+        let search = |rows: std::ops::Range<usize>, nbr: &mut Vec<u32>, ends: &mut Vec<u32>| {
+            let mut row: Vec<u32> = Vec::with_capacity(32);
+            for i in rows {
+                row.clear();
+                let c = cells[i];
+                let (cx, cy) = (c % nx, c / nx);
+                // The columns left, here and right (periodic), without a division per cell; with
+                // a single column only that one (the x search then covers the whole width).
+                let left = if cx == 0 { nx - 1 } else { cx - 1 };
+                let right = if cx + 1 == nx { 0 } else { cx + 1 };
+                let cols = [cx, left, right];
+                let cols = &cols[..if nx == 1 { 1 } else { 3 }];
+                for yy in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
+                    for &xx in cols {
+                        let cell = yy * nx + xx;
+                        for &j in &sorted[count[cell] as usize..count[cell + 1] as usize] {
+                            let j = j as usize;
+                            if j <= i {
+                                continue;
+                            }
+                            let dx = min_image(x[i] - x[j], dom.width);
+                            let dy = y[i] - y[j];
+                            let cut = a[i] + a[j] + skin;
+                            if dx * dx + dy * dy < cut * cut {
+                                row.push(j as u32);
+                            }
                         }
                     }
                 }
+                row.sort_unstable();
+                nbr.extend_from_slice(&row);
+                ends.push(nbr.len() as u32);
             }
-            row.sort_unstable();
-            self.nbr.extend_from_slice(&row);
-            self.start.push(self.nbr.len() as u32);
+        };
+        self.start.clear();
+        self.nbr.clear();
+        self.start.push(0);
+        let threads = rayon::current_num_threads();
+        if parallel && threads > 1 && n >= 2 * threads {
+            use rayon::prelude::*;
+            // One piece of rows per thread, joined in order: the same rows as the serial search.
+            let per = n.div_ceil(threads);
+            let parts: Vec<(Vec<u32>, Vec<u32>)> = (0..threads)
+                .into_par_iter()
+                .map(|t| {
+                    let (mut nbr, mut ends) = (Vec::new(), Vec::with_capacity(per));
+                    search(t * per..((t + 1) * per).min(n), &mut nbr, &mut ends);
+                    (nbr, ends)
+                })
+                .collect();
+            for (nbr, ends) in parts {
+                let base = self.nbr.len() as u32;
+                self.start.extend(ends.iter().map(|e| e + base));
+                self.nbr.extend_from_slice(&nbr);
+            }
+        } else {
+            search(0..n, &mut self.nbr, &mut self.start);
         }
 
         // Merge the old contact table into the new rows (both sorted by (i, j)).

@@ -1,6 +1,7 @@
 //! The time step: predict → neighbours if needed → forces → correct.
 
 use crate::contact::CundallStrack;
+use crate::integrate::{correct_block, predict_block};
 use crate::neighbor::{min_image, Domain, Neighbors};
 use crate::state::Particles;
 use crate::wall::{plate_contact, Plates};
@@ -33,13 +34,13 @@ pub struct Simulation {
     pub top_force: f64,
     /// Σ over steps of `bottom_force · dt` since the start, dyn·s (observers difference it).
     pub bottom_impulse: f64,
-    /// From this many particles on, the pair loop runs on all rayon threads (same result).
+    /// From this many particles on, the step runs on all rayon threads (same result).
     pub parallel_min: usize,
-    /// The parallel gather's transpose of the Verlet table, and the build it belongs to.
-    pub transpose: Transpose,
-    transpose_builds: u64,
-    /// Per-pair force buffer of the parallel loop: (F_x, F_y, F_s) on the first partner.
-    pair_buf: Vec<[f64; 3]>,
+    /// How the parallel pair loop splits the current Verlet table between tasks.
+    plan: Plan,
+    /// The parallel loop's forces of the pairs that cross a block boundary: (F_x, F_y, F_s) on
+    /// the first partner, in the plan's order.
+    ext_buf: Vec<[f64; 3]>,
     /// Renumber the particles spatially every this many Verlet builds (0 = never). Particle
     /// indices then change during the run: code that follows one particle must leave it at 0.
     pub sort_every: u64,
@@ -62,11 +63,11 @@ pub struct Simulation {
     pub trouble: Option<Trouble>,
 }
 
-/// Default [`Simulation::parallel_min`]: off. Measured on the 2-core VM at N = 10⁴ (BENCHMARKS.md)
-/// the parallel pair loop with 2 threads took 10.0–10.4 s for 10,000 vibrating steps against
-/// 8.6–9.1 s serial (the predictor, corrector and rebuild are still serial, and the gather pass
-/// costs memory traffic); set `parallel_min` to use it where it gains.
-pub const PARALLEL_MIN: usize = usize::MAX;
+/// Default [`Simulation::parallel_min`]: from this many particles a step uses every rayon thread.
+/// Measured on the 2-core VM, 1 against 2 threads alternating in one process on the same settled,
+/// vibrating bed (BENCHMARKS.md, "Two cores"): N = 1,000 0.97×, 2,000 1.2×, 5,000 1.45×,
+/// 10,000 1.4–1.5×.
+pub const PARALLEL_MIN: usize = 2_000;
 
 /// The time integrators on offer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -178,9 +179,8 @@ impl Simulation {
             pair_me: Vec::new(),
             sort_every: 0,
             parallel_min: PARALLEL_MIN,
-            transpose: Transpose::default(),
-            transpose_builds: u64::MAX,
-            pair_buf: Vec::new(),
+            plan: Plan::default(),
+            ext_buf: Vec::new(),
             integrator: Integrator::Gear5,
             ledger: None,
             max_overlap: 0.5,
@@ -210,8 +210,11 @@ impl Simulation {
             self.sort_spatially(); // builds the table too
             return;
         }
+        let history = self.nb.contacts();
+        let parallel = self.parallel();
+        let p = &self.p;
         self.nb
-            .build(&self.p.x.r[0], &self.p.y.r[0], &self.p.radius, &dom);
+            .build_with(&p.x.r[0], &p.y.r[0], &p.radius, &dom, &history, parallel);
         self.update_pair_masses();
     }
 
@@ -256,6 +259,7 @@ impl Simulation {
             &self.p.radius,
             &dom,
             &history,
+            self.parallel(),
         );
         self.update_pair_masses();
     }
@@ -274,23 +278,17 @@ impl Simulation {
     }
 
     fn wrap_x(&mut self) {
+        if wrap_block(&mut self.p.x.r[0], self.width) {
+            self.wrap_far();
+        }
+    }
+
+    /// Wrap the x that moved farther than one period (or are NaN): rare, one by one.
+    fn wrap_far(&mut self) {
         let w = self.width;
-        let xs = &mut self.p.x.r[0][..];
-        #[cfg(target_arch = "x86_64")]
-        let outside = if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            unsafe { wrap_avx2(xs, w) }
-        } else {
-            wrap_once(xs, w)
-        };
-        #[cfg(not(target_arch = "x86_64"))]
-        let outside = wrap_once(xs, w);
-        if outside {
-            // Farther than one period (or NaN): rare, fix one by one.
-            for x in self.p.x.r[0].iter_mut() {
-                if !(0.0..w).contains(x) {
-                    *x = x.rem_euclid(w);
-                }
+        for x in self.p.x.r[0].iter_mut() {
+            if !(0.0..w).contains(x) {
+                *x = x.rem_euclid(w);
             }
         }
     }
@@ -303,13 +301,104 @@ impl Simulation {
     /// Advance one time step with the chosen integrator. Afterwards `trouble` is set if the step
     /// produced a non-finite coordinate or an overlap beyond `max_overlap` of a radius.
     pub fn step(&mut self) {
-        match self.integrator {
-            Integrator::Gear5 => self.step_gear(),
-            Integrator::VelocityVerlet => self.step_verlet(),
-        }
+        let finite = match self.integrator {
+            Integrator::Gear5 if self.parallel() => self.step_gear_parallel(),
+            Integrator::Gear5 => {
+                self.step_gear();
+                None
+            }
+            Integrator::VelocityVerlet => {
+                self.step_verlet();
+                None
+            }
+        };
         self.steps += 1;
         self.bottom_impulse += self.bottom_force * self.dt;
-        self.inspect();
+        self.inspect(finite);
+    }
+
+    /// True when this step runs on several threads: enough particles and more than one thread.
+    fn parallel(&self) -> bool {
+        self.p.len() >= self.parallel_min && rayon::current_num_threads() > 1
+    }
+
+    /// [`Simulation::step_gear`] on all threads: the elementwise loops (predictor with the
+    /// displacement test, corrector with the wrap and the finiteness test) in one block of
+    /// particles per thread, the pair loop split as in `pair_forces`. Every
+    /// particle sees the same operations as in the serial step: the same bits for any number of
+    /// threads. Returns whether every coordinate is finite.
+    fn step_gear_parallel(&mut self) -> Option<bool> {
+        use rayon::prelude::*;
+        let dt = self.dt;
+        let rotates = self.rotates();
+        let mut clock = self.profile.as_ref().map(|_| Instant::now());
+        let b = par_block(self.p.len());
+        let (width, nb) = (self.width, &self.nb);
+        let p = &mut self.p;
+        let mut th = theta_blocks(&mut p.theta, b, rotates, p.radius.len());
+        let moved =
+            p.x.blocks_mut(b)
+                .into_par_iter()
+                .zip(p.y.blocks_mut(b))
+                .zip(th.par_iter_mut())
+                .enumerate()
+                .map(|(c, ((mut x, mut y), t))| {
+                    predict_block(x.each_mut().map(|v| &mut **v));
+                    predict_block(y.each_mut().map(|v| &mut **v));
+                    if let Some(t) = t.take() {
+                        predict_block(t);
+                    }
+                    nb.block_moved(c * b, x[0], y[0], width)
+                })
+                .reduce(|| false, |a, b| a | b);
+        self.lap(&mut clock, 0);
+        if moved {
+            self.rebuild();
+        }
+        self.lap(&mut clock, 1);
+        let t_new = self.time + dt;
+        self.forces(t_new);
+        self.lap(&mut clock, 2);
+        let p = &mut self.p;
+        let mut th = theta_blocks(&mut p.theta, b, rotates, p.radius.len());
+        let (fx, fy, tq) = (&p.fx, &p.fy, &p.torque);
+        let (inv_m, inv_i) = (&p.inv_mass, &p.inv_inertia);
+        let (outside, finite) =
+            p.x.blocks_mut(b)
+                .into_par_iter()
+                .zip(p.y.blocks_mut(b))
+                .zip(th.par_iter_mut())
+                .enumerate()
+                .map(|(c, ((mut x, mut y), t))| {
+                    let r = c * b..c * b + x[0].len();
+                    correct_block(
+                        x.each_mut().map(|v| &mut **v),
+                        &fx[r.clone()],
+                        &inv_m[r.clone()],
+                        dt,
+                    );
+                    correct_block(
+                        y.each_mut().map(|v| &mut **v),
+                        &fy[r.clone()],
+                        &inv_m[r.clone()],
+                        dt,
+                    );
+                    if let Some(t) = t.take() {
+                        correct_block(t, &tq[r.clone()], &inv_i[r], dt);
+                    }
+                    let outside = wrap_block(x[0], width);
+                    (
+                        outside,
+                        all_finite(x[0]) & all_finite(y[0]) & all_finite(y[1]),
+                    )
+                })
+                .reduce(|| (false, true), |a, b| (a.0 | b.0, a.1 & b.1));
+        if outside {
+            self.wrap_far();
+        }
+        self.lap(&mut clock, 3);
+        self.time = t_new;
+        Some(finite)
     }
 
     /// True when some contact can exert a torque (μ > 0 and k_s > 0): otherwise the rotation is
@@ -409,24 +498,16 @@ impl Simulation {
 
     /// The per-step health check: non-finite coordinates, excessive overlap. O(N) additions,
     /// vectorised; the slow search for the culprit runs only once something is wrong.
-    fn inspect(&mut self) {
+    /// `finite`: whether x, y and ẏ are all finite, when the step already found out.
+    fn inspect(&mut self, finite: Option<bool>) {
         if self.trouble.is_some() {
             return;
         }
-        // Sums in four lanes (so they vectorise): finite exactly when every term is finite
-        // (barring overflow of the sum itself, which is trouble too).
-        let lanes = |v: &[f64]| {
-            let mut acc = [0.0f64; 4];
-            let mut it = v.chunks_exact(4);
-            for c in &mut it {
-                for l in 0..4 {
-                    acc[l] += c[l];
-                }
-            }
-            it.remainder().iter().sum::<f64>() + acc.iter().sum::<f64>()
-        };
-        let sum = lanes(&self.p.x.r[0]) + lanes(&self.p.y.r[0]) + lanes(&self.p.y.r[1]);
-        if !sum.is_finite() {
+        let finite = finite.unwrap_or_else(|| {
+            let p = &self.p;
+            all_finite(&p.x.r[0]) & all_finite(&p.y.r[0]) & all_finite(&p.y.r[1])
+        });
+        if !finite {
             let p = &self.p;
             let i = (0..p.len())
                 .find(|&i| {
@@ -469,13 +550,6 @@ impl Simulation {
 
     /// Forces and torques at the predicted state (time `t`), into `p.fx`, `p.fy`, `p.torque`.
     pub fn forces(&mut self, t: f64) {
-        let p = &mut self.p;
-        let g = self.gravity;
-        p.fx.fill(0.0);
-        p.torque.fill(0.0);
-        for (f, m) in p.fy.iter_mut().zip(&p.mass) {
-            *f = -m * g;
-        }
         self.worst_overlap = (0.0, 0);
         // The law's variants are resolved once here, not per pair: no shear bookkeeping without
         // friction, no energy ledger unless asked for.
@@ -494,60 +568,102 @@ impl Simulation {
         };
     }
 
+    /// Gravity and the pair forces, into `p.fx`, `p.fy`, `p.torque` (overwritten). The rows are
+    /// cut into one block per thread ([`Plan`]; one block when serial); a block's task owns its
+    /// particles' forces and its rows' pairs. A pair whose second partner lies in a later block
+    /// ("crossing") is evaluated first (pass 1, into `ext_buf`); pass 2 then, per block, starts
+    /// its particles from gravity, subtracts the crossing forces they receive by increasing first
+    /// partner, and runs its rows, taking crossing pairs from the buffer. Every particle thus gets
+    /// the same terms in the same order as in one serial sweep over the rows: bit-identical for
+    /// any number of threads.
     fn pair_forces<const FRICTION: bool, const LEDGER: bool>(&mut self) {
+        use rayon::prelude::*;
         let n = self.p.radius.len();
-        if n >= self.parallel_min && rayon::current_num_threads() > 1 {
-            return self.pair_forces_parallel::<FRICTION, LEDGER>();
-        }
-        let law = self.law;
-        let p = &mut self.p;
+        // (The ledger's sums would depend on the split: with it the loop stays serial.)
+        let blocks = if !LEDGER && self.parallel() {
+            rayon::current_num_threads().min(n.div_ceil(64)).max(1)
+        } else {
+            1
+        };
         let nb = &mut self.nb;
         checked_table(&nb.start, &nb.nbr, n);
-        let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, self.width, self.dt);
-        let (fx, fy, tq) = (&mut p.fx[..n], &mut p.fy[..n], &mut p.torque[..n]);
+        if self.plan.builds != nb.builds || self.plan.len() != blocks || self.plan.rows[blocks] != n
+        {
+            self.plan = Plan::new(&nb.start, &nb.nbr, n, blocks, nb.builds);
+        }
+        let plan = &self.plan;
         let m = nb.nbr.len();
-        let (start, nbr, shear, pair_me) = (
-            &nb.start[..n + 1],
-            &nb.nbr[..m],
-            &mut nb.shear[..m],
-            &self.pair_me[..m],
-        );
+        self.ext_buf.resize(plan.ext_k.len(), [0.0; 3]);
+        let p = &mut self.p;
+        let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, self.width, self.dt);
+        let t = Tables {
+            start: &nb.start[..n + 1],
+            nbr: &nb.nbr[..m],
+            pair_me: &self.pair_me[..m],
+            plan,
+        };
+        let (law, g) = (self.law, self.gravity);
+        let pair_lens = || {
+            plan.rows
+                .windows(2)
+                .map(|r| (t.start[r[1]] - t.start[r[0]]) as usize)
+        };
+        let row_lens = || plan.rows.windows(2).map(|r| r[1] - r[0]);
+        let mut shear = split_by(&mut nb.shear[..m], pair_lens());
         let mut worst = self.worst_overlap;
         let mut ledger = Ledger::default();
-        for i in 0..n {
-            let (mut fxi, mut fyi, mut ti) = (0.0, 0.0, 0.0);
-            let pi = v.particle(i);
-            for k in start[i] as usize..start[i + 1] as usize {
-                // SAFETY: `checked_table` verified that the rows are ordered and end at m, so
-                // k < m, the length of nbr, shear and pair_me; and that every j < n.
-                let (j, shear, m_e) = unsafe {
-                    (
-                        *nbr.get_unchecked(k) as usize,
-                        shear.get_unchecked_mut(k),
-                        *pair_me.get_unchecked(k),
-                    )
-                };
-                let Some((f_x, f_y, f_s)) =
-                    v.pair::<FRICTION, LEDGER>(&law, &pi, j, shear, m_e, &mut worst, &mut ledger)
-                else {
-                    continue;
-                };
-                fxi += f_x;
-                fyi += f_y;
-                // SAFETY: j < n (`checked_table`), the length of fx, fy, tq and rad.
-                unsafe {
-                    *fx.get_unchecked_mut(j) -= f_x;
-                    *fy.get_unchecked_mut(j) -= f_y;
-                    if FRICTION {
-                        ti += pi.a * f_s;
-                        *tq.get_unchecked_mut(j) += v.rad.get_unchecked(j) * f_s;
-                    }
-                }
+        let mut merge = |(w, i): (f64, usize), l: Ledger| {
+            // Keep the first pair in table order with the largest overlap, as one sweep would:
+            // the largest ratio, and among equal ones the smallest first partner.
+            if w > worst.0 || (w == worst.0 && w > 0.0 && i < worst.1) {
+                worst = (w, i);
             }
-            fx[i] += fxi;
-            fy[i] += fyi;
-            if FRICTION {
-                tq[i] += ti;
+            ledger.damping += l.damping;
+            ledger.friction += l.friction;
+        };
+        if !plan.ext_k.is_empty() {
+            let ext = split_by(
+                &mut self.ext_buf,
+                plan.ext_start.windows(2).map(|e| e[1] - e[0]),
+            );
+            let out: Vec<_> = shear
+                .par_iter_mut()
+                .zip(ext)
+                .enumerate()
+                .map(|(c, (shear, ext))| crossing_pairs::<FRICTION>(&v, &law, &t, c, shear, ext))
+                .collect();
+            for w in out {
+                merge(w, Ledger::default());
+            }
+        }
+        let ext = &self.ext_buf[..];
+        let parts: Vec<_> = split_by(&mut p.fx[..n], row_lens())
+            .into_iter()
+            .zip(split_by(&mut p.fy[..n], row_lens()))
+            .zip(split_by(&mut p.torque[..n], row_lens()))
+            .zip(shear)
+            .map(|(((fx, fy), tq), shear)| (fx, fy, tq, shear))
+            .collect();
+        let mass = &p.mass[..n];
+        let block = |(c, (fx, fy, tq, shear))| {
+            let first = plan.rows[c];
+            let f = Forces { fx, fy, tq, first };
+            let mass = &mass[first..first + f.fx.len()];
+            if blocks == 1 {
+                // One block: no crossing pairs, every partner in the block (`checked_table`).
+                own_pairs::<FRICTION, LEDGER, false>(&v, &law, &t, c, shear, ext, f, mass, g)
+            } else {
+                own_pairs::<FRICTION, LEDGER, true>(&v, &law, &t, c, shear, ext, f, mass, g)
+            }
+        };
+        if blocks == 1 {
+            for (w, l) in parts.into_iter().enumerate().map(block) {
+                merge(w, l);
+            }
+        } else {
+            let out: Vec<_> = parts.into_par_iter().enumerate().map(block).collect();
+            for (w, l) in out {
+                merge(w, l);
             }
         }
         self.worst_overlap = worst;
@@ -555,110 +671,6 @@ impl Simulation {
             l.damping += ledger.damping;
             l.friction += ledger.friction;
         }
-    }
-
-    /// The pair loop on all threads, with the serial loop's exact result: pass 1 evaluates every
-    /// pair into a buffer (rows split between threads, each pair owns its δs), pass 2 gathers each
-    /// particle's forces in the order the serial loop adds them — first the pairs (i', i) with
-    /// i' < i by increasing i', then its own row summed from zero. Same sums in the same order:
-    /// bit-identical for any number of threads.
-    fn pair_forces_parallel<const FRICTION: bool, const LEDGER: bool>(&mut self) {
-        use rayon::prelude::*;
-        let n = self.p.radius.len();
-        let law = self.law;
-        let nb = &mut self.nb;
-        if self.transpose_builds != nb.builds {
-            self.transpose.rebuild(&nb.start, &nb.nbr, n);
-            self.transpose_builds = nb.builds;
-        }
-        checked_table(&nb.start, &nb.nbr, n);
-        let pairs = nb.nbr.len();
-        self.pair_buf.resize(pairs, [0.0; 3]);
-        let p = &mut self.p;
-        let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, self.width, self.dt);
-        // Pass 1: chunks of rows, fixed size (not per thread) so the work split never matters.
-        let mut tasks = Vec::new();
-        let (mut shear, mut buf) = (&mut nb.shear[..], &mut self.pair_buf[..]);
-        let mut i0 = 0;
-        while i0 < n {
-            let i1 = (i0 + PAR_CHUNK).min(n);
-            let len = (nb.start[i1] - nb.start[i0]) as usize;
-            let (s_now, s_rest) = std::mem::take(&mut shear).split_at_mut(len);
-            let (b_now, b_rest) = std::mem::take(&mut buf).split_at_mut(len);
-            tasks.push((i0, i1, s_now, b_now));
-            (shear, buf) = (s_rest, b_rest);
-            i0 = i1;
-        }
-        let (start, nbr, pair_me) = (&nb.start, &nb.nbr, &self.pair_me);
-        let results: Vec<((f64, usize), Ledger)> = tasks
-            .into_par_iter()
-            .map(|(i0, i1, shear, buf)| {
-                let mut worst = (0.0, 0);
-                let mut ledger = Ledger::default();
-                let base = start[i0] as usize;
-                for i in i0..i1 {
-                    let pi = v.particle(i);
-                    for k in start[i] as usize..start[i + 1] as usize {
-                        buf[k - base] = v
-                            .pair::<FRICTION, LEDGER>(
-                                &law,
-                                &pi,
-                                nbr[k] as usize,
-                                &mut shear[k - base],
-                                pair_me[k],
-                                &mut worst,
-                                &mut ledger,
-                            )
-                            .map_or([0.0; 3], |(a, b, c)| [a, b, c]);
-                    }
-                }
-                (worst, ledger)
-            })
-            .collect();
-        // Pass 2: gather per particle, in the serial loop's order.
-        let (buf, tr, rad) = (&self.pair_buf, &self.transpose, &v.rad);
-        let (fx, fy, tq) = (&mut p.fx[..n], &mut p.fy[..n], &mut p.torque[..n]);
-        fx.par_chunks_mut(PAR_CHUNK)
-            .zip(fy.par_chunks_mut(PAR_CHUNK))
-            .zip(tq.par_chunks_mut(PAR_CHUNK))
-            .enumerate()
-            .for_each(|(c, ((fx, fy), tq))| {
-                for (o, ((fx, fy), tq)) in fx.iter_mut().zip(fy).zip(tq).enumerate() {
-                    let i = c * PAR_CHUNK + o;
-                    for &k in &tr.pairs[tr.start[i] as usize..tr.start[i + 1] as usize] {
-                        let [f_x, f_y, f_s] = buf[k as usize];
-                        *fx -= f_x;
-                        *fy -= f_y;
-                        if FRICTION {
-                            *tq += rad[i] * f_s;
-                        }
-                    }
-                    let (mut fxi, mut fyi, mut ti) = (0.0, 0.0, 0.0);
-                    for &[f_x, f_y, f_s] in &buf[start[i] as usize..start[i + 1] as usize] {
-                        fxi += f_x;
-                        fyi += f_y;
-                        if FRICTION {
-                            ti += rad[i] * f_s;
-                        }
-                    }
-                    *fx += fxi;
-                    *fy += fyi;
-                    if FRICTION {
-                        *tq += ti;
-                    }
-                }
-            });
-        let mut worst = self.worst_overlap;
-        for ((w, i), l) in results {
-            if w > worst.0 {
-                worst = (w, i);
-            }
-            if let Some(total) = self.ledger.as_mut() {
-                total.damping += l.damping;
-                total.friction += l.friction;
-            }
-        }
-        self.worst_overlap = worst;
     }
 
     /// One plate (`up` = +1 bottom, −1 top) at height `plate_y` moving at `plate_v`: adds its
@@ -836,9 +848,6 @@ fn checked_table(start: &[u32], nbr: &[u32], n: usize) {
     );
 }
 
-/// Rows of particles handled by one parallel task.
-const PAR_CHUNK: usize = 512;
-
 /// The pair kernel's inputs: per-particle slices cut to one length (one bounds check on j covers
 /// them all) and the step's constants.
 struct PairView<'a> {
@@ -965,37 +974,334 @@ impl<'a> PairView<'a> {
     }
 }
 
-/// For each particle j, the Verlet pairs k = (i', j) in which it is the second partner, by
-/// increasing i' (the parallel gather's order).
+/// The parallel pair loop's split of one Verlet table: contiguous blocks of rows, and the pairs
+/// whose second partner lies in a later block than the first ("crossing" pairs).
 #[derive(Debug, Clone, Default, PartialEq)]
-pub struct Transpose {
-    /// Row starts into `pairs`.
-    pub start: Vec<u32>,
-    /// Pair indices.
-    pub pairs: Vec<u32>,
+struct Plan {
+    /// The Verlet build this plan was made for.
+    builds: u64,
+    /// Block c holds the rows (particles) `rows[c]..rows[c + 1]`.
+    rows: Vec<usize>,
+    /// Crossing pairs in table order: their pair index and first partner.
+    ext_k: Vec<u32>,
+    ext_i: Vec<u32>,
+    /// Block c's own crossing pairs are `ext_start[c]..ext_start[c + 1]`.
+    ext_start: Vec<usize>,
+    /// Per row: where its crossing pairs begin (rows are sorted, so they come last).
+    row_ext: Vec<u32>,
+    /// Per block: the crossing pairs whose second partner it owns, in table order.
+    incoming: Vec<Vec<u32>>,
 }
 
-impl Transpose {
-    fn rebuild(&mut self, start: &[u32], nbr: &[u32], n: usize) {
-        self.start.clear();
-        self.start.resize(n + 1, 0);
-        for &j in nbr {
-            self.start[j as usize + 1] += 1;
+impl Plan {
+    fn new(start: &[u32], nbr: &[u32], n: usize, blocks: usize, builds: u64) -> Plan {
+        // Equal numbers of pairs per block (the work), on row boundaries.
+        let pairs = start[n] as usize;
+        let mut rows = vec![0];
+        for c in 1..blocks {
+            let target = (pairs * c / blocks) as u32;
+            let r = start[..=n].partition_point(|&s| s < target).min(n);
+            rows.push(r.max(*rows.last().unwrap()));
         }
-        for j in 0..n {
-            self.start[j + 1] += self.start[j];
+        rows.push(n);
+        let mut plan = Plan {
+            builds,
+            incoming: vec![Vec::new(); blocks],
+            row_ext: vec![0; n],
+            ..Default::default()
+        };
+        for c in 0..blocks {
+            plan.ext_start.push(plan.ext_k.len());
+            let end = rows[c + 1];
+            for i in rows[c]..end {
+                let row = start[i] as usize..start[i + 1] as usize;
+                // Rows hold j > i in increasing order (the build's), so crossing pairs come last.
+                let split = row.start + nbr[row.clone()].partition_point(|&j| (j as usize) < end);
+                plan.row_ext[i] = split as u32;
+                for k in split..row.end {
+                    plan.ext_k.push(k as u32);
+                    plan.ext_i.push(i as u32);
+                }
+            }
         }
-        let mut fill = self.start.clone();
-        self.pairs.clear();
-        self.pairs.resize(nbr.len(), 0);
-        for i in 0..n {
-            for k in start[i]..start[i + 1] {
-                let j = nbr[k as usize] as usize;
-                self.pairs[fill[j] as usize] = k;
-                fill[j] += 1;
+        plan.ext_start.push(plan.ext_k.len());
+        for (e, &k) in plan.ext_k.iter().enumerate() {
+            let j = nbr[k as usize] as usize;
+            let owner = rows.partition_point(|&r| r <= j) - 1;
+            plan.incoming[owner].push(e as u32);
+        }
+        plan.rows = rows;
+        plan
+    }
+
+    /// Number of blocks.
+    fn len(&self) -> usize {
+        self.rows.len().saturating_sub(1)
+    }
+}
+
+/// The per-step tables the pair loop reads: the Verlet rows, the pairs' effective masses and the
+/// split.
+struct Tables<'a> {
+    start: &'a [u32],
+    nbr: &'a [u32],
+    pair_me: &'a [f64],
+    plan: &'a Plan,
+}
+
+/// One block's share of the force arrays: particles `first..first + fx.len()`.
+struct Forces<'a> {
+    fx: &'a mut [f64],
+    fy: &'a mut [f64],
+    tq: &'a mut [f64],
+    first: usize,
+}
+
+impl Forces<'_> {
+    /// [`Forces::react`] without the check.
+    ///
+    /// # Safety
+    /// `j − first` must be below the block's length.
+    #[inline(always)]
+    unsafe fn react_unchecked<const FRICTION: bool>(
+        &mut self,
+        j: usize,
+        f_x: f64,
+        f_y: f64,
+        torque: f64,
+    ) {
+        let o = j - self.first;
+        *self.fx.get_unchecked_mut(o) -= f_x;
+        *self.fy.get_unchecked_mut(o) -= f_y;
+        if FRICTION {
+            *self.tq.get_unchecked_mut(o) += torque;
+        }
+    }
+
+    /// Subtract (F_x, F_y) from particle `j` and add its torque `a_j F_s`, when `j` is in the
+    /// block (else panic: the table does not match the plan).
+    #[inline(always)]
+    fn react<const FRICTION: bool>(&mut self, j: usize, f_x: f64, f_y: f64, torque: f64) {
+        let o = j.wrapping_sub(self.first);
+        assert!(o < self.fx.len(), "Verlet table out of step with its split");
+        // SAFETY: o < fx.len() (just checked) = fy.len() = tq.len() (one split of each).
+        unsafe {
+            *self.fx.get_unchecked_mut(o) -= f_x;
+            *self.fy.get_unchecked_mut(o) -= f_y;
+            if FRICTION {
+                *self.tq.get_unchecked_mut(o) += torque;
             }
         }
     }
+}
+
+/// Pass 1 of the pair loop for block `c`: its crossing pairs, forces into `out`. `shear` holds
+/// the block's pairs' δs. Returns the largest overlap ratio and a particle.
+fn crossing_pairs<const FRICTION: bool>(
+    v: &PairView,
+    law: &CundallStrack,
+    t: &Tables,
+    c: usize,
+    shear: &mut [f64],
+    out: &mut [[f64; 3]],
+) -> (f64, usize) {
+    let plan = t.plan;
+    let k0 = t.start[plan.rows[c]] as usize;
+    let e0 = plan.ext_start[c];
+    let mut worst = (0.0, 0);
+    let mut ledger = Ledger::default();
+    for (o, f) in out.iter_mut().enumerate() {
+        let (k, i) = (plan.ext_k[e0 + o] as usize, plan.ext_i[e0 + o] as usize);
+        *f = v
+            .pair::<FRICTION, false>(
+                law,
+                &v.particle(i),
+                t.nbr[k] as usize,
+                &mut shear[k - k0],
+                t.pair_me[k],
+                &mut worst,
+                &mut ledger,
+            )
+            .map_or([0.0; 3], |(a, b, c)| [a, b, c]);
+    }
+    worst
+}
+
+/// Pass 2 of the pair loop for block `c`: its particles start from gravity (`mass`, `g`), take
+/// the crossing forces they receive, then its rows run in order (crossing pairs from `ext`).
+#[allow(clippy::too_many_arguments)]
+fn own_pairs<const FRICTION: bool, const LEDGER: bool, const CROSSING: bool>(
+    v: &PairView,
+    law: &CundallStrack,
+    t: &Tables,
+    c: usize,
+    shear: &mut [f64],
+    ext: &[[f64; 3]],
+    mut f: Forces,
+    mass: &[f64],
+    g: f64,
+) -> ((f64, usize), Ledger) {
+    let plan = t.plan;
+    f.fx.fill(0.0);
+    f.tq.fill(0.0);
+    for (fy, m) in f.fy.iter_mut().zip(mass) {
+        *fy = -m * g;
+    }
+    for &e in &plan.incoming[c] {
+        let j = t.nbr[plan.ext_k[e as usize] as usize] as usize;
+        let [f_x, f_y, f_s] = ext[e as usize];
+        f.react::<FRICTION>(j, f_x, f_y, v.rad[j] * f_s);
+    }
+    let (rows, k0) = (
+        plan.rows[c]..plan.rows[c + 1],
+        t.start[plan.rows[c]] as usize,
+    );
+    let (row_ext, shear) = (&plan.row_ext[..], &mut shear[..]);
+    assert!(rows.end <= row_ext.len() && t.start[rows.end] as usize - k0 == shear.len());
+    assert!(rows.len() == f.fx.len() && f.fx.len() == f.fy.len() && f.fy.len() == f.tq.len());
+    // (So that the compiler drops the bounds checks on rows i and i + 1 and on i's own data.)
+    assert!(rows.end < t.start.len() && rows.end <= v.rad.len());
+    let mut worst = (0.0, 0);
+    let mut ledger = Ledger::default();
+    let mut e = plan.ext_start[c];
+    for i in rows.clone() {
+        let (mut fxi, mut fyi, mut ti) = (0.0, 0.0, 0.0);
+        let pi = v.particle(i);
+        let row = t.start[i] as usize..t.start[i + 1] as usize;
+        // (At most the row's end: the pairs visited stay in the row whatever the plan says.)
+        let split = if CROSSING {
+            (row_ext[i] as usize).min(row.end)
+        } else {
+            row.end
+        };
+        for k in row.start..split {
+            // SAFETY: `checked_table` verified that the rows are ordered and end at the table's
+            // length m (the length of nbr and pair_me), and every j < n; k lies in row i, and
+            // the block's δs are start[rows.start]..start[rows.end] (asserted above).
+            let (j, shear, m_e) = unsafe {
+                (
+                    *t.nbr.get_unchecked(k) as usize,
+                    shear.get_unchecked_mut(k - k0),
+                    *t.pair_me.get_unchecked(k),
+                )
+            };
+            let Some((f_x, f_y, f_s)) =
+                v.pair::<FRICTION, LEDGER>(law, &pi, j, shear, m_e, &mut worst, &mut ledger)
+            else {
+                continue;
+            };
+            fxi += f_x;
+            fyi += f_y;
+            if FRICTION {
+                ti += pi.a * f_s;
+            }
+            // SAFETY: j < n (`checked_table`), the length of rad.
+            let torque = unsafe { v.rad.get_unchecked(j) } * f_s;
+            if CROSSING {
+                f.react::<FRICTION>(j, f_x, f_y, torque);
+            } else {
+                // SAFETY: one block holds every particle: j < n = the arrays' length.
+                unsafe { f.react_unchecked::<FRICTION>(j, f_x, f_y, torque) };
+            }
+        }
+        if CROSSING {
+            for _ in split..row.end {
+                let [f_x, f_y, f_s] = ext[e];
+                e += 1;
+                fxi += f_x;
+                fyi += f_y;
+                if FRICTION {
+                    ti += pi.a * f_s;
+                }
+            }
+        }
+        // SAFETY: i − first < rows.len() = the block's length (asserted above).
+        unsafe {
+            let o = i - f.first;
+            *f.fx.get_unchecked_mut(o) += fxi;
+            *f.fy.get_unchecked_mut(o) += fyi;
+            if FRICTION {
+                *f.tq.get_unchecked_mut(o) += ti;
+            }
+        }
+    }
+    (worst, ledger)
+}
+
+/// The θ orders in blocks when the rotation is integrated, else as many empty slots.
+fn theta_blocks(
+    theta: &mut crate::integrate::Gear,
+    size: usize,
+    rotates: bool,
+    n: usize,
+) -> Vec<Option<[&mut [f64]; 6]>> {
+    if rotates {
+        theta.blocks_mut(size).into_iter().map(Some).collect()
+    } else {
+        (0..n.div_ceil(size)).map(|_| None).collect()
+    }
+}
+
+/// `v` cut into consecutive pieces of the given lengths.
+fn split_by<T>(v: &mut [T], lens: impl Iterator<Item = usize>) -> Vec<&mut [T]> {
+    let mut out = Vec::new();
+    let mut rest = v;
+    for len in lens {
+        let (now, later) = std::mem::take(&mut rest).split_at_mut(len);
+        out.push(now);
+        rest = later;
+    }
+    out
+}
+
+/// Particles per task of the parallel elementwise loops: one block per thread (the blocks never
+/// change a result, only who computes it), a multiple of 8 so that vector loops stay aligned.
+fn par_block(n: usize) -> usize {
+    n.div_ceil(rayon::current_num_threads())
+        .next_multiple_of(8)
+        .max(8)
+}
+
+/// True when every value is finite: x − x is 0 for a finite x and NaN otherwise, so a sum of
+/// them (in four lanes, so it vectorises) is 0 or NaN, whatever the values' size or order.
+fn all_finite(v: &[f64]) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { finite_avx2(v) };
+    }
+    finite_lanes(v)
+}
+
+// The same loop compiled for AVX2, chosen at run time (the same answer).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn finite_avx2(v: &[f64]) -> bool {
+    finite_lanes(v)
+}
+
+#[inline(always)]
+#[allow(clippy::eq_op)] // x − x is the point: 0 or NaN
+fn finite_lanes(v: &[f64]) -> bool {
+    let mut acc = [0.0f64; 4];
+    let mut it = v.chunks_exact(4);
+    for c in &mut it {
+        for l in 0..4 {
+            acc[l] += c[l] - c[l];
+        }
+    }
+    let rest: f64 = it.remainder().iter().map(|x| x - x).sum();
+    (acc[0] + acc[1] + acc[2] + acc[3] + rest) == 0.0
+}
+
+/// Wrap by one period W (cm) every x that left [0, W); true when some x is still outside.
+fn wrap_block(xs: &mut [f64], w: f64) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { wrap_avx2(xs, w) };
+    }
+    wrap_once(xs, w)
 }
 
 /// Energy budget of the particles, erg.

@@ -230,6 +230,8 @@ fn bad_files_are_refused_with_one_line_and_exit_2() {
     {
         let f = File::open_rw(&old).unwrap();
         f.unlink("series").unwrap();
+        // Closed here, not at some later drop: the child must not meet this process's lock.
+        f.close().unwrap();
     }
     refused(&old, "missing /series");
 

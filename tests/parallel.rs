@@ -1,4 +1,4 @@
-//! Reproducibility of the fast paths: the parallel pair loop and the spatial renumbering.
+//! Reproducibility of the fast paths: the parallel step and the spatial renumbering.
 
 use grainbox::config::{Origin, Scene};
 use grainbox::protocol;
@@ -113,10 +113,8 @@ fn spatial_renumbering_keeps_forces_and_contacts() {
         }
     }
     let sim = sorted;
-    let order: Vec<f64> = (0..sim.p.len()).map(|i| sim.p.y.value(i)).collect();
-    let rows_sorted = order.windows(2).filter(|w| w[1] + 0.5 < w[0]).count();
-    assert_eq!(
-        rows_sorted, 0,
-        "particles are not in bottom-to-top cell order"
-    );
+    // Columns of cells left to right: x never steps back by more than a cell (< 0.5 cm).
+    let order: Vec<f64> = (0..sim.p.len()).map(|i| sim.p.x.value(i)).collect();
+    let back = order.windows(2).filter(|w| w[1] + 0.5 < w[0]).count();
+    assert_eq!(back, 0, "particles are not in left-to-right column order");
 }
