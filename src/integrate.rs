@@ -118,7 +118,8 @@ pub fn predict_block(r: [&mut [f64]; 6]) {
         unsafe { predict_avx2(r) };
         return;
     }
-    predict_kernel(r);
+    let [r0, r1, r2, r3, r4, r5] = r;
+    predict_kernel(r0, r1, r2, r3, r4, r5);
 }
 
 /// Corrector on one block of the six orders; `force` and `inv_mass` hold the block's particles.
@@ -137,13 +138,15 @@ pub fn correct_block(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f6
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn predict_avx2(r: [&mut [f64]; 6]) {
-    predict_kernel(r)
+    let [r0, r1, r2, r3, r4, r5] = r;
+    predict_kernel(r0, r1, r2, r3, r4, r5)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn correct_avx2(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f64) {
-    correct_kernel(r, force, inv_mass, dt)
+    let [r0, r1, r2, r3, r4, r5] = r;
+    correct_kernel([r0, r1, r2, r3, r4, r5], force, inv_mass, dt)
 }
 
 /// The six orders as slices of one length: the compiler then drops the bounds checks and
@@ -154,17 +157,26 @@ fn orders(r: &mut [Vec<f64>; 6]) -> [&mut [f64]; 6] {
     [r0, r1, r2, r3, r4, r5].map(|v| &mut v[..])
 }
 
-/// The orders cut to the first one's length (one bounds check covers the loop).
+// The kernels take each order as its own argument: references passed directly are known not to
+// alias (inside an array they are not), so the loops vectorise without run-time overlap checks.
 #[inline(always)]
-fn same_length(r: [&mut [f64]; 6]) -> [&mut [f64]; 6] {
-    let n = r[0].len();
-    r.map(|v| &mut v[..n])
-}
-
-#[inline(always)]
-fn predict_kernel(r: [&mut [f64]; 6]) {
-    let [r0, r1, r2, r3, r4, r5] = same_length(r);
-    for i in 0..r0.len() {
+fn predict_kernel(
+    r0: &mut [f64],
+    r1: &mut [f64],
+    r2: &mut [f64],
+    r3: &mut [f64],
+    r4: &mut [f64],
+    r5: &mut [f64],
+) {
+    let n = r0.len();
+    let (r1, r2, r3, r4, r5) = (
+        &mut r1[..n],
+        &mut r2[..n],
+        &mut r3[..n],
+        &mut r4[..n],
+        &r5[..n],
+    );
+    for i in 0..n {
         let (b1, b2, b3, b4, b5) = (r1[i], r2[i], r3[i], r4[i], r5[i]);
         r0[i] += b1 + b2 + b3 + b4 + b5;
         r1[i] = b1 + 2.0 * b2 + 3.0 * b3 + 4.0 * b4 + 5.0 * b5;
@@ -176,10 +188,33 @@ fn predict_kernel(r: [&mut [f64]; 6]) {
 
 #[inline(always)]
 fn correct_kernel(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f64) {
+    let [r0, r1, r2, r3, r4, r5] = r;
+    correct_orders(r0, r1, r2, r3, r4, r5, force, inv_mass, dt)
+}
+
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn correct_orders(
+    r0: &mut [f64],
+    r1: &mut [f64],
+    r2: &mut [f64],
+    r3: &mut [f64],
+    r4: &mut [f64],
+    r5: &mut [f64],
+    force: &[f64],
+    inv_mass: &[f64],
+    dt: f64,
+) {
     let h = 0.5 * dt * dt;
     let c = GEAR5_CORRECTOR;
-    let [r0, r1, r2, r3, r4, r5] = same_length(r);
     let n = r0.len();
+    let (r1, r2, r3, r4, r5) = (
+        &mut r1[..n],
+        &mut r2[..n],
+        &mut r3[..n],
+        &mut r4[..n],
+        &mut r5[..n],
+    );
     let (force, inv_mass) = (&force[..n], &inv_mass[..n]);
     for i in 0..n {
         let delta = force[i] * inv_mass[i] * h - r2[i];

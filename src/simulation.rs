@@ -609,6 +609,34 @@ impl Simulation {
                 .map(|r| (t.start[r[1]] - t.start[r[0]]) as usize)
         };
         let row_lens = || plan.rows.windows(2).map(|r| r[1] - r[0]);
+        if blocks == 1 {
+            // One block, no crossing pairs, every partner in it (`checked_table`); no splitting
+            // (no allocation per step).
+            let f = Forces {
+                fx: &mut p.fx[..n],
+                fy: &mut p.fy[..n],
+                tq: &mut p.torque[..n],
+                first: 0,
+            };
+            let shear = &mut nb.shear[..m];
+            let (worst, l) = own_pairs::<FRICTION, LEDGER, false>(
+                &v,
+                &law,
+                &t,
+                0,
+                shear,
+                &[],
+                f,
+                &p.mass[..n],
+                g,
+            );
+            self.worst_overlap = worst;
+            if let Some(total) = self.ledger.as_mut() {
+                total.damping += l.damping;
+                total.friction += l.friction;
+            }
+            return;
+        }
         let mut shear = split_by(&mut nb.shear[..m], pair_lens());
         let mut worst = self.worst_overlap;
         let mut ledger = Ledger::default();
