@@ -2,13 +2,12 @@
 //! table and /analysis, idempotence, incomplete files, refusal of bad files, and the figures.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 use hdf5::File;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_grainbox"))
-}
+mod common;
+use common::bin;
 
 fn run(args: &[&str]) -> Output {
     bin().args(args).output().expect("grainbox starts")

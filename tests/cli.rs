@@ -1,11 +1,10 @@
 //! End-to-end tests of the `grainbox` binary: bad input, the HDF5 layout, reproducibility.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_grainbox"))
-}
+mod common;
+use common::bin;
 
 fn config(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

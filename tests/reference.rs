@@ -3,11 +3,10 @@
 //! 0 agree, 1 differ, 2 unusable input.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_grainbox"))
-}
+mod common;
+use common::bin;
 
 fn reference_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/reference")

@@ -14,6 +14,9 @@ use grainbox::protocol::{
     self, Control, Memory, Outcome, Phase, Progress, RunError, RunState, Silent,
 };
 
+mod common;
+use common::bin;
+
 fn quick(sets: &[&str]) -> Scene {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     Scene::from_toml(
@@ -248,10 +251,6 @@ fn a_failing_sink_ends_the_run_with_an_output_error() {
 }
 
 // ---- the real binary -------------------------------------------------------------------------
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_grainbox"))
-}
 
 fn config() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/quick.toml")

@@ -8,9 +8,8 @@ use std::time::{Duration, Instant, SystemTime};
 
 use grainbox::results::{RunFile, Status};
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_grainbox"))
-}
+mod common;
+use common::bin;
 
 fn quick_sweep() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/quick_sweep.toml")
