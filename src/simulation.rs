@@ -637,32 +637,23 @@ impl Simulation {
             }
             return;
         }
+        // Several blocks (never with the ledger, see above).
         let mut shear = split_by(&mut nb.shear[..m], pair_lens());
-        let mut worst = self.worst_overlap;
-        let mut ledger = Ledger::default();
-        let mut merge = |(w, i): (f64, usize), l: Ledger| {
-            // Keep the first pair in table order with the largest overlap, as one sweep would:
-            // the largest ratio, and among equal ones the smallest first partner.
-            if w > worst.0 || (w == worst.0 && w > 0.0 && i < worst.1) {
-                worst = (w, i);
-            }
-            ledger.damping += l.damping;
-            ledger.friction += l.friction;
-        };
+        let mut found: Vec<(f64, usize)> = Vec::with_capacity(2 * blocks);
         if !plan.ext_k.is_empty() {
             let ext = split_by(
                 &mut self.ext_buf,
                 plan.ext_start.windows(2).map(|e| e[1] - e[0]),
             );
-            let out: Vec<_> = shear
-                .par_iter_mut()
-                .zip(ext)
-                .enumerate()
-                .map(|(c, (shear, ext))| crossing_pairs::<FRICTION>(&v, &law, &t, c, shear, ext))
-                .collect();
-            for w in out {
-                merge(w, Ledger::default());
-            }
+            found.par_extend(
+                shear
+                    .par_iter_mut()
+                    .zip(ext)
+                    .enumerate()
+                    .map(|(c, (shear, ext))| {
+                        crossing_pairs::<FRICTION>(&v, &law, &t, c, shear, ext)
+                    }),
+            );
         }
         let ext = &self.ext_buf[..];
         let parts: Vec<_> = split_by(&mut p.fx[..n], row_lens())
@@ -673,32 +664,26 @@ impl Simulation {
             .map(|(((fx, fy), tq), shear)| (fx, fy, tq, shear))
             .collect();
         let mass = &p.mass[..n];
-        let block = |(c, (fx, fy, tq, shear))| {
-            let first = plan.rows[c];
-            let f = Forces { fx, fy, tq, first };
-            let mass = &mass[first..first + f.fx.len()];
-            if blocks == 1 {
-                // One block: no crossing pairs, every partner in the block (`checked_table`).
-                own_pairs::<FRICTION, LEDGER, false>(&v, &law, &t, c, shear, ext, f, mass, g)
-            } else {
-                own_pairs::<FRICTION, LEDGER, true>(&v, &law, &t, c, shear, ext, f, mass, g)
-            }
-        };
-        if blocks == 1 {
-            for (w, l) in parts.into_iter().enumerate().map(block) {
-                merge(w, l);
-            }
-        } else {
-            let out: Vec<_> = parts.into_par_iter().enumerate().map(block).collect();
-            for (w, l) in out {
-                merge(w, l);
+        found.par_extend(
+            parts
+                .into_par_iter()
+                .enumerate()
+                .map(|(c, (fx, fy, tq, shear))| {
+                    let first = plan.rows[c];
+                    let f = Forces { fx, fy, tq, first };
+                    let mass = &mass[first..first + f.fx.len()];
+                    own_pairs::<FRICTION, false, true>(&v, &law, &t, c, shear, ext, f, mass, g).0
+                }),
+        );
+        // Keep the first pair in table order with the largest overlap, as one sweep would: the
+        // largest ratio, and among equal ones the smallest first partner.
+        let mut worst = self.worst_overlap;
+        for (w, i) in found {
+            if w > worst.0 || (w == worst.0 && w > 0.0 && i < worst.1) {
+                worst = (w, i);
             }
         }
         self.worst_overlap = worst;
-        if let Some(l) = self.ledger.as_mut() {
-            l.damping += ledger.damping;
-            l.friction += ledger.friction;
-        }
     }
 
     /// One plate (`up` = +1 bottom, −1 top) at height `plate_y` moving at `plate_v`: adds its
