@@ -293,6 +293,18 @@ fn prepare_output(path: &Path) -> Result<(), String> {
     Ok(())
 }
 
+/// Run `f` on a thread of a rayon pool of the default size (`RAYON_NUM_THREADS`, else all cores).
+/// A step's parallel loops then start on a thread of their own pool, which takes part in them;
+/// started from the main thread instead, each loop would be handed to the pool's (often
+/// sleeping) threads while the main thread waits — measured at N = 10⁴ on 2 cores: the
+/// relaxation took 6.0 s with 2 threads against 5.9 s with one (BENCHMARKS.md, "Two cores").
+fn on_pool<T: Send>(f: impl FnOnce() -> T + Send) -> T {
+    match rayon::ThreadPoolBuilder::new().build() {
+        Ok(pool) => pool.install(f),
+        Err(_) => f(), // no threads to be had: run here, serially
+    }
+}
+
 fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
     let path = scene.output.path.clone();
     let ckpt = checkpoint::path_for(&path);
@@ -618,18 +630,16 @@ fn main() -> ExitCode {
             resume,
             update_reference,
         } => match load(&scene) {
-            Ok(s) => run(
-                if update_reference {
+            Ok(s) => {
+                let s = if update_reference {
                     s.with_output_path(scene.config.with_extension("h5"))
                 } else if let Some(o) = out {
                     s.with_output_path(o)
                 } else {
                     s
-                },
-                quiet,
-                profile,
-                resume,
-            ),
+                };
+                on_pool(move || run(s, quiet, profile, resume))
+            }
             Err(code) => code,
         },
         Command::Analyze { file } => analyze(&file),
