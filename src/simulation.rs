@@ -34,7 +34,10 @@ pub struct Simulation {
     pub top_force: f64,
     /// Σ over steps of `bottom_force · dt` since the start, dyn·s (observers difference it).
     pub bottom_impulse: f64,
-    /// From this many particles on, the step runs on all rayon threads (same result).
+    /// From this many particles on, the step runs on all rayon threads (same result). Step from
+    /// a thread of the pool (`ThreadPool::install`, as `grainbox run` does): from any other
+    /// thread each of a step's parallel loops waits for the pool's threads to wake, and at
+    /// N = 10⁴ two threads then gained nothing (BENCHMARKS.md, "Two cores").
     pub parallel_min: usize,
     /// How the parallel pair loop splits the current Verlet table between tasks.
     plan: Plan,
