@@ -130,7 +130,8 @@ pub fn correct_block(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f6
         unsafe { correct_avx2(r, force, inv_mass, dt) };
         return;
     }
-    correct_kernel(r, force, inv_mass, dt);
+    let [r0, r1, r2, r3, r4, r5] = r;
+    correct_kernel(r0, r1, r2, r3, r4, r5, force, inv_mass, dt);
 }
 
 // The same loops compiled twice: for the baseline x86-64 (SSE2) and for AVX2, chosen at run time.
@@ -146,7 +147,7 @@ unsafe fn predict_avx2(r: [&mut [f64]; 6]) {
 #[target_feature(enable = "avx2")]
 unsafe fn correct_avx2(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f64) {
     let [r0, r1, r2, r3, r4, r5] = r;
-    correct_kernel([r0, r1, r2, r3, r4, r5], force, inv_mass, dt)
+    correct_kernel(r0, r1, r2, r3, r4, r5, force, inv_mass, dt)
 }
 
 /// The six orders as slices of one length: the compiler then drops the bounds checks and
@@ -186,15 +187,9 @@ fn predict_kernel(
     }
 }
 
-#[inline(always)]
-fn correct_kernel(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f64) {
-    let [r0, r1, r2, r3, r4, r5] = r;
-    correct_orders(r0, r1, r2, r3, r4, r5, force, inv_mass, dt)
-}
-
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn correct_orders(
+fn correct_kernel(
     r0: &mut [f64],
     r1: &mut [f64],
     r2: &mut [f64],
