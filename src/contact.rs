@@ -88,15 +88,27 @@ impl CundallStrack {
         // eq. (fs): F_s = −sign(δs) min(k_s|δs|, μ|F_n|), written as a clamp (no branches:
         // whether a contact sticks or slides is unpredictable, a mispredicted branch costs more).
         let cap = self.mu * f_n.abs();
-        let f_s = -(self.k_s * shear).max(-cap).min(cap);
+        let f_s = -clamp(self.k_s * shear, cap);
         // Sliding: the spring stretches no further than the Coulomb limit (Cundall–Strack).
         let shear = if self.shear_truncation {
-            let lim = cap / self.k_s;
-            shear.max(-lim).min(lim)
+            clamp(shear, cap / self.k_s)
         } else {
             shear
         };
         ContactForce { f_n, f_s, shear }
+    }
+}
+
+/// `x` limited to [−lim, lim] (lim ≥ 0) by two compare-selects, as x86's minsd/maxsd compute
+/// them: the same value as `x.max(-lim).min(lim)` for every number, without the extra NaN
+/// handling of `f64::max`/`min` (a NaN x stays NaN here; the health check then stops the run).
+#[inline(always)]
+fn clamp(x: f64, lim: f64) -> f64 {
+    let x = if x < -lim { -lim } else { x };
+    if x > lim {
+        lim
+    } else {
+        x
     }
 }
 
@@ -168,6 +180,28 @@ mod tests {
         let c = law(false).force(1e-3, 0.0, 0.0, 1.0, -1e-2, 1e-6);
         assert!((c.f_s - 20.0).abs() < 1e-9);
         assert_eq!(c.shear, -1e-2);
+    }
+
+    #[test]
+    fn clamp_equals_max_then_min_for_numbers() {
+        let v = [
+            -3.0,
+            -1.0,
+            -0.5,
+            -0.0,
+            0.0,
+            0.25,
+            1.0,
+            7.0,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        for &x in &v {
+            for lim in [0.0, 0.5, 1.0, f64::INFINITY] {
+                let want = x.max(-lim).min(lim);
+                assert_eq!(clamp(x, lim), want, "clamp({x}, {lim})");
+            }
+        }
     }
 
     #[test]

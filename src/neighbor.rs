@@ -87,31 +87,83 @@ pub fn min_image(dx: f64, width: f64) -> f64 {
     }
 }
 
-/// True when some particle moved more than √`limit` (cm) from its reference position.
+/// Squared displacement of particle `i` from its reference position, cm², with |min_image(dx)|
+/// as min(|dx|, W − |dx|): no branch, so the loops below vectorise (x may lie just outside
+/// [0, W) after the predictor; squared, the sign does not matter).
 #[inline(always)]
-fn moved_beyond(x: &[f64], y: &[f64], x0: &[f64], y0: &[f64], width: f64, limit: f64) -> bool {
-    let n = x.len();
-    let (y, x0, y0) = (&y[..n], &x0[..n], &y0[..n]);
-    let mut moved = 0u64;
-    for i in 0..n {
-        // |min_image(dx)| as min(|dx|, W − |dx|), and an OR of comparisons instead of a maximum
-        // or an early exit: no branch and an integer reduction, so the loop vectorises (x may
-        // lie just outside [0, W) after the predictor; squared, the sign does not matter). A NaN
-        // compares false here and is caught by the health check.
-        let adx = (x[i] - x0[i]).abs();
-        let other = width - adx;
-        let dx = if other < adx { other } else { adx };
-        let dy = y[i] - y0[i];
-        moved |= (dx * dx + dy * dy > limit) as u64;
-    }
-    moved != 0
+fn shift2(x: f64, y: f64, x0: f64, y0: f64, width: f64) -> f64 {
+    let adx = (x - x0).abs();
+    let other = width - adx;
+    let dx = if other < adx { other } else { adx };
+    let dy = y - y0;
+    dx * dx + dy * dy
 }
 
-// The same loop compiled for AVX2, chosen at run time (comparisons only: the same answer).
+/// The largest squared displacement from the reference positions, cm² (0 for no particles). A
+/// maximum by selects in four lanes, so it vectorises; a NaN compares false and is skipped (the
+/// health check catches it).
+#[inline(always)]
+fn largest_shift2(x: &[f64], y: &[f64], x0: &[f64], y0: &[f64], width: f64) -> f64 {
+    let n = x.len();
+    let (y, x0, y0) = (&y[..n], &x0[..n], &y0[..n]);
+    let mut acc = [0.0f64; 4];
+    let whole = n - n % 4;
+    for c in (0..whole).step_by(4) {
+        for l in 0..4 {
+            let s = shift2(x[c + l], y[c + l], x0[c + l], y0[c + l], width);
+            acc[l] = if s > acc[l] { s } else { acc[l] };
+        }
+    }
+    for i in whole..n {
+        let s = shift2(x[i], y[i], x0[i], y0[i], width);
+        acc[0] = if s > acc[0] { s } else { acc[0] };
+    }
+    acc.into_iter().fold(0.0, |m, s| if s > m { s } else { m })
+}
+
+/// How many particles moved farther than √`limit` (cm) from their reference positions.
+#[inline(always)]
+fn count_beyond(x: &[f64], y: &[f64], x0: &[f64], y0: &[f64], width: f64, limit: f64) -> u64 {
+    let n = x.len();
+    let (y, x0, y0) = (&y[..n], &x0[..n], &y0[..n]);
+    let mut count = 0u64;
+    for i in 0..n {
+        count += (shift2(x[i], y[i], x0[i], y0[i], width) > limit) as u64;
+    }
+    count
+}
+
+// The same loops compiled for AVX2, chosen at run time (comparisons only: the same answers).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn moved_avx2(x: &[f64], y: &[f64], x0: &[f64], y0: &[f64], width: f64, limit: f64) -> bool {
-    moved_beyond(x, y, x0, y0, width, limit)
+unsafe fn largest_avx2(x: &[f64], y: &[f64], x0: &[f64], y0: &[f64], width: f64) -> f64 {
+    largest_shift2(x, y, x0, y0, width)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn count_avx2(x: &[f64], y: &[f64], x0: &[f64], y0: &[f64], width: f64, limit: f64) -> u64 {
+    count_beyond(x, y, x0, y0, width, limit)
+}
+
+/// [`largest_shift2`] on the widest vectors the CPU has.
+fn largest(x: &[f64], y: &[f64], x0: &[f64], y0: &[f64], width: f64) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { largest_avx2(x, y, x0, y0, width) };
+    }
+    largest_shift2(x, y, x0, y0, width)
+}
+
+/// [`count_beyond`] on the widest vectors the CPU has.
+fn count(x: &[f64], y: &[f64], x0: &[f64], y0: &[f64], width: f64, limit: f64) -> u64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { count_avx2(x, y, x0, y0, width, limit) };
+    }
+    count_beyond(x, y, x0, y0, width, limit)
 }
 
 impl Neighbors {
@@ -126,38 +178,51 @@ impl Neighbors {
         }
     }
 
-    /// True when some particle has moved more than half the skin since the last build.
+    /// True when two particles may have closed the skin since the last build: when the two
+    /// largest displacements d₁ ≥ d₂ add up to more than the skin. A pair not listed was at
+    /// least a_i + a_j + skin apart and has closed by at most d_i + d_j ≤ d₁ + d₂, so no contact
+    /// is missed; the usual test (d₁ > skin/2) rebuilds earlier whenever one particle outruns
+    /// the rest, as the fastest grain of a vibrated bed does (BENCHMARKS.md, "Rebuilds").
     pub fn needs_rebuild(&self, x: &[f64], y: &[f64], width: f64) -> bool {
         let n = x.len();
         if self.x_ref.len() != n {
             return true;
         }
-        // Vectorised, branch-free (see `moved_beyond`); an early exit would not vectorise.
-        let limit = 0.25 * self.skin * self.skin;
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { moved_avx2(x, y, &self.x_ref, &self.y_ref, width, limit) };
-        }
-        moved_beyond(x, y, &self.x_ref, &self.y_ref, width, limit)
+        self.rebuild_due(largest(x, y, &self.x_ref, &self.y_ref, width), x, y, width)
     }
 
-    /// True when some particle of the block starting at particle `first` (positions `x`, `y`)
-    /// has moved more than half the skin since the last build; true as well when the last build
-    /// did not cover the block. The same test as [`Neighbors::needs_rebuild`], for parallel loops.
-    pub fn block_moved(&self, first: usize, x: &[f64], y: &[f64], width: f64) -> bool {
+    /// The largest squared displacement (cm²) in the block of particles starting at `first`
+    /// (positions `x`, `y`) since the last build; infinite when the last build did not cover the
+    /// block. The maximum over all blocks goes to [`Neighbors::rebuild_due`].
+    pub fn block_shift2(&self, first: usize, x: &[f64], y: &[f64], width: f64) -> f64 {
         let end = first + x.len();
         if self.x_ref.len() < end || y.len() != x.len() {
+            return f64::INFINITY;
+        }
+        largest(
+            x,
+            y,
+            &self.x_ref[first..end],
+            &self.y_ref[first..end],
+            width,
+        )
+    }
+
+    /// [`Neighbors::needs_rebuild`] given the largest squared displacement `d1_2` (cm²) of all
+    /// particles. Only when d₁ > skin/2 does it look for a second particle beyond skin − d₁ (a
+    /// second pass; d₁ itself is one).
+    pub fn rebuild_due(&self, d1_2: f64, x: &[f64], y: &[f64], width: f64) -> bool {
+        let half = 0.5 * self.skin;
+        if d1_2 <= half * half {
+            return false;
+        }
+        let d1 = d1_2.sqrt();
+        let n = x.len();
+        if d1 >= self.skin || self.x_ref.len() != n || y.len() != n {
             return true;
         }
-        let (x0, y0) = (&self.x_ref[first..end], &self.y_ref[first..end]);
-        let limit = 0.25 * self.skin * self.skin;
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { moved_avx2(x, y, x0, y0, width, limit) };
-        }
-        moved_beyond(x, y, x0, y0, width, limit)
+        let rest = self.skin - d1;
+        count(x, y, &self.x_ref, &self.y_ref, width, rest * rest) >= 2
     }
 
     /// The contact table: every listed pair with a non-zero δs, sorted by (i, j).
@@ -314,8 +379,9 @@ impl Neighbors {
             }
         }
 
-        // Plate candidates: within reach of the plate's extreme position before the next rebuild.
-        let margin = 0.5 * skin;
+        // Plate candidates: within reach of the plate's extreme position before the next rebuild
+        // (one particle alone may move by almost the whole skin before the next build).
+        let margin = skin;
         self.bottom.clear();
         self.top.clear();
         for i in 0..n {
@@ -379,5 +445,63 @@ mod tests {
         }
         assert_eq!(listed, brute);
         assert!(!listed.is_empty());
+    }
+
+    /// The rebuild test: one particle may run almost the whole skin alone; two particles that
+    /// together run more than the skin force a rebuild; and whenever it says "no rebuild", every
+    /// pair in contact is in the table (random moves of random beds).
+    #[test]
+    fn rebuild_when_two_displacements_close_the_skin() {
+        let mut r = Rng::new(11);
+        let (n, width, skin) = (300, 3.0, 0.04);
+        let dom = Domain {
+            width,
+            bottom_range: (0.0, 0.0),
+            top_lowest: 100.0,
+        };
+        let mut closer = 0;
+        for trial in 0..200 {
+            let x: Vec<f64> = (0..n).map(|_| r.uniform() * width).collect();
+            let y: Vec<f64> = (0..n).map(|_| r.uniform() * 4.0).collect();
+            let a: Vec<f64> = (0..n).map(|_| 0.05 + 0.05 * r.uniform()).collect();
+            let mut nb = Neighbors::new(n, skin);
+            nb.build(&x, &y, &a, &dom);
+            assert!(!nb.needs_rebuild(&x, &y, width));
+            // One particle alone, 0.9 skin: no rebuild; a second one at 0.2 skin: rebuild.
+            let (mut x1, mut y1) = (x.clone(), y.clone());
+            x1[7] = (x1[7] + 0.9 * skin).rem_euclid(width);
+            assert!(!nb.needs_rebuild(&x1, &y1, width), "trial {trial}");
+            y1[100] -= 0.2 * skin;
+            assert!(nb.needs_rebuild(&x1, &y1, width), "trial {trial}");
+            // Random moves of up to 0.3 skin each and of 0.65 skin for one particle: together
+            // less than the skin, so no rebuild, and no contact may be missing from the table.
+            let (mut x2, mut y2) = (x.clone(), y.clone());
+            for i in 0..n {
+                let far = if i == trial % n {
+                    0.65
+                } else {
+                    0.3 * r.uniform()
+                };
+                let t = r.uniform() * std::f64::consts::TAU;
+                x2[i] = (x2[i] + far * skin * t.cos()).rem_euclid(width);
+                y2[i] += far * skin * t.sin();
+            }
+            assert!(!nb.needs_rebuild(&x2, &y2, width), "trial {trial}");
+            for i in 0..n {
+                for j in i + 1..n {
+                    let dx = min_image(x2[i] - x2[j], width);
+                    let dy = y2[i] - y2[j];
+                    let d = (dx * dx + dy * dy).sqrt();
+                    if d < a[i] + a[j] + 0.5 * skin {
+                        closer += 1; // closer than the skin's half: the hard cases
+                    }
+                    if d < a[i] + a[j] {
+                        let row = &nb.nbr[nb.start[i] as usize..nb.start[i + 1] as usize];
+                        assert!(row.contains(&(j as u32)), "pair ({i}, {j}) missed");
+                    }
+                }
+            }
+        }
+        assert!(closer > 1000, "too few close pairs to test: {closer}");
     }
 }

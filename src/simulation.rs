@@ -339,7 +339,7 @@ impl Simulation {
         let (width, nb) = (self.width, &self.nb);
         let p = &mut self.p;
         let mut th = theta_blocks(&mut p.theta, b, rotates, p.radius.len());
-        let moved =
+        let shift2 =
             p.x.blocks_mut(b)
                 .into_par_iter()
                 .zip(p.y.blocks_mut(b))
@@ -351,11 +351,12 @@ impl Simulation {
                     if let Some(t) = t.take() {
                         predict_block(t);
                     }
-                    nb.block_moved(c * b, x[0], y[0], width)
+                    nb.block_shift2(c * b, x[0], y[0], width)
                 })
-                .reduce(|| false, |a, b| a | b);
+                .reduce(|| 0.0, |a, b| if b > a { b } else { a });
         self.lap(&mut clock, 0);
-        if moved {
+        let p = &self.p;
+        if self.nb.rebuild_due(shift2, &p.x.r[0], &p.y.r[0], width) {
             self.rebuild();
         }
         self.lap(&mut clock, 1);
@@ -912,16 +913,20 @@ impl<'a> PairView<'a> {
         }
     }
 
+    /// Particle `i`'s values (panics unless i < n).
     #[inline(always)]
     fn particle(&self, i: usize) -> PairI {
+        assert!(i < self.rad.len());
+        // SAFETY: `new` cut every slice of the view to n = rad.len() > i.
+        let at = |s: &[f64]| unsafe { *s.get_unchecked(i) };
         PairI {
             i,
-            x: self.x0[i],
-            y: self.y0[i],
-            vx: self.x1[i] * self.inv_dt,
-            vy: self.y1[i] * self.inv_dt,
-            w: self.w1[i] * self.inv_dt,
-            a: self.rad[i],
+            x: at(self.x0),
+            y: at(self.y0),
+            vx: at(self.x1) * self.inv_dt,
+            vy: at(self.y1) * self.inv_dt,
+            w: at(self.w1) * self.inv_dt,
+            a: at(self.rad),
         }
     }
 
@@ -965,7 +970,7 @@ impl<'a> PairView<'a> {
             pi.vy - at(self.y1) * self.inv_dt,
         );
         let overlap = sum - d;
-        let ratio = overlap / pi.a.min(aj);
+        let ratio = overlap / if pi.a < aj { pi.a } else { aj };
         if ratio > worst.0 {
             *worst = (ratio, pi.i);
         }
