@@ -262,6 +262,10 @@ impl Neighbors {
         parallel: bool,
     ) {
         let n = x.len();
+        assert!(
+            y.len() == n && a.len() == n,
+            "positions and radii of unequal lengths"
+        );
         let a_max = a.iter().cloned().fold(0.0, f64::max);
         let reach = 2.0 * a_max + self.skin;
 
@@ -295,7 +299,7 @@ impl Neighbors {
             fill[c] += 1;
         }
 
-        let skin = self.skin;
+        let (skin, width) = (self.skin, dom.width);
         // Rows `rows` of the table: partners appended to `nbr`, each row's end to `ends`.
         let search = |rows: std::ops::Range<usize>, nbr: &mut Vec<u32>, ends: &mut Vec<u32>| {
             let mut row: Vec<u32> = Vec::with_capacity(32);
@@ -303,6 +307,7 @@ impl Neighbors {
                 row.clear();
                 let c = cells[i];
                 let (cx, cy) = (c % nx, c / nx);
+                let (xi, yi, ai) = (x[i], y[i], a[i]);
                 // The columns left, here and right (periodic), without a division per cell; with
                 // a single column only that one (the x search then covers the whole width).
                 let left = if cx == 0 { nx - 1 } else { cx - 1 };
@@ -312,18 +317,32 @@ impl Neighbors {
                 for yy in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
                     for &xx in cols {
                         let cell = yy * nx + xx;
-                        for &j in &sorted[count[cell] as usize..count[cell + 1] as usize] {
+                        let members = &sorted[count[cell] as usize..count[cell + 1] as usize];
+                        // A cell lists its particles by increasing index (the counting sort
+                        // above): the partners j > i are a suffix, found without a branch per
+                        // candidate; the candidates within reach are then kept branch-free.
+                        let later = &members[members.partition_point(|&j| j as usize <= i)..];
+                        let mut len = row.len();
+                        row.resize(len + later.len(), 0);
+                        for &j in later {
                             let j = j as usize;
-                            if j <= i {
-                                continue;
-                            }
-                            let dx = min_image(x[i] - x[j], dom.width);
-                            let dy = y[i] - y[j];
-                            let cut = a[i] + a[j] + skin;
-                            if dx * dx + dy * dy < cut * cut {
-                                row.push(j as u32);
-                            }
+                            // SAFETY: `sorted` is a permutation of 0..n (the counting sort
+                            // above) and x, y, a have length n (asserted on entry); len counts
+                            // at most the candidates `row` was just resized for.
+                            let (xj, yj, aj) = unsafe {
+                                *row.get_unchecked_mut(len) = j as u32;
+                                (
+                                    *x.get_unchecked(j),
+                                    *y.get_unchecked(j),
+                                    *a.get_unchecked(j),
+                                )
+                            };
+                            let dx = min_image(xi - xj, width);
+                            let dy = yi - yj;
+                            let cut = ai + aj + skin;
+                            len += (dx * dx + dy * dy < cut * cut) as usize;
                         }
+                        row.truncate(len);
                     }
                 }
                 row.sort_unstable();
