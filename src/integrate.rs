@@ -95,6 +95,17 @@ impl Gear {
         correct_block(orders(&mut self.r), force, inv_mass, dt);
     }
 
+    /// [`correct_predict_block`] on all coordinates.
+    pub fn correct_predict(
+        &mut self,
+        force: &[f64],
+        inv_mass: &[f64],
+        dt: f64,
+        wrap: Option<f64>,
+    ) -> bool {
+        correct_predict_block(orders(&mut self.r), force, inv_mass, dt, wrap)
+    }
+
     /// The six orders cut into consecutive blocks of `size` particles (the last may be shorter),
     /// for loops that hand the blocks to different threads.
     pub fn blocks_mut(&mut self, size: usize) -> Vec<[&mut [f64]; 6]> {
@@ -132,6 +143,47 @@ pub fn correct_block(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f6
     }
     let [r0, r1, r2, r3, r4, r5] = r;
     correct_kernel(r0, r1, r2, r3, r4, r5, force, inv_mass, dt);
+}
+
+/// The corrector of this step and the predictor of the next in one pass: each order is read and
+/// written once instead of twice. The same operations in the same order as [`correct_block`]
+/// followed by [`predict_block`] (bit-identical). With `wrap = Some(W)` (cm) the corrected value
+/// is first brought back into [0, W) by one period, as `Simulation`'s wrap after the corrector
+/// does; returns true when some corrected value is still outside (it moved farther than one
+/// period in one step, or is NaN).
+pub fn correct_predict_block(
+    r: [&mut [f64]; 6],
+    force: &[f64],
+    inv_mass: &[f64],
+    dt: f64,
+    wrap: Option<f64>,
+) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { correct_predict_avx2(r, force, inv_mass, dt, wrap) };
+    }
+    let [r0, r1, r2, r3, r4, r5] = r;
+    match wrap {
+        Some(w) => correct_predict_kernel::<true>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt, w),
+        None => correct_predict_kernel::<false>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt, 0.0),
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn correct_predict_avx2(
+    r: [&mut [f64]; 6],
+    force: &[f64],
+    inv_mass: &[f64],
+    dt: f64,
+    wrap: Option<f64>,
+) -> bool {
+    let [r0, r1, r2, r3, r4, r5] = r;
+    match wrap {
+        Some(w) => correct_predict_kernel::<true>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt, w),
+        None => correct_predict_kernel::<false>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt, 0.0),
+    }
 }
 
 // The same loops compiled twice: for the baseline x86-64 (SSE2) and for AVX2, chosen at run time.
@@ -220,6 +272,63 @@ fn correct_kernel(
         r4[i] = flush(r4[i] + c[4] * delta);
         r5[i] = flush(r5[i] + c[5] * delta);
     }
+}
+
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn correct_predict_kernel<const WRAP: bool>(
+    r0: &mut [f64],
+    r1: &mut [f64],
+    r2: &mut [f64],
+    r3: &mut [f64],
+    r4: &mut [f64],
+    r5: &mut [f64],
+    force: &[f64],
+    inv_mass: &[f64],
+    dt: f64,
+    w: f64,
+) -> bool {
+    let h = 0.5 * dt * dt;
+    let c = GEAR5_CORRECTOR;
+    let n = r0.len();
+    let (r1, r2, r3, r4, r5) = (
+        &mut r1[..n],
+        &mut r2[..n],
+        &mut r3[..n],
+        &mut r4[..n],
+        &mut r5[..n],
+    );
+    let (force, inv_mass) = (&force[..n], &inv_mass[..n]);
+    let mut outside = 0u64;
+    for i in 0..n {
+        // Corrector (as `correct_kernel`).
+        let delta = force[i] * inv_mass[i] * h - r2[i];
+        let mut q = r0[i] + c[0] * delta;
+        let b1 = flush(r1[i] + c[1] * delta);
+        let b2 = flush(r2[i] + c[2] * delta);
+        let b3 = flush(r3[i] + c[3] * delta);
+        let b4 = flush(r4[i] + c[4] * delta);
+        let b5 = flush(r5[i] + c[5] * delta);
+        if WRAP {
+            // (As `Simulation`'s wrap: selects, so the loop vectorises.)
+            q = if q >= w {
+                q - w
+            } else if q < 0.0 {
+                q + w
+            } else {
+                q
+            };
+            outside |= ((q < 0.0) | (q >= w)) as u64;
+        }
+        // Predictor of the next step (as `predict_kernel`, the sum first).
+        r0[i] = q + (b1 + b2 + b3 + b4 + b5);
+        r1[i] = b1 + 2.0 * b2 + 3.0 * b3 + 4.0 * b4 + 5.0 * b5;
+        r2[i] = b2 + 3.0 * b3 + 6.0 * b4 + 10.0 * b5;
+        r3[i] = b3 + 4.0 * b4 + 10.0 * b5;
+        r4[i] = b4 + 5.0 * b5;
+        r5[i] = b5;
+    }
+    outside != 0
 }
 
 #[cfg(test)]

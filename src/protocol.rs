@@ -447,8 +447,8 @@ pub type CheckpointFn<'a> = dyn FnMut(&RunState) -> Result<(), String> + 'a;
 /// What the caller asks of a run between steps: when to checkpoint, when to stop.
 #[derive(Default)]
 pub struct Control<'a> {
-    /// Once set (by a signal handler, say), the run checkpoints at the next step boundary and
-    /// returns [`RunError::Interrupted`].
+    /// Once set (by a signal handler, say), the run checkpoints at the next batch boundary (at
+    /// most [`BATCH`] steps later) and returns [`RunError::Interrupted`].
     pub stop: Option<&'a AtomicBool>,
     /// Receives the state at checkpoint moments (periodic, and on stop).
     pub checkpoint: Option<&'a mut CheckpointFn<'a>>,
@@ -486,6 +486,11 @@ impl<'a> Control<'a> {
     }
 }
 
+/// The longest batch of steps [`Simulation::advance`] takes between two looks of the protocol
+/// (stop requests, checkpoints), steps; a divisor of 1,024 so that the wall-time checkpoint test
+/// at every 1,024th step still sees that step.
+pub const BATCH: u64 = 256;
+
 /// Applies a [`Control`] between steps and keeps the wall-clock accounts.
 struct Gate<'c, 'a> {
     ctl: &'c mut Control<'a>,
@@ -500,7 +505,20 @@ impl Gate<'_, '_> {
         self.phase_clock = Instant::now();
     }
 
-    /// After each step of phase `k`: checkpoint if due, stop if asked.
+    /// Steps to take from step `now` before the run looks at the state again: up to `to` (the
+    /// next sample or the phase's end), ending on every multiple of [`BATCH`] steps (so a stop
+    /// request waits at most that long) and of the checkpoint interval. Within a batch the
+    /// simulation fuses each corrector with the next predictor ([`Simulation::advance`]).
+    fn batch(&self, now: u64, to: u64) -> u64 {
+        let next = |every: u64| (now / every + 1) * every;
+        let mut end = to.min(next(BATCH));
+        if let Some(n) = self.ctl.every_steps {
+            end = end.min(next(n));
+        }
+        end.saturating_sub(now).max(1)
+    }
+
+    /// After each batch of steps of phase `k`: checkpoint if due, stop if asked.
     #[inline]
     fn between(&mut self, st: &mut RunState, k: usize) -> Result<(), RunError> {
         let steps = st.sim.steps;
@@ -587,11 +605,9 @@ pub fn run_from(
     if st.sim.steps < relax {
         progress.phase(Phase::Relax, relax);
         while st.sim.steps < relax {
-            st.sim.step();
+            st.sim.advance(gate.batch(st.sim.steps, relax));
             healthy(scene, &st.sim)?;
-            if st.sim.steps % 1000 == 0 {
-                progress.advance(st.sim.steps);
-            }
+            progress.advance(st.sim.steps);
             gate.between(&mut st, 0)?;
         }
         progress.advance(relax);
@@ -617,11 +633,9 @@ pub fn run_from(
         let cycles = |steps: u64| ((steps - relax) as f64 / steps_per_cycle) as u64;
         progress.advance(cycles(st.sim.steps));
         while st.sim.steps < warm_end {
-            st.sim.step();
+            st.sim.advance(gate.batch(st.sim.steps, warm_end));
             healthy(scene, &st.sim)?;
-            if st.sim.steps % 1000 == 0 || st.sim.steps == warm_end {
-                progress.advance(cycles(st.sim.steps));
-            }
+            progress.advance(cycles(st.sim.steps));
             gate.between(&mut st, 1)?;
         }
         gate.account(&mut st, 1);
@@ -643,7 +657,7 @@ pub fn run_from(
     while st.samples.len() < targets.len() {
         let target = targets[st.samples.len()];
         while st.sim.steps < target {
-            st.sim.step();
+            st.sim.advance(gate.batch(st.sim.steps, target));
             if let Err(e) = healthy(scene, &st.sim).and_then(|_| gate.between(&mut st, 2)) {
                 // Keep what was measured up to here; the sink marks nothing complete.
                 if flushed < st.samples.len() {

@@ -320,6 +320,73 @@ impl Simulation {
         self.inspect(finite);
     }
 
+    /// Advance `k` steps: the same result, bit for bit, as `k` calls of [`Simulation::step`]
+    /// (stopping early when `trouble` is set), faster. Within the batch the corrector of each
+    /// step and the predictor of the next run as one pass over the Gear orders
+    /// ([`crate::integrate::correct_predict_block`]), so between those steps the state holds the
+    /// next step's prediction; it is corrected again after the last step, before every
+    /// 1,024th step's energy check and before an overlap the health check will report. Callers
+    /// look at the state only between batches. (A NaN, or an x that moved farther than one
+    /// period in one step, leaves the state where the plain steps would not: such a run is
+    /// stopped by the health check anyway.) Velocity Verlet, the parallel step and profiling
+    /// take plain steps.
+    pub fn advance(&mut self, k: u64) {
+        let fused =
+            self.integrator == Integrator::Gear5 && !self.parallel() && self.profile.is_none();
+        if !fused {
+            for _ in 0..k {
+                self.step();
+                if self.trouble.is_some() {
+                    return;
+                }
+            }
+            return;
+        }
+        let (dt, width, rotates) = (self.dt, self.width, self.rotates());
+        let mut predicted = false;
+        for s in 0..k {
+            if !predicted {
+                self.p.x.predict();
+                self.p.y.predict();
+                if rotates {
+                    self.p.theta.predict();
+                }
+            }
+            self.neighbors();
+            let t_new = self.time + dt;
+            self.forces(t_new);
+            let look = s + 1 == k
+                || (self.steps + 1) % 1024 == 0
+                || self.worst_overlap.0 > self.max_overlap;
+            let p = &mut self.p;
+            if look {
+                p.x.correct(&p.fx, &p.inv_mass, dt);
+                p.y.correct(&p.fy, &p.inv_mass, dt);
+                if rotates {
+                    p.theta.correct(&p.torque, &p.inv_inertia, dt);
+                }
+                self.wrap_x();
+            } else {
+                let outside = p.x.correct_predict(&p.fx, &p.inv_mass, dt, Some(width));
+                p.y.correct_predict(&p.fy, &p.inv_mass, dt, None);
+                if rotates {
+                    p.theta.correct_predict(&p.torque, &p.inv_inertia, dt, None);
+                }
+                if outside {
+                    self.wrap_far();
+                }
+            }
+            predicted = !look;
+            self.time = t_new;
+            self.steps += 1;
+            self.bottom_impulse += self.bottom_force * dt;
+            self.inspect(None);
+            if self.trouble.is_some() {
+                return;
+            }
+        }
+    }
+
     /// True when this step runs on several threads: enough particles and more than one thread.
     fn parallel(&self) -> bool {
         self.p.len() >= self.parallel_min && rayon::current_num_threads() > 1

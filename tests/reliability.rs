@@ -583,3 +583,38 @@ fn full_disk_ends_the_run_with_an_error_and_nothing_complete() {
         }
     }
 }
+
+/// `Simulation::advance` (each corrector fused with the next predictor within a batch) leaves
+/// the same bits as the same number of plain steps: across batch ends, Verlet rebuilds with
+/// spatial renumbering (N = 1,000) and the energy check every 1,024 steps; with and without
+/// friction (rotation integrated or not).
+#[test]
+fn fused_batches_equal_plain_steps() {
+    for mu in ["0.2", "0"] {
+        let scene = quick(&[
+            "particles.count=1000",
+            "box.width=10",
+            &format!("contact.mu={mu}"),
+        ]);
+        let mut a = protocol::build(&scene).unwrap();
+        for _ in 0..3000 {
+            a.step(); // the bed still falls: many rebuilds below
+        }
+        a.start_drive();
+        let mut b = a.clone();
+        let builds = a.nb.builds;
+        for _ in 0..5000 {
+            a.step();
+        }
+        for k in [1, 7, 300, 1024, 2000, 1668] {
+            b.advance(k);
+        }
+        assert!(a.nb.builds > builds + 10, "too few rebuilds to test");
+        assert_eq!(a.steps, b.steps);
+        assert_eq!(a.time.to_bits(), b.time.to_bits());
+        assert_eq!(a.bottom_impulse.to_bits(), b.bottom_impulse.to_bits());
+        assert_eq!(a.p, b.p, "mu = {mu}");
+        assert_eq!(a.nb, b.nb, "mu = {mu}");
+        assert!(a.trouble.is_none() && b.trouble.is_none());
+    }
+}
