@@ -5,7 +5,8 @@
 //!
 //! For each N: the paper's scene (configs/lee_A0.01_f100.toml, W = N/100, a ~20-layer bed) is
 //! settled with fixed plates and driven for one cycle; the state is then cloned, and the two copies
-//! step in turn, C steps each (about 4e6 particle-steps), one on a 1-thread rayon pool and one on
+//! step in turn, C steps each (about 4e6 particle-steps, in batches of 20 as between two samples
+//! of a run: `Simulation::advance`), one on a 1-thread rayon pool and one on
 //! a THREADS-thread pool, ROUNDS times: A B A B … so that the shared host's changing speed hits
 //! both alike. Printed: the median ns per particle-step of each, the speed-up of every round (A
 //! time / B time) with its min / median / max, and whether the two copies ended bit-identical
@@ -75,14 +76,14 @@ fn main() {
             .unwrap_or_else(|_| panic!("NS must hold particle counts (got {n:?})"));
         let base = settled(n, relax);
         let (mut a, mut b) = (base.clone(), base);
-        let steps = (4_000_000 / n).max(200);
+        let steps = (4_000_000 / n).max(200) / 20 * 20;
         let (mut ta, mut tb, mut ratio) = (vec![], vec![], vec![]);
         for _ in 0..rounds {
             let t = Instant::now();
-            one.install(|| (0..steps).for_each(|_| a.step()));
+            one.install(|| (0..steps / 20).for_each(|_| a.advance(20)));
             let t1 = t.elapsed().as_secs_f64();
             let t = Instant::now();
-            many.install(|| (0..steps).for_each(|_| b.step()));
+            many.install(|| (0..steps / 20).for_each(|_| b.advance(20)));
             let t2 = t.elapsed().as_secs_f64();
             let per = |t: f64| t / (steps * n) as f64 * 1e9;
             ta.push(per(t1));

@@ -1,7 +1,7 @@
 //! The time step: predict → neighbours if needed → forces → correct.
 
 use crate::contact::CundallStrack;
-use crate::integrate::{correct_block, predict_block};
+use crate::integrate::{correct_block, correct_predict_block, predict_block};
 use crate::neighbor::{min_image, Domain, Neighbors};
 use crate::state::Particles;
 use crate::wall::{plate_contact, Plates};
@@ -331,8 +331,11 @@ impl Simulation {
     /// stopped by the health check anyway.) Velocity Verlet, the parallel step and profiling
     /// take plain steps.
     pub fn advance(&mut self, k: u64) {
-        let fused =
-            self.integrator == Integrator::Gear5 && !self.parallel() && self.profile.is_none();
+        let fused = self.integrator == Integrator::Gear5 && self.profile.is_none();
+        if fused && self.parallel() {
+            self.advance_parallel(k);
+            return;
+        }
         if !fused {
             for _ in 0..k {
                 self.step();
@@ -387,6 +390,39 @@ impl Simulation {
         }
     }
 
+    /// [`Simulation::advance`] with the parallel step (the same bits as its plain steps, and so
+    /// as the serial ones).
+    fn advance_parallel(&mut self, k: u64) {
+        let dt = self.dt;
+        let mut shift2 = None;
+        for s in 0..k {
+            let d2 = match shift2.take() {
+                Some(d2) => d2,
+                None => self.predict_parallel(),
+            };
+            let p = &self.p;
+            if self.nb.rebuild_due(d2, &p.x.r[0], &p.y.r[0], self.width) {
+                self.rebuild();
+            }
+            let t_new = self.time + dt;
+            self.forces(t_new);
+            let look = s + 1 == k
+                || (self.steps + 1) % 1024 == 0
+                || self.worst_overlap.0 > self.max_overlap;
+            let (d2, finite) = self.correct_parallel(!look);
+            if !look {
+                shift2 = Some(d2);
+            }
+            self.time = t_new;
+            self.steps += 1;
+            self.bottom_impulse += self.bottom_force * dt;
+            self.inspect(Some(finite));
+            if self.trouble.is_some() {
+                return;
+            }
+        }
+    }
+
     /// True when this step runs on several threads: enough particles and more than one thread.
     fn parallel(&self) -> bool {
         self.p.len() >= self.parallel_min && rayon::current_num_threads() > 1
@@ -398,43 +434,65 @@ impl Simulation {
     /// particle sees the same operations as in the serial step: the same bits for any number of
     /// threads. Returns whether every coordinate is finite.
     fn step_gear_parallel(&mut self) -> Option<bool> {
-        use rayon::prelude::*;
-        let dt = self.dt;
-        let rotates = self.rotates();
         let mut clock = self.profile.as_ref().map(|_| Instant::now());
+        let shift2 = self.predict_parallel();
+        self.lap(&mut clock, 0);
+        let p = &self.p;
+        if self
+            .nb
+            .rebuild_due(shift2, &p.x.r[0], &p.y.r[0], self.width)
+        {
+            self.rebuild();
+        }
+        self.lap(&mut clock, 1);
+        let t_new = self.time + self.dt;
+        self.forces(t_new);
+        self.lap(&mut clock, 2);
+        let (_, finite) = self.correct_parallel(false);
+        self.lap(&mut clock, 3);
+        self.time = t_new;
+        Some(finite)
+    }
+
+    /// The predictor on all threads, one block of particles per thread; returns the largest
+    /// squared displacement since the last Verlet build, cm² ([`Neighbors::rebuild_due`]).
+    fn predict_parallel(&mut self) -> f64 {
+        use rayon::prelude::*;
+        let rotates = self.rotates();
         let b = par_block(self.p.len());
         let (width, nb) = (self.width, &self.nb);
         let p = &mut self.p;
         let mut th = theta_blocks(&mut p.theta, b, rotates, p.radius.len());
-        let shift2 =
-            p.x.blocks_mut(b)
-                .into_par_iter()
-                .zip(p.y.blocks_mut(b))
-                .zip(th.par_iter_mut())
-                .enumerate()
-                .map(|(c, ((mut x, mut y), t))| {
-                    predict_block(x.each_mut().map(|v| &mut **v));
-                    predict_block(y.each_mut().map(|v| &mut **v));
-                    if let Some(t) = t.take() {
-                        predict_block(t);
-                    }
-                    nb.block_shift2(c * b, x[0], y[0], width)
-                })
-                .reduce(|| 0.0, |a, b| if b > a { b } else { a });
-        self.lap(&mut clock, 0);
-        let p = &self.p;
-        if self.nb.rebuild_due(shift2, &p.x.r[0], &p.y.r[0], width) {
-            self.rebuild();
-        }
-        self.lap(&mut clock, 1);
-        let t_new = self.time + dt;
-        self.forces(t_new);
-        self.lap(&mut clock, 2);
+        p.x.blocks_mut(b)
+            .into_par_iter()
+            .zip(p.y.blocks_mut(b))
+            .zip(th.par_iter_mut())
+            .enumerate()
+            .map(|(c, ((mut x, mut y), t))| {
+                predict_block(x.each_mut().map(|v| &mut **v));
+                predict_block(y.each_mut().map(|v| &mut **v));
+                if let Some(t) = t.take() {
+                    predict_block(t);
+                }
+                nb.block_shift2(c * b, x[0], y[0], width)
+            })
+            .reduce(|| 0.0, |a, b| if b > a { b } else { a })
+    }
+
+    /// The corrector (and the wrap in x) on all threads, one block of particles per thread;
+    /// with `then_predict` fused with the next step's predictor ([`Simulation::advance`]).
+    /// Returns the largest squared displacement since the last build after that predictor (cm²;
+    /// 0 without it) and whether x, y and ẏ are all finite.
+    fn correct_parallel(&mut self, then_predict: bool) -> (f64, bool) {
+        use rayon::prelude::*;
+        let (dt, rotates) = (self.dt, self.rotates());
+        let b = par_block(self.p.len());
+        let (width, nb) = (self.width, &self.nb);
         let p = &mut self.p;
         let mut th = theta_blocks(&mut p.theta, b, rotates, p.radius.len());
         let (fx, fy, tq) = (&p.fx, &p.fy, &p.torque);
         let (inv_m, inv_i) = (&p.inv_mass, &p.inv_inertia);
-        let (outside, finite) =
+        let (outside, shift2, finite) =
             p.x.blocks_mut(b)
                 .into_par_iter()
                 .zip(p.y.blocks_mut(b))
@@ -442,34 +500,35 @@ impl Simulation {
                 .enumerate()
                 .map(|(c, ((mut x, mut y), t))| {
                     let r = c * b..c * b + x[0].len();
-                    correct_block(
-                        x.each_mut().map(|v| &mut **v),
-                        &fx[r.clone()],
-                        &inv_m[r.clone()],
-                        dt,
-                    );
-                    correct_block(
-                        y.each_mut().map(|v| &mut **v),
-                        &fy[r.clone()],
-                        &inv_m[r.clone()],
-                        dt,
-                    );
-                    if let Some(t) = t.take() {
-                        correct_block(t, &tq[r.clone()], &inv_i[r], dt);
-                    }
-                    let outside = wrap_block(x[0], width);
-                    (
-                        outside,
-                        all_finite(x[0]) & all_finite(y[0]) & all_finite(y[1]),
-                    )
+                    let (im, ii) = (&inv_m[r.clone()], &inv_i[r.clone()]);
+                    let xs = x.each_mut().map(|v| &mut **v);
+                    let ys = y.each_mut().map(|v| &mut **v);
+                    let (outside, shift2) = if then_predict {
+                        let out = correct_predict_block(xs, &fx[r.clone()], im, dt, Some(width));
+                        correct_predict_block(ys, &fy[r.clone()], im, dt, None);
+                        if let Some(t) = t.take() {
+                            correct_predict_block(t, &tq[r], ii, dt, None);
+                        }
+                        (out, nb.block_shift2(c * b, x[0], y[0], width))
+                    } else {
+                        correct_block(xs, &fx[r.clone()], im, dt);
+                        correct_block(ys, &fy[r.clone()], im, dt);
+                        if let Some(t) = t.take() {
+                            correct_block(t, &tq[r], ii, dt);
+                        }
+                        (wrap_block(x[0], width), 0.0)
+                    };
+                    let finite = all_finite(x[0]) & all_finite(y[0]) & all_finite(y[1]);
+                    (outside, shift2, finite)
                 })
-                .reduce(|| (false, true), |a, b| (a.0 | b.0, a.1 & b.1));
+                .reduce(
+                    || (false, 0.0, true),
+                    |a, b| (a.0 | b.0, if b.1 > a.1 { b.1 } else { a.1 }, a.2 & b.2),
+                );
         if outside {
             self.wrap_far();
         }
-        self.lap(&mut clock, 3);
-        self.time = t_new;
-        Some(finite)
+        (shift2, finite)
     }
 
     /// True when some contact can exert a torque (μ > 0 and k_s > 0): otherwise the rotation is
@@ -920,8 +979,47 @@ unsafe fn wrap_avx2(xs: &mut [f64], w: f64) -> bool {
 /// this is checked on every force evaluation (vectorised passes over the table: ~1 % of the loop).
 #[inline]
 fn checked_table(start: &[u32], nbr: &[u32], n: usize) {
-    let max = nbr.iter().fold(0u32, |m, &j| m.max(j));
-    let ordered = start.windows(2).fold(true, |ok, w| ok & (w[0] <= w[1]));
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { checked_table_avx2(start, nbr, n) };
+    }
+    checked_table_lanes(start, nbr, n)
+}
+
+// The same checks compiled for AVX2, chosen at run time (integer comparisons: the same verdict).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn checked_table_avx2(start: &[u32], nbr: &[u32], n: usize) {
+    checked_table_lanes(start, nbr, n)
+}
+
+/// [`checked_table`]'s passes written in eight lanes (a maximum by selects, an OR of
+/// comparisons), so that they vectorise: as folds over the slices they ran one element at a
+/// time and cost 7 % of a step's instructions at N = 1,000.
+#[inline(always)]
+fn checked_table_lanes(start: &[u32], nbr: &[u32], n: usize) {
+    let mut max = [0u32; 8];
+    let mut it = nbr.chunks_exact(8);
+    for c in &mut it {
+        for l in 0..8 {
+            max[l] = if c[l] > max[l] { c[l] } else { max[l] };
+        }
+    }
+    let max = it.remainder().iter().chain(&max).fold(0, |m, &j| m.max(j));
+    let (lo, hi) = (
+        &start[..start.len().saturating_sub(1)],
+        start.get(1..).unwrap_or(&[]),
+    );
+    let mut disorder = [0u32; 8];
+    let (mut a, mut b) = (lo.chunks_exact(8), hi.chunks_exact(8));
+    for (x, y) in (&mut a).zip(&mut b) {
+        for l in 0..8 {
+            disorder[l] |= (x[l] > y[l]) as u32;
+        }
+    }
+    let tail = a.remainder().iter().zip(b.remainder()).any(|(x, y)| x > y);
+    let ordered = !tail && disorder.iter().all(|&d| d == 0);
     assert!(
         start.len() == n + 1
             && start[0] == 0
@@ -1409,5 +1507,34 @@ impl Energy {
     /// Sum of all parts, erg.
     pub fn total(&self) -> f64 {
         self.kinetic + self.rotational + self.potential + self.elastic
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::checked_table;
+
+    /// A well-formed table of 30 rows passes; a partner ≥ n or a row start out of order (in the
+    /// vector part or in the tail of the passes) is refused.
+    #[test]
+    fn verlet_table_check_refuses_malformed_tables() {
+        let n = 30;
+        let start: Vec<u32> = (0..=n as u32).map(|i| 2 * i).collect();
+        let nbr: Vec<u32> = (0..2 * n as u32)
+            .map(|k| (k / 2 + 1).min(n as u32 - 1))
+            .collect();
+        checked_table(&start, &nbr, n);
+        for bad in [3, 2 * n - 1] {
+            let mut b = nbr.clone();
+            b[bad] = n as u32;
+            let r = std::panic::catch_unwind(|| checked_table(&start, &b, n));
+            assert!(r.is_err(), "partner n at {bad} accepted");
+        }
+        for bad in [5, n - 1] {
+            let mut s = start.clone();
+            s[bad] = s[bad + 1] + 1;
+            let r = std::panic::catch_unwind(|| checked_table(&s, &nbr, n));
+            assert!(r.is_err(), "row start {bad} out of order accepted");
+        }
     }
 }

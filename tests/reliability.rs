@@ -587,10 +587,15 @@ fn full_disk_ends_the_run_with_an_error_and_nothing_complete() {
 /// `Simulation::advance` (each corrector fused with the next predictor within a batch) leaves
 /// the same bits as the same number of plain steps: across batch ends, Verlet rebuilds with
 /// spatial renumbering (N = 1,000) and the energy check every 1,024 steps; with and without
-/// friction (rotation integrated or not).
+/// friction (rotation integrated or not), and on two threads (the parallel step's fused path)
+/// against plain serial steps.
 #[test]
 fn fused_batches_equal_plain_steps() {
-    for mu in ["0.2", "0"] {
+    let two = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    for (mu, threads) in [("0.2", 1), ("0", 1), ("0.2", 2)] {
         let scene = quick(&[
             "particles.count=1000",
             "box.width=10",
@@ -602,19 +607,28 @@ fn fused_batches_equal_plain_steps() {
         }
         a.start_drive();
         let mut b = a.clone();
+        b.parallel_min = 0;
         let builds = a.nb.builds;
         for _ in 0..5000 {
             a.step();
         }
-        for k in [1, 7, 300, 1024, 2000, 1668] {
-            b.advance(k);
+        let batches = |b: &mut grainbox::simulation::Simulation| {
+            for k in [1, 7, 300, 1024, 2000, 1668] {
+                b.advance(k);
+            }
+        };
+        if threads == 1 {
+            batches(&mut b);
+        } else {
+            two.install(|| batches(&mut b));
         }
+        let case = format!("mu = {mu}, {threads} thread(s)");
         assert!(a.nb.builds > builds + 10, "too few rebuilds to test");
         assert_eq!(a.steps, b.steps);
         assert_eq!(a.time.to_bits(), b.time.to_bits());
         assert_eq!(a.bottom_impulse.to_bits(), b.bottom_impulse.to_bits());
-        assert_eq!(a.p, b.p, "mu = {mu}");
-        assert_eq!(a.nb, b.nb, "mu = {mu}");
+        assert_eq!(a.p, b.p, "{case}");
+        assert_eq!(a.nb, b.nb, "{case}");
         assert!(a.trouble.is_none() && b.trouble.is_none());
     }
 }
