@@ -383,7 +383,7 @@ fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
     );
     let mut progress = Bar { bar };
 
-    // First SIGINT/SIGTERM: stop at the next step boundary with a checkpoint; a second one
+    // First SIGINT/SIGTERM: stop at the next batch boundary with a checkpoint; a second one
     // exits at once.
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [SIGINT, SIGTERM] {
