@@ -62,7 +62,9 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
-        /// Print where a step's time goes (predict / neighbours / forces / correct / observe).
+        /// Print where a step's time goes (predict / neighbours / forces / correct / observe); the
+        /// steps are then taken one by one, without the fused corrector-predictor of a normal
+        /// run (the same results, a few per cent slower at large N).
         #[arg(long)]
         profile: bool,
         /// Continue from the checkpoint `<output>.ckpt` of an interrupted run (same config and

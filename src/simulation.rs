@@ -328,8 +328,8 @@ impl Simulation {
     /// 1,024th step's energy check and before an overlap the health check will report. Callers
     /// look at the state only between batches. (A NaN, or an x that moved farther than one
     /// period in one step, leaves the state where the plain steps would not: such a run is
-    /// stopped by the health check anyway.) Velocity Verlet, the parallel step and profiling
-    /// take plain steps.
+    /// stopped by the health check anyway.) On several threads the parallel step is fused the
+    /// same way; velocity Verlet and profiling (`--profile`) take plain steps.
     pub fn advance(&mut self, k: u64) {
         let fused = self.integrator == Integrator::Gear5 && self.profile.is_none();
         if fused && self.parallel() {
