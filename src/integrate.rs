@@ -210,6 +210,49 @@ fn orders(r: &mut [Vec<f64>; 6]) -> [&mut [f64]; 6] {
     [r0, r1, r2, r3, r4, r5].map(|v| &mut v[..])
 }
 
+/// The corrector on one coordinate's six orders `q` (as predicted), given its acceleration
+/// term `a_h` = a dt²/2 at the predicted state.
+#[inline(always)]
+fn corrected(q: [f64; 6], a_h: f64) -> [f64; 6] {
+    let c = GEAR5_CORRECTOR;
+    let delta = a_h - q[2];
+    [
+        q[0] + c[0] * delta,
+        flush(q[1] + c[1] * delta),
+        flush(q[2] + c[2] * delta),
+        flush(q[3] + c[3] * delta),
+        flush(q[4] + c[4] * delta),
+        flush(q[5] + c[5] * delta),
+    ]
+}
+
+/// The Taylor (Pascal-triangle) predictor on one coordinate's six orders.
+#[inline(always)]
+fn predicted(b: [f64; 6]) -> [f64; 6] {
+    let [b0, b1, b2, b3, b4, b5] = b;
+    [
+        b0 + (b1 + b2 + b3 + b4 + b5),
+        b1 + 2.0 * b2 + 3.0 * b3 + 4.0 * b4 + 5.0 * b5,
+        b2 + 3.0 * b3 + 6.0 * b4 + 10.0 * b5,
+        b3 + 4.0 * b4 + 10.0 * b5,
+        b4 + 5.0 * b5,
+        b5,
+    ]
+}
+
+/// `v` brought into [0, W) by one period where it left it (selects, so loops vectorise); still
+/// outside afterwards only when it moved farther than one period, or is NaN.
+#[inline(always)]
+pub(crate) fn wrap_period(v: f64, w: f64) -> f64 {
+    if v >= w {
+        v - w
+    } else if v < 0.0 {
+        v + w
+    } else {
+        v
+    }
+}
+
 // The kernels take each order as its own argument: references passed directly are known not to
 // alias (inside an array they are not), so the loops vectorise without run-time overlap checks.
 #[inline(always)]
@@ -230,12 +273,8 @@ fn predict_kernel(
         &r5[..n],
     );
     for i in 0..n {
-        let (b1, b2, b3, b4, b5) = (r1[i], r2[i], r3[i], r4[i], r5[i]);
-        r0[i] += b1 + b2 + b3 + b4 + b5;
-        r1[i] = b1 + 2.0 * b2 + 3.0 * b3 + 4.0 * b4 + 5.0 * b5;
-        r2[i] = b2 + 3.0 * b3 + 6.0 * b4 + 10.0 * b5;
-        r3[i] = b3 + 4.0 * b4 + 10.0 * b5;
-        r4[i] = b4 + 5.0 * b5;
+        let p = predicted([r0[i], r1[i], r2[i], r3[i], r4[i], r5[i]]);
+        (r0[i], r1[i], r2[i], r3[i], r4[i]) = (p[0], p[1], p[2], p[3], p[4]);
     }
 }
 
@@ -253,7 +292,6 @@ fn correct_kernel(
     dt: f64,
 ) {
     let h = 0.5 * dt * dt;
-    let c = GEAR5_CORRECTOR;
     let n = r0.len();
     let (r1, r2, r3, r4, r5) = (
         &mut r1[..n],
@@ -264,13 +302,11 @@ fn correct_kernel(
     );
     let (force, inv_mass) = (&force[..n], &inv_mass[..n]);
     for i in 0..n {
-        let delta = force[i] * inv_mass[i] * h - r2[i];
-        r0[i] += c[0] * delta;
-        r1[i] = flush(r1[i] + c[1] * delta);
-        r2[i] = flush(r2[i] + c[2] * delta);
-        r3[i] = flush(r3[i] + c[3] * delta);
-        r4[i] = flush(r4[i] + c[4] * delta);
-        r5[i] = flush(r5[i] + c[5] * delta);
+        let q = corrected(
+            [r0[i], r1[i], r2[i], r3[i], r4[i], r5[i]],
+            force[i] * inv_mass[i] * h,
+        );
+        (r0[i], r1[i], r2[i], r3[i], r4[i], r5[i]) = (q[0], q[1], q[2], q[3], q[4], q[5]);
     }
 }
 
@@ -289,7 +325,6 @@ fn correct_predict_kernel<const WRAP: bool>(
     w: f64,
 ) -> bool {
     let h = 0.5 * dt * dt;
-    let c = GEAR5_CORRECTOR;
     let n = r0.len();
     let (r1, r2, r3, r4, r5) = (
         &mut r1[..n],
@@ -301,32 +336,16 @@ fn correct_predict_kernel<const WRAP: bool>(
     let (force, inv_mass) = (&force[..n], &inv_mass[..n]);
     let mut outside = 0u64;
     for i in 0..n {
-        // Corrector (as `correct_kernel`).
-        let delta = force[i] * inv_mass[i] * h - r2[i];
-        let mut q = r0[i] + c[0] * delta;
-        let b1 = flush(r1[i] + c[1] * delta);
-        let b2 = flush(r2[i] + c[2] * delta);
-        let b3 = flush(r3[i] + c[3] * delta);
-        let b4 = flush(r4[i] + c[4] * delta);
-        let b5 = flush(r5[i] + c[5] * delta);
+        let mut q = corrected(
+            [r0[i], r1[i], r2[i], r3[i], r4[i], r5[i]],
+            force[i] * inv_mass[i] * h,
+        );
         if WRAP {
-            // (As `Simulation`'s wrap: selects, so the loop vectorises.)
-            q = if q >= w {
-                q - w
-            } else if q < 0.0 {
-                q + w
-            } else {
-                q
-            };
-            outside |= ((q < 0.0) | (q >= w)) as u64;
+            q[0] = wrap_period(q[0], w);
+            outside |= ((q[0] < 0.0) | (q[0] >= w)) as u64;
         }
-        // Predictor of the next step (as `predict_kernel`, the sum first).
-        r0[i] = q + (b1 + b2 + b3 + b4 + b5);
-        r1[i] = b1 + 2.0 * b2 + 3.0 * b3 + 4.0 * b4 + 5.0 * b5;
-        r2[i] = b2 + 3.0 * b3 + 6.0 * b4 + 10.0 * b5;
-        r3[i] = b3 + 4.0 * b4 + 10.0 * b5;
-        r4[i] = b4 + 5.0 * b5;
-        r5[i] = b5;
+        let p = predicted(q);
+        (r0[i], r1[i], r2[i], r3[i], r4[i], r5[i]) = (p[0], p[1], p[2], p[3], p[4], p[5]);
     }
     outside != 0
 }

@@ -315,9 +315,21 @@ impl Simulation {
                 None
             }
         };
+        self.end_step(finite);
+    }
+
+    /// What ends every step: the count, the bottom plate's impulse, the health check.
+    fn end_step(&mut self, finite: Option<bool>) {
         self.steps += 1;
         self.bottom_impulse += self.bottom_force * self.dt;
         self.inspect(finite);
+    }
+
+    /// True when the state after step `s` of a batch of `k` (0-based) must be the corrected one:
+    /// the batch's last step, the step before the energy check of every 1,024th, and a step whose
+    /// overlap the health check will report.
+    fn looked_at(&self, s: u64, k: u64) -> bool {
+        s + 1 == k || (self.steps + 1) % 1024 == 0 || self.worst_overlap.0 > self.max_overlap
     }
 
     /// Advance `k` steps: the same result, bit for bit, as `k` calls of [`Simulation::step`]
@@ -358,9 +370,7 @@ impl Simulation {
             self.neighbors();
             let t_new = self.time + dt;
             self.forces(t_new);
-            let look = s + 1 == k
-                || (self.steps + 1) % 1024 == 0
-                || self.worst_overlap.0 > self.max_overlap;
+            let look = self.looked_at(s, k);
             let p = &mut self.p;
             if look {
                 p.x.correct(&p.fx, &p.inv_mass, dt);
@@ -381,9 +391,7 @@ impl Simulation {
             }
             predicted = !look;
             self.time = t_new;
-            self.steps += 1;
-            self.bottom_impulse += self.bottom_force * dt;
-            self.inspect(None);
+            self.end_step(None);
             if self.trouble.is_some() {
                 return;
             }
@@ -406,17 +414,13 @@ impl Simulation {
             }
             let t_new = self.time + dt;
             self.forces(t_new);
-            let look = s + 1 == k
-                || (self.steps + 1) % 1024 == 0
-                || self.worst_overlap.0 > self.max_overlap;
+            let look = self.looked_at(s, k);
             let (d2, finite) = self.correct_parallel(!look);
             if !look {
                 shift2 = Some(d2);
             }
             self.time = t_new;
-            self.steps += 1;
-            self.bottom_impulse += self.bottom_force * dt;
-            self.inspect(Some(finite));
+            self.end_step(Some(finite));
             if self.trouble.is_some() {
                 return;
             }
@@ -952,14 +956,7 @@ impl Simulation {
 fn wrap_once(xs: &mut [f64], w: f64) -> bool {
     let mut outside = 0u64;
     for x in xs.iter_mut() {
-        let v = *x;
-        let y = if v >= w {
-            v - w
-        } else if v < 0.0 {
-            v + w
-        } else {
-            v
-        };
+        let y = crate::integrate::wrap_period(*x, w);
         *x = y;
         outside |= ((y < 0.0) | (y >= w)) as u64; // a NaN stays NaN: the health check's job
     }
