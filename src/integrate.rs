@@ -142,7 +142,7 @@ pub fn correct_block(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f6
         return;
     }
     let [r0, r1, r2, r3, r4, r5] = r;
-    correct_kernel(r0, r1, r2, r3, r4, r5, force, inv_mass, dt);
+    correct_kernel::<false, false>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt, 0.0);
 }
 
 /// The corrector of this step and the predictor of the next in one pass: each order is read and
@@ -165,8 +165,8 @@ pub fn correct_predict_block(
     }
     let [r0, r1, r2, r3, r4, r5] = r;
     match wrap {
-        Some(w) => correct_predict_kernel::<true>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt, w),
-        None => correct_predict_kernel::<false>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt, 0.0),
+        Some(w) => correct_kernel::<true, true>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt, w),
+        None => correct_kernel::<true, false>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt, 0.0),
     }
 }
 
@@ -181,8 +181,8 @@ unsafe fn correct_predict_avx2(
 ) -> bool {
     let [r0, r1, r2, r3, r4, r5] = r;
     match wrap {
-        Some(w) => correct_predict_kernel::<true>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt, w),
-        None => correct_predict_kernel::<false>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt, 0.0),
+        Some(w) => correct_kernel::<true, true>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt, w),
+        None => correct_kernel::<true, false>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt, 0.0),
     }
 }
 
@@ -199,7 +199,7 @@ unsafe fn predict_avx2(r: [&mut [f64]; 6]) {
 #[target_feature(enable = "avx2")]
 unsafe fn correct_avx2(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f64) {
     let [r0, r1, r2, r3, r4, r5] = r;
-    correct_kernel(r0, r1, r2, r3, r4, r5, force, inv_mass, dt)
+    correct_kernel::<false, false>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt, 0.0);
 }
 
 /// The six orders as slices of one length: the compiler then drops the bounds checks and
@@ -278,41 +278,12 @@ fn predict_kernel(
     }
 }
 
+/// The corrector loop; with `WRAP` the corrected value is brought into [0, W = `w`) by one period
+/// (returns whether some value is still outside), with `PREDICT` the next step's predictor
+/// follows in the same pass. Constants, so each variant compiles to its own branch-free loop.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn correct_kernel(
-    r0: &mut [f64],
-    r1: &mut [f64],
-    r2: &mut [f64],
-    r3: &mut [f64],
-    r4: &mut [f64],
-    r5: &mut [f64],
-    force: &[f64],
-    inv_mass: &[f64],
-    dt: f64,
-) {
-    let h = 0.5 * dt * dt;
-    let n = r0.len();
-    let (r1, r2, r3, r4, r5) = (
-        &mut r1[..n],
-        &mut r2[..n],
-        &mut r3[..n],
-        &mut r4[..n],
-        &mut r5[..n],
-    );
-    let (force, inv_mass) = (&force[..n], &inv_mass[..n]);
-    for i in 0..n {
-        let q = corrected(
-            [r0[i], r1[i], r2[i], r3[i], r4[i], r5[i]],
-            force[i] * inv_mass[i] * h,
-        );
-        (r0[i], r1[i], r2[i], r3[i], r4[i], r5[i]) = (q[0], q[1], q[2], q[3], q[4], q[5]);
-    }
-}
-
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-fn correct_predict_kernel<const WRAP: bool>(
+fn correct_kernel<const PREDICT: bool, const WRAP: bool>(
     r0: &mut [f64],
     r1: &mut [f64],
     r2: &mut [f64],
@@ -344,7 +315,7 @@ fn correct_predict_kernel<const WRAP: bool>(
             q[0] = wrap_period(q[0], w);
             outside |= ((q[0] < 0.0) | (q[0] >= w)) as u64;
         }
-        let p = predicted(q);
+        let p = if PREDICT { predicted(q) } else { q };
         (r0[i], r1[i], r2[i], r3[i], r4[i], r5[i]) = (p[0], p[1], p[2], p[3], p[4], p[5]);
     }
     outside != 0
