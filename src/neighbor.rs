@@ -107,10 +107,17 @@ fn largest_shift2(x: &[f64], y: &[f64], x0: &[f64], y0: &[f64], width: f64) -> f
     let n = x.len();
     let (y, x0, y0) = (&y[..n], &x0[..n], &y0[..n]);
     let mut acc = [0.0f64; 4];
-    let whole = n - n % 4;
-    for c in (0..whole).step_by(4) {
+    // In chunks of four, zipped, so that no index is checked and the lanes become one vector.
+    let (xc, yc, x0c, y0c) = (
+        x.chunks_exact(4),
+        y.chunks_exact(4),
+        x0.chunks_exact(4),
+        y0.chunks_exact(4),
+    );
+    let whole = n - xc.remainder().len();
+    for (((x, y), x0), y0) in xc.zip(yc).zip(x0c).zip(y0c) {
         for l in 0..4 {
-            let s = shift2(x[c + l], y[c + l], x0[c + l], y0[c + l], width);
+            let s = shift2(x[l], y[l], x0[l], y0[l], width);
             acc[l] = if s > acc[l] { s } else { acc[l] };
         }
     }
