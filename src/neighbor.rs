@@ -75,6 +75,19 @@ pub fn spatial_order(x: &[f64], y: &[f64], width: f64, reach: f64) -> Vec<u32> {
     order
 }
 
+/// The rows 0..n cut into one consecutive piece per rayon thread when `parallel` (and there are
+/// at least two rows per thread), else one piece: how the build shares its row loops.
+pub fn row_pieces(n: usize, parallel: bool) -> Vec<std::ops::Range<usize>> {
+    let threads = rayon::current_num_threads();
+    if !parallel || threads < 2 || n < 2 * threads {
+        return std::iter::once(0..n).collect();
+    }
+    let per = n.div_ceil(threads);
+    (0..threads)
+        .map(|t| t * per..((t + 1) * per).min(n))
+        .collect()
+}
+
 /// Minimum-image separation in x for coordinates in [0, W).
 #[inline(always)]
 pub fn min_image(dx: f64, width: f64) -> f64 {
@@ -250,10 +263,60 @@ impl Neighbors {
     }
 
     /// Rebuild the Verlet table and the plate candidate lists from positions `x` (in [0, W)), `y`
-    /// and radii `a`, carrying every contact's δs over.
+    /// and radii `a`, carrying every contact's δs over (the particles keep their numbers).
     pub fn build(&mut self, x: &[f64], y: &[f64], a: &[f64], dom: &Domain) {
-        let history = self.contacts();
-        self.build_with(x, y, a, dom, &history, false);
+        self.rebuild(x, y, a, dom, false);
+    }
+
+    /// [`Neighbors::build`], with `parallel` the rows searched and their δs carried over on all
+    /// rayon threads (the same table). Each new row takes its δs from the same row of the old
+    /// table (both sorted by partner): no contact list in between.
+    pub fn rebuild(&mut self, x: &[f64], y: &[f64], a: &[f64], dom: &Domain, parallel: bool) {
+        let n = x.len();
+        let old_start = std::mem::take(&mut self.start);
+        let old_nbr = std::mem::take(&mut self.nbr);
+        let old_shear = std::mem::take(&mut self.shear);
+        self.search(x, y, a, dom, parallel);
+        self.shear.resize(self.nbr.len(), 0.0);
+        if old_start.len() != n + 1 || old_start[n] as usize != old_nbr.len() {
+            // No old table for these particles: every δs starts at zero.
+        } else {
+            let (start, nbr) = (&self.start[..], &self.nbr[..]);
+            let carry = |rows: std::ops::Range<usize>, out: &mut [f64]| {
+                let base = start[rows.start] as usize;
+                for i in rows {
+                    let (mut o, end) = (old_start[i] as usize, old_start[i + 1] as usize);
+                    for k in start[i] as usize..start[i + 1] as usize {
+                        let j = nbr[k];
+                        while o < end && old_nbr[o] < j {
+                            o += 1; // the pair left the skin: it cannot still be in contact
+                        }
+                        // (A zero δs, of either sign, is no contact: +0, as the contact table.)
+                        out[k - base] = if o < end && old_nbr[o] == j && old_shear[o] != 0.0 {
+                            old_shear[o]
+                        } else {
+                            0.0
+                        };
+                    }
+                }
+            };
+            let pieces = row_pieces(n, parallel);
+            if pieces.len() > 1 {
+                use rayon::prelude::*;
+                let mut rest = &mut self.shear[..];
+                let mut parts = Vec::with_capacity(pieces.len());
+                for r in &pieces {
+                    let len = (start[r.end] - start[r.start]) as usize;
+                    let (part, tail) = rest.split_at_mut(len);
+                    parts.push((r.clone(), part));
+                    rest = tail;
+                }
+                parts.into_par_iter().for_each(|(r, out)| carry(r, out));
+            } else {
+                carry(0..n, &mut self.shear[..]);
+            }
+        }
+        self.finish(x, y, a, dom);
     }
 
     /// Rebuild as [`Neighbors::build`], taking the contact table from `history` (sorted by
@@ -268,6 +331,35 @@ impl Neighbors {
         history: &[Contact],
         parallel: bool,
     ) {
+        let n = x.len();
+        self.search(x, y, a, dom, parallel);
+        // Merge the old contact table into the new rows (both sorted by (i, j)).
+        self.shear.clear();
+        self.shear.resize(self.nbr.len(), 0.0);
+        let mut h = history.iter().peekable();
+        for i in 0..n {
+            for k in self.start[i] as usize..self.start[i + 1] as usize {
+                let j = self.nbr[k];
+                while let Some(c) = h.peek() {
+                    if (c.i as usize, c.j) < (i, j) {
+                        h.next(); // the pair left the skin: it cannot still be in contact
+                    } else {
+                        break;
+                    }
+                }
+                if let Some(c) = h.peek() {
+                    if c.i as usize == i && c.j == j {
+                        self.shear[k] = c.shear;
+                        h.next();
+                    }
+                }
+            }
+        }
+        self.finish(x, y, a, dom);
+    }
+
+    /// The Verlet rows (`start`, `nbr`) from a cell list; with `parallel` on all rayon threads.
+    fn search(&mut self, x: &[f64], y: &[f64], a: &[f64], dom: &Domain, parallel: bool) {
         let n = x.len();
         assert!(
             y.len() == n && a.len() == n,
@@ -294,7 +386,12 @@ impl Neighbors {
         };
         let ncell = nx * ny;
         let mut count = vec![0u32; ncell + 1];
-        let cells: Vec<usize> = (0..n).map(cell_of).collect();
+        let cells: Vec<usize> = if parallel && rayon::current_num_threads() > 1 {
+            use rayon::prelude::*;
+            (0..n).into_par_iter().map(cell_of).collect()
+        } else {
+            (0..n).map(cell_of).collect()
+        };
         for &c in &cells {
             count[c + 1] += 1;
         }
@@ -360,16 +457,15 @@ impl Neighbors {
         self.start.clear();
         self.nbr.clear();
         self.start.push(0);
-        let threads = rayon::current_num_threads();
-        if parallel && threads > 1 && n >= 2 * threads {
+        let pieces = row_pieces(n, parallel);
+        if pieces.len() > 1 {
             use rayon::prelude::*;
             // One piece of rows per thread, joined in order: the same rows as the serial search.
-            let per = n.div_ceil(threads);
-            let parts: Vec<(Vec<u32>, Vec<u32>)> = (0..threads)
+            let parts: Vec<(Vec<u32>, Vec<u32>)> = pieces
                 .into_par_iter()
-                .map(|t| {
-                    let (mut nbr, mut ends) = (Vec::new(), Vec::with_capacity(per));
-                    search(t * per..((t + 1) * per).min(n), &mut nbr, &mut ends);
+                .map(|r| {
+                    let (mut nbr, mut ends) = (Vec::new(), Vec::with_capacity(r.len()));
+                    search(r, &mut nbr, &mut ends);
                     (nbr, ends)
                 })
                 .collect();
@@ -381,30 +477,11 @@ impl Neighbors {
         } else {
             search(0..n, &mut self.nbr, &mut self.start);
         }
+    }
 
-        // Merge the old contact table into the new rows (both sorted by (i, j)).
-        self.shear.clear();
-        self.shear.resize(self.nbr.len(), 0.0);
-        let mut h = history.iter().peekable();
-        for i in 0..n {
-            for k in self.start[i] as usize..self.start[i + 1] as usize {
-                let j = self.nbr[k];
-                while let Some(c) = h.peek() {
-                    if (c.i as usize, c.j) < (i, j) {
-                        h.next(); // the pair left the skin: it cannot still be in contact
-                    } else {
-                        break;
-                    }
-                }
-                if let Some(c) = h.peek() {
-                    if c.i as usize == i && c.j == j {
-                        self.shear[k] = c.shear;
-                        h.next();
-                    }
-                }
-            }
-        }
-
+    /// After the search: the plate candidate lists, the reference positions, the count.
+    fn finish(&mut self, x: &[f64], y: &[f64], a: &[f64], dom: &Domain) {
+        let (n, skin) = (x.len(), self.skin);
         // Plate candidates: within reach of the plate's extreme position before the next rebuild
         // (one particle alone may move by almost the whole skin before the next build).
         let margin = skin;
@@ -471,6 +548,57 @@ mod tests {
         }
         assert_eq!(listed, brute);
         assert!(!listed.is_empty());
+    }
+
+    /// A rebuild carries every δs from the old rows, serial or on two threads, exactly as the
+    /// merge of the contact table does (the path taken after a renumbering).
+    #[test]
+    fn rebuild_carries_shear_as_the_contact_table() {
+        let mut r = Rng::new(5);
+        let (n, width) = (3000, 12.0);
+        let dom = Domain {
+            width,
+            bottom_range: (0.0, 0.05),
+            top_lowest: 100.0,
+        };
+        let x: Vec<f64> = (0..n).map(|_| r.uniform() * width).collect();
+        let y: Vec<f64> = (0..n).map(|_| r.uniform() * 3.0).collect();
+        let a: Vec<f64> = (0..n).map(|_| 0.05 + 0.05 * r.uniform()).collect();
+        let mut nb = Neighbors::new(n, 0.04);
+        nb.build(&x, &y, &a, &dom);
+        for s in nb.shear.iter_mut() {
+            let u = r.uniform();
+            *s = if u < 0.4 {
+                u - 0.2
+            } else if u < 0.45 {
+                -0.0
+            } else {
+                0.0
+            };
+        }
+        let x2: Vec<f64> = x
+            .iter()
+            .map(|&v| (v + 0.05 * (r.uniform() - 0.5)).rem_euclid(width))
+            .collect();
+        let y2: Vec<f64> = y.iter().map(|&v| v + 0.05 * (r.uniform() - 0.5)).collect();
+        let mut merged = nb.clone();
+        merged.build_with(&x2, &y2, &a, &dom, &nb.contacts(), false);
+        let mut serial = nb.clone();
+        serial.rebuild(&x2, &y2, &a, &dom, false);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let mut two = nb.clone();
+        pool.install(|| two.rebuild(&x2, &y2, &a, &dom, true));
+        let carried = serial.shear.iter().filter(|s| **s != 0.0).count();
+        assert!(carried > 500, "too few contacts carried: {carried}");
+        assert!(serial.nbr != nb.nbr, "the moves should change the table");
+        for s in &serial.shear {
+            assert!(s.to_bits() != (-0.0f64).to_bits(), "a -0 δs was carried");
+        }
+        assert_eq!(serial, merged);
+        assert_eq!(two, merged);
     }
 
     /// The rebuild test: one particle may run almost the whole skin alone; two particles that

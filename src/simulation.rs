@@ -213,11 +213,10 @@ impl Simulation {
             self.sort_spatially(); // builds the table too
             return;
         }
-        let history = self.nb.contacts();
         let parallel = self.parallel();
         let p = &self.p;
         self.nb
-            .build_with(&p.x.r[0], &p.y.r[0], &p.radius, &dom, &history, parallel);
+            .rebuild(&p.x.r[0], &p.y.r[0], &p.radius, &dom, parallel);
         self.update_pair_masses();
     }
 
@@ -269,14 +268,32 @@ impl Simulation {
 
     fn update_pair_masses(&mut self) {
         // The effective mass of each listed pair, once per build instead of a division per
-        // contact per step.
-        let m = &self.p.mass;
-        self.pair_me.clear();
-        for i in 0..m.len() {
-            for k in self.nb.start[i] as usize..self.nb.start[i + 1] as usize {
-                let j = self.nb.nbr[k] as usize;
-                self.pair_me.push(m[i] * m[j] / (m[i] + m[j]));
+        // contact per step; the rows shared between the threads as in the build.
+        let (m, start, nbr) = (&self.p.mass, &self.nb.start, &self.nb.nbr);
+        let masses = |rows: std::ops::Range<usize>, out: &mut [f64]| {
+            let base = start[rows.start] as usize;
+            for i in rows {
+                for k in start[i] as usize..start[i + 1] as usize {
+                    let j = nbr[k] as usize;
+                    out[k - base] = m[i] * m[j] / (m[i] + m[j]);
+                }
             }
+        };
+        self.pair_me.clear();
+        self.pair_me.resize(nbr.len(), 0.0);
+        let pieces = crate::neighbor::row_pieces(m.len(), self.parallel());
+        if pieces.len() > 1 {
+            use rayon::prelude::*;
+            let lens = pieces
+                .iter()
+                .map(|r| (start[r.end] - start[r.start]) as usize);
+            let parts = split_by(&mut self.pair_me, lens);
+            pieces
+                .into_par_iter()
+                .zip(parts)
+                .for_each(|(r, out)| masses(r, out));
+        } else {
+            masses(0..m.len(), &mut self.pair_me);
         }
     }
 
