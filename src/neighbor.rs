@@ -5,8 +5,9 @@
 //! The Verlet table is a half list in compressed rows (`start`, `nbr`, row i holds j > i, sorted)
 //! so the force loop streams through one flat array. `shear[k]` belongs to pair `k`: between
 //! rebuilds the contact table lives in the same order as the Verlet table (an O(1) lookup in the
-//! force loop); at a rebuild it is taken out as a sorted list of `(i, j, δs)` — the paper's second
-//! table — and merged into the new rows.
+//! force loop); at a rebuild each new row takes its δs from the same row of the old table (both
+//! sorted by partner). After a renumbering the contact table is taken out as a sorted list of
+//! `(i, j, δs)` — the paper's second table — renumbered and merged into the new rows.
 
 /// One contact of the contact table.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -86,6 +87,24 @@ pub fn row_pieces(n: usize, parallel: bool) -> Vec<std::ops::Range<usize>> {
     (0..threads)
         .map(|t| t * per..((t + 1) * per).min(n))
         .collect()
+}
+
+/// A per-pair array cut into the pairs of each piece of rows (`pieces` consecutive from row 0,
+/// `start` the table's row starts), for loops that hand the pieces to different threads.
+pub fn split_rows<'a, T>(
+    v: &'a mut [T],
+    start: &[u32],
+    pieces: &[std::ops::Range<usize>],
+) -> Vec<&'a mut [T]> {
+    let mut rest = v;
+    let mut parts = Vec::with_capacity(pieces.len());
+    for r in pieces {
+        let len = (start[r.end] - start[r.start]) as usize;
+        let (part, tail) = std::mem::take(&mut rest).split_at_mut(len);
+        parts.push(part);
+        rest = tail;
+    }
+    parts
 }
 
 /// Minimum-image separation in x for coordinates in [0, W).
@@ -278,9 +297,8 @@ impl Neighbors {
         let old_shear = std::mem::take(&mut self.shear);
         self.search(x, y, a, dom, parallel);
         self.shear.resize(self.nbr.len(), 0.0);
-        if old_start.len() != n + 1 || old_start[n] as usize != old_nbr.len() {
-            // No old table for these particles: every δs starts at zero.
-        } else {
+        // (Without an old table for these particles every δs starts at zero.)
+        if old_start.len() == n + 1 && old_start[n] as usize == old_nbr.len() {
             let (start, nbr) = (&self.start[..], &self.nbr[..]);
             let carry = |rows: std::ops::Range<usize>, out: &mut [f64]| {
                 let base = start[rows.start] as usize;
@@ -303,15 +321,11 @@ impl Neighbors {
             let pieces = row_pieces(n, parallel);
             if pieces.len() > 1 {
                 use rayon::prelude::*;
-                let mut rest = &mut self.shear[..];
-                let mut parts = Vec::with_capacity(pieces.len());
-                for r in &pieces {
-                    let len = (start[r.end] - start[r.start]) as usize;
-                    let (part, tail) = rest.split_at_mut(len);
-                    parts.push((r.clone(), part));
-                    rest = tail;
-                }
-                parts.into_par_iter().for_each(|(r, out)| carry(r, out));
+                let parts = split_rows(&mut self.shear, start, &pieces);
+                pieces
+                    .into_par_iter()
+                    .zip(parts)
+                    .for_each(|(r, out)| carry(r, out));
             } else {
                 carry(0..n, &mut self.shear[..]);
             }

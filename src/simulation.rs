@@ -284,10 +284,7 @@ impl Simulation {
         let pieces = crate::neighbor::row_pieces(m.len(), self.parallel());
         if pieces.len() > 1 {
             use rayon::prelude::*;
-            let lens = pieces
-                .iter()
-                .map(|r| (start[r.end] - start[r.start]) as usize);
-            let parts = split_by(&mut self.pair_me, lens);
+            let parts = crate::neighbor::split_rows(&mut self.pair_me, start, &pieces);
             pieces
                 .into_par_iter()
                 .zip(parts)
