@@ -89,22 +89,32 @@ pub fn row_pieces(n: usize, parallel: bool) -> Vec<std::ops::Range<usize>> {
         .collect()
 }
 
-/// A per-pair array cut into the pairs of each piece of rows (`pieces` consecutive from row 0,
-/// `start` the table's row starts), for loops that hand the pieces to different threads.
-pub fn split_rows<'a, T>(
-    v: &'a mut [T],
+/// Run `f(rows, out)` over the rows 0..n in the pieces of [`row_pieces`], each with `out` the
+/// piece's share of the per-pair array `v` (`start` the table's row starts, `out[0]` the piece's
+/// first pair); on all rayon threads when `parallel`.
+pub fn each_row_piece<T: Send>(
+    v: &mut [T],
     start: &[u32],
-    pieces: &[std::ops::Range<usize>],
-) -> Vec<&'a mut [T]> {
+    parallel: bool,
+    f: impl Fn(std::ops::Range<usize>, &mut [T]) + Sync,
+) {
+    use rayon::prelude::*;
+    let pieces = row_pieces(start.len().saturating_sub(1), parallel);
+    if pieces.len() == 1 {
+        return f(pieces[0].clone(), v);
+    }
     let mut rest = v;
     let mut parts = Vec::with_capacity(pieces.len());
-    for r in pieces {
+    for r in &pieces {
         let len = (start[r.end] - start[r.start]) as usize;
         let (part, tail) = std::mem::take(&mut rest).split_at_mut(len);
         parts.push(part);
         rest = tail;
     }
-    parts
+    pieces
+        .into_par_iter()
+        .zip(parts)
+        .for_each(|(r, out)| f(r, out));
 }
 
 /// Minimum-image separation in x for coordinates in [0, W).
@@ -318,17 +328,7 @@ impl Neighbors {
                     }
                 }
             };
-            let pieces = row_pieces(n, parallel);
-            if pieces.len() > 1 {
-                use rayon::prelude::*;
-                let parts = split_rows(&mut self.shear, start, &pieces);
-                pieces
-                    .into_par_iter()
-                    .zip(parts)
-                    .for_each(|(r, out)| carry(r, out));
-            } else {
-                carry(0..n, &mut self.shear[..]);
-            }
+            each_row_piece(&mut self.shear, start, parallel, carry);
         }
         self.finish(x, y, a, dom);
     }

@@ -281,17 +281,8 @@ impl Simulation {
         };
         self.pair_me.clear();
         self.pair_me.resize(nbr.len(), 0.0);
-        let pieces = crate::neighbor::row_pieces(m.len(), self.parallel());
-        if pieces.len() > 1 {
-            use rayon::prelude::*;
-            let parts = crate::neighbor::split_rows(&mut self.pair_me, start, &pieces);
-            pieces
-                .into_par_iter()
-                .zip(parts)
-                .for_each(|(r, out)| masses(r, out));
-        } else {
-            masses(0..m.len(), &mut self.pair_me);
-        }
+        let parallel = self.parallel();
+        crate::neighbor::each_row_piece(&mut self.pair_me, start, parallel, masses);
     }
 
     fn wrap_x(&mut self) {
