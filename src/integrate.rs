@@ -163,6 +163,18 @@ pub fn correct_predict_block(
         // SAFETY: the CPU supports AVX2 (checked just above).
         return unsafe { correct_predict_avx2(r, force, inv_mass, dt, wrap) };
     }
+    correct_predict_kernel(r, force, inv_mass, dt, wrap)
+}
+
+/// [`correct_predict_block`]'s kernel, with or without the wrap (inlined into each compiled copy).
+#[inline(always)]
+fn correct_predict_kernel(
+    r: [&mut [f64]; 6],
+    force: &[f64],
+    inv_mass: &[f64],
+    dt: f64,
+    wrap: Option<f64>,
+) -> bool {
     let [r0, r1, r2, r3, r4, r5] = r;
     match wrap {
         Some(w) => correct_kernel::<true, true>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt, w),
@@ -179,11 +191,7 @@ unsafe fn correct_predict_avx2(
     dt: f64,
     wrap: Option<f64>,
 ) -> bool {
-    let [r0, r1, r2, r3, r4, r5] = r;
-    match wrap {
-        Some(w) => correct_kernel::<true, true>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt, w),
-        None => correct_kernel::<true, false>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt, 0.0),
-    }
+    correct_predict_kernel(r, force, inv_mass, dt, wrap)
 }
 
 // The same loops compiled twice: for the baseline x86-64 (SSE2) and for AVX2, chosen at run time.

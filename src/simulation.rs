@@ -471,16 +471,13 @@ impl Simulation {
         let b = par_block(self.p.len());
         let (width, nb) = (self.width, &self.nb);
         let p = &mut self.p;
-        let mut th = theta_blocks(&mut p.theta, b, rotates, p.radius.len());
-        p.x.blocks_mut(b)
+        coordinate_blocks(&mut p.x, &mut p.y, &mut p.theta, b, rotates)
             .into_par_iter()
-            .zip(p.y.blocks_mut(b))
-            .zip(th.par_iter_mut())
             .enumerate()
-            .map(|(c, ((mut x, mut y), t))| {
+            .map(|(c, (mut x, mut y, t))| {
                 predict_block(x.each_mut().map(|v| &mut **v));
                 predict_block(y.each_mut().map(|v| &mut **v));
-                if let Some(t) = t.take() {
+                if let Some(t) = t {
                     predict_block(t);
                 }
                 nb.block_shift2(c * b, x[0], y[0], width)
@@ -498,16 +495,13 @@ impl Simulation {
         let b = par_block(self.p.len());
         let (width, nb) = (self.width, &self.nb);
         let p = &mut self.p;
-        let mut th = theta_blocks(&mut p.theta, b, rotates, p.radius.len());
         let (fx, fy, tq) = (&p.fx, &p.fy, &p.torque);
         let (inv_m, inv_i) = (&p.inv_mass, &p.inv_inertia);
         let (outside, shift2, finite) =
-            p.x.blocks_mut(b)
+            coordinate_blocks(&mut p.x, &mut p.y, &mut p.theta, b, rotates)
                 .into_par_iter()
-                .zip(p.y.blocks_mut(b))
-                .zip(th.par_iter_mut())
                 .enumerate()
-                .map(|(c, ((mut x, mut y), t))| {
+                .map(|(c, (mut x, mut y, t))| {
                     let r = c * b..c * b + x[0].len();
                     let (im, ii) = (&inv_m[r.clone()], &inv_i[r.clone()]);
                     let xs = x.each_mut().map(|v| &mut **v);
@@ -515,14 +509,14 @@ impl Simulation {
                     let (outside, shift2) = if then_predict {
                         let out = correct_predict_block(xs, &fx[r.clone()], im, dt, Some(width));
                         correct_predict_block(ys, &fy[r.clone()], im, dt, None);
-                        if let Some(t) = t.take() {
+                        if let Some(t) = t {
                             correct_predict_block(t, &tq[r], ii, dt, None);
                         }
                         (out, nb.block_shift2(c * b, x[0], y[0], width))
                     } else {
                         correct_block(xs, &fx[r.clone()], im, dt);
                         correct_block(ys, &fy[r.clone()], im, dt);
-                        if let Some(t) = t.take() {
+                        if let Some(t) = t {
                             correct_block(t, &tq[r], ii, dt);
                         }
                         (wrap_block(x[0], width), 0.0)
@@ -1416,18 +1410,29 @@ fn own_pairs<const FRICTION: bool, const LEDGER: bool, const CROSSING: bool>(
     (worst, ledger)
 }
 
-/// The θ orders in blocks when the rotation is integrated, else as many empty slots.
-fn theta_blocks(
-    theta: &mut crate::integrate::Gear,
+/// One block of `size` particles' six orders.
+type Block<'a> = [&'a mut [f64]; 6];
+
+/// The x, y and (when the rotation is integrated) θ orders in consecutive blocks of `size`
+/// particles, one item per block, for the elementwise loops that hand blocks to threads.
+fn coordinate_blocks<'a>(
+    x: &'a mut crate::integrate::Gear,
+    y: &'a mut crate::integrate::Gear,
+    theta: &'a mut crate::integrate::Gear,
     size: usize,
     rotates: bool,
-    n: usize,
-) -> Vec<Option<[&mut [f64]; 6]>> {
-    if rotates {
-        theta.blocks_mut(size).into_iter().map(Some).collect()
+) -> Vec<(Block<'a>, Block<'a>, Option<Block<'a>>)> {
+    let mut th = if rotates {
+        theta.blocks_mut(size)
     } else {
-        (0..n.div_ceil(size)).map(|_| None).collect()
+        Vec::new()
     }
+    .into_iter();
+    x.blocks_mut(size)
+        .into_iter()
+        .zip(y.blocks_mut(size))
+        .map(|(x, y)| (x, y, th.next()))
+        .collect()
 }
 
 /// `v` cut into consecutive pieces of the given lengths.
