@@ -406,6 +406,10 @@ impl Simulation {
     /// [`Simulation::advance`] with the parallel step (the same bits as its plain steps, and so
     /// as the serial ones).
     fn advance_parallel(&mut self, k: u64) {
+        busy_pool(|| self.advance_parallel_steps(k));
+    }
+
+    fn advance_parallel_steps(&mut self, k: u64) {
         let dt = self.dt;
         let mut shift2 = None;
         for s in 0..k {
@@ -1433,6 +1437,57 @@ fn coordinate_blocks<'a>(
         .zip(y.blocks_mut(size))
         .map(|(x, y)| (x, y, th.next()))
         .collect()
+}
+
+/// Run `f` (on this thread) while the rayon pool's other threads wait busily for the parallel
+/// work `f` hands out, instead of going to sleep between a step's parallel loops.
+///
+/// A rayon worker that finds nothing to do soon sleeps; the next parallel loop must wake it (≈ 10
+/// µs), and on this VM it then ran its block about half as fast as the thread that never slept
+/// (blocks of the corrector at N = 10⁴: 41 µs on the caller, 78 µs on the woken worker): a
+/// halted vCPU comes back with cold caches. Busy-waiting helpers keep both (BENCHMARKS.md, "Two
+/// cores"). Only when the other threads are free: if no helper starts within 200 µs (a sweep
+/// running other points on them), `f` runs as before and the late helpers exit at once.
+fn busy_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+    /// Sets the flag when dropped, also while unwinding: the helpers must not outlive `f`.
+    struct Release<'a>(&'a AtomicBool);
+    impl Drop for Release<'_> {
+        fn drop(&mut self) {
+            self.0.store(true, Ordering::Release);
+        }
+    }
+    let helpers = rayon::current_num_threads().saturating_sub(1);
+    let stop = AtomicBool::new(false);
+    let started = AtomicUsize::new(0);
+    rayon::scope(|s| {
+        for _ in 0..helpers {
+            s.spawn(|_| {
+                if stop.load(Ordering::Acquire) {
+                    return;
+                }
+                started.fetch_add(1, Ordering::AcqRel);
+                // Take whatever parallel work appears; spin when there is none.
+                while !stop.load(Ordering::Acquire) {
+                    if rayon::yield_now() != Some(rayon::Yield::Executed) {
+                        std::hint::spin_loop();
+                    }
+                }
+            });
+        }
+        let release = Release(&stop);
+        let deadline = Instant::now() + std::time::Duration::from_micros(200);
+        while started.load(Ordering::Acquire) < helpers && Instant::now() < deadline {
+            std::hint::spin_loop();
+        }
+        if started.load(Ordering::Acquire) < helpers {
+            drop(release); // the other threads are busy elsewhere: no helpers this time
+            return f();
+        }
+        let r = f();
+        drop(release);
+        r
+    })
 }
 
 /// `v` cut into consecutive pieces of the given lengths.

@@ -59,6 +59,49 @@ fn parallel_pair_loop_is_bit_identical_to_serial() {
     }
 }
 
+/// Truth: batches of fused steps on several threads (`Simulation::advance`, whose helper threads
+/// wait busily between the parallel loops) give the serial bits, also when two runs share one
+/// pool as a sweep's points do (the helpers then find the other thread busy and stand down) —
+/// and they finish (no thread waits on another for ever).
+#[test]
+fn parallel_batches_are_bit_identical_alone_and_side_by_side() {
+    let batches = 1_250; // 25,000 steps: the bed has landed
+    let run = |parallel_min: usize| {
+        let mut sim = bed(1000);
+        sim.parallel_min = parallel_min;
+        for _ in 0..batches {
+            sim.advance(20);
+        }
+        sim
+    };
+    let serial = run(usize::MAX);
+    assert!(
+        serial.nb.contacts().len() > 100,
+        "the bed should be in contact"
+    );
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let alone = pool.install(|| run(0));
+    assert_eq!(
+        state_bits(&serial),
+        state_bits(&alone),
+        "one run, two threads"
+    );
+    let (a, b) = pool.install(|| rayon::join(|| run(0), || run(0)));
+    assert_eq!(
+        state_bits(&serial),
+        state_bits(&a),
+        "two runs at once (first)"
+    );
+    assert_eq!(
+        state_bits(&serial),
+        state_bits(&b),
+        "two runs at once (second)"
+    );
+}
+
 /// Truth: renumbering the particles changes no physics — the same disks feel the same forces
 /// (up to the round-off of a different summation order) and every contact keeps its δs.
 #[test]
