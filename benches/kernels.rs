@@ -139,7 +139,7 @@ fn bed_kernels(c: &mut Criterion) {
         let mut sim = bed(n);
         eprintln!(
             "N = {n}: {} Verlet pairs, {} in contact",
-            sim.nb.nbr.len(),
+            sim.nb.nbr().len(),
             sim.nb.contacts().len()
         );
         g.throughput(Throughput::Elements(n as u64));

@@ -85,7 +85,7 @@ fn main() {
             .collect();
         println!(
             "N = {n}, {} listed pairs, K = {k}, one thread; ns per particle (median of {rounds}):",
-            sim.nb.nbr.len()
+            sim.nb.nbr().len()
         );
         println!(
             "  one state            {:6.1}",

@@ -398,6 +398,7 @@ fn read_state(scene: &Scene, d: &mut Dec) -> DecResult<RunState> {
     nb.bottom_shear = d.f64s()?;
     nb.top_shear = d.f64s()?;
     nb.builds = d.u64()?;
+    nb.verified = crate::neighbor::Verified(None);
     sim.pair_me = d.f64s()?;
     let pairs = nb.nbr.len();
     let rows_ok = nb.start.len() == n + 1

@@ -25,10 +25,12 @@ pub struct Contact {
 pub struct Neighbors {
     /// Skin thickness, cm.
     pub skin: f64,
-    /// Row starts: pairs of i are `nbr[start[i]..start[i+1]]`.
-    pub start: Vec<u32>,
-    /// Partner indices j > i.
-    pub nbr: Vec<u32>,
+    /// Row starts: pairs of i are `nbr[start[i]..start[i+1]]` ([`Neighbors::start`]). Not
+    /// public: the force loop reads the table unchecked once it has verified it, so only this
+    /// crate may change it (and must reset `verified` when it does).
+    pub(crate) start: Vec<u32>,
+    /// Partner indices j > i ([`Neighbors::nbr`]).
+    pub(crate) nbr: Vec<u32>,
     /// δs of each listed pair (0 when not in contact), cm.
     pub shear: Vec<f64>,
     /// Positions at the last build, cm (the displacement test's reference).
@@ -45,6 +47,19 @@ pub struct Neighbors {
     pub top_shear: Vec<f64>,
     /// Number of builds so far.
     pub builds: u64,
+    /// The particle count the force loop last verified this table for.
+    pub(crate) verified: Verified,
+}
+
+/// A cache, not state: equal in every comparison, so that a restored or cloned simulation
+/// compares equal to the original before its first force evaluation.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Verified(pub(crate) Option<usize>);
+
+impl PartialEq for Verified {
+    fn eq(&self, _: &Verified) -> bool {
+        true
+    }
 }
 
 /// Geometry the search needs.
@@ -216,6 +231,16 @@ fn count(x: &[f64], y: &[f64], x0: &[f64], y0: &[f64], width: f64, limit: f64) -
 }
 
 impl Neighbors {
+    /// Row starts of the Verlet table: the pairs of i are `nbr()[start()[i]..start()[i + 1]]`.
+    pub fn start(&self) -> &[u32] {
+        &self.start
+    }
+
+    /// Second partners j > i of the listed pairs, row by row (sorted within a row).
+    pub fn nbr(&self) -> &[u32] {
+        &self.nbr
+    }
+
     /// An empty table for `n` particles with the given skin (cm); call [`Neighbors::build`] next.
     pub fn new(n: usize, skin: f64) -> Neighbors {
         Neighbors {
@@ -302,6 +327,7 @@ impl Neighbors {
     /// table (both sorted by partner): no contact list in between.
     pub fn rebuild(&mut self, x: &[f64], y: &[f64], a: &[f64], dom: &Domain, parallel: bool) {
         let n = x.len();
+        self.verified = Verified(None); // (also if a panic leaves the table half built)
         let old_start = std::mem::take(&mut self.start);
         let old_nbr = std::mem::take(&mut self.nbr);
         let old_shear = std::mem::take(&mut self.shear);
@@ -468,6 +494,7 @@ impl Neighbors {
                 ends.push(nbr.len() as u32);
             }
         };
+        self.verified = Verified(None);
         self.start.clear();
         self.nbr.clear();
         self.start.push(0);
@@ -519,6 +546,7 @@ impl Neighbors {
         self.y_ref.clear();
         self.y_ref.extend_from_slice(y);
         self.builds += 1;
+        self.verified = Verified(None);
     }
 }
 

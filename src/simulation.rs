@@ -723,7 +723,12 @@ impl Simulation {
             1
         };
         let nb = &mut self.nb;
-        checked_table(&nb.start, &nb.nbr, n);
+        // Once per build (O(N) at every step cost ≈ 3 % of a two-thread step at N = 10⁴); the
+        // particle count is compared every time, since `p` is public.
+        if nb.verified.0 != Some(n) {
+            checked_table(&nb.start, &nb.nbr, n);
+            nb.verified.0 = Some(n);
+        }
         if self.plan.builds != nb.builds || self.plan.len() != blocks || self.plan.rows[blocks] != n
         {
             self.plan = Plan::new(&nb.start, &nb.nbr, n, blocks, nb.builds);

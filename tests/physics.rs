@@ -735,7 +735,7 @@ fn pair_forces(width: f64, x0: f64, angle: f64, shear: f64) -> [f64; 6] {
     p.set_motion(0, 3.0, -1.0, 40.0, 0.0, 0.0, DT);
     p.set_motion(1, -2.0, 0.5, -25.0, 0.0, 0.0, DT);
     let mut sim = Simulation::new(p, fixed_plates(), paper_law(), width, 0.0, DT, SKIN);
-    assert_eq!(sim.nb.nbr, vec![1], "the pair must be listed");
+    assert_eq!(sim.nb.nbr(), [1], "the pair must be listed");
     sim.nb.shear[0] = shear;
     sim.forces(sim.time);
     let p = &sim.p;

@@ -32,8 +32,8 @@ fn insertion_scales_with_n_over_w_and_never_overlaps() {
             assert!(a >= scene.particles.radius.min && a <= scene.particles.radius.max);
         }
         for i in 0..p.len() {
-            for k in sim.nb.start[i] as usize..sim.nb.start[i + 1] as usize {
-                let j = sim.nb.nbr[k] as usize;
+            for k in sim.nb.start()[i] as usize..sim.nb.start()[i + 1] as usize {
+                let j = sim.nb.nbr()[k] as usize;
                 let dx = min_image(p.x.value(i) - p.x.value(j), w);
                 let dy = p.y.value(i) - p.y.value(j);
                 assert!(
