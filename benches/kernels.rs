@@ -10,7 +10,6 @@
 //! periodic in x, so the copies join seamlessly into a settled bed of any multiple of W.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use grainbox::config::{Origin, Scene};
 use grainbox::contact::CundallStrack;
 use grainbox::protocol;
 use grainbox::simulation::Simulation;
@@ -20,18 +19,11 @@ use std::sync::OnceLock;
 
 const SIZES: [usize; 4] = [100, 1_000, 10_000, 100_000];
 
-fn scene(n: usize) -> Scene {
-    let w = (n as f64 / 100.0).max(1.0);
-    Scene::from_toml(
-        include_str!("../configs/lee_A0.01_f100.toml"),
-        Origin::Default,
-        &[format!("particles.count={n}"), format!("box.width={w}")],
-    )
-    .expect("bench scene is valid")
-}
+mod common;
+use common::paper_scene;
 
 fn settled(n: usize) -> Simulation {
-    let mut sim = protocol::build(&scene(n)).expect("insertion");
+    let mut sim = protocol::build(&paper_scene(n)).expect("insertion");
     for _ in 0..100_000 {
         sim.step();
     }

@@ -15,19 +15,12 @@
 //! the reads and writes, which the CPU learns for one state's few thousand pairs and cannot for
 //! K × as many — and not from the data's size (the same in (2) and (3)).
 
-use grainbox::config::{Origin, Scene};
 use grainbox::protocol;
 use grainbox::simulation::Simulation;
 use std::time::Instant;
 
-fn number(key: &str, default: usize) -> usize {
-    match std::env::var(key) {
-        Ok(v) => v
-            .parse()
-            .unwrap_or_else(|_| panic!("{key} must be a whole number (got {v:?})")),
-        Err(_) => default,
-    }
-}
+mod common;
+use common::{number, paper_scene};
 
 /// Median ns per particle of `forces` over `reps` evaluations, the states taken in turn.
 fn per_particle(states: &mut [Simulation], reps: usize, rounds: usize) -> f64 {
@@ -52,13 +45,7 @@ fn main() {
     let k = number("K", 8).max(1);
     let rounds = number("ROUNDS", 3).max(1);
     let relax = number("RELAX", 50_000);
-    let w = (n as f64 / 100.0).max(1.0);
-    let scene = Scene::from_toml(
-        include_str!("../configs/lee_A0.01_f100.toml"),
-        Origin::Default,
-        &[format!("particles.count={n}"), format!("box.width={w}")],
-    )
-    .expect("bench scene is valid");
+    let scene = paper_scene(n);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()

@@ -12,30 +12,15 @@
 //! time / B time) with its min / median / max, and whether the two copies ended bit-identical
 //! (they must: the parallel step adds the same terms in the same order).
 
-use grainbox::config::{Origin, Scene};
 use grainbox::protocol;
 use grainbox::simulation::Simulation;
 use std::time::Instant;
 
-fn env_or(key: &str, default: &str) -> String {
-    std::env::var(key).unwrap_or_else(|_| default.to_string())
-}
-
-fn number(key: &str, default: &str) -> usize {
-    let v = env_or(key, default);
-    v.parse()
-        .unwrap_or_else(|_| panic!("{key} must be a whole number (got {v:?})"))
-}
+mod common;
+use common::{number, paper_scene};
 
 fn settled(n: usize, relax: usize) -> Simulation {
-    let w = (n as f64 / 100.0).max(1.0);
-    let scene = Scene::from_toml(
-        include_str!("../configs/lee_A0.01_f100.toml"),
-        Origin::Default,
-        &[format!("particles.count={n}"), format!("box.width={w}")],
-    )
-    .expect("bench scene is valid");
-    let mut sim = protocol::build(&scene).expect("insertion");
+    let mut sim = protocol::build(&paper_scene(n)).expect("insertion");
     for _ in 0..relax {
         sim.step();
     }
@@ -53,9 +38,9 @@ fn median(v: &mut [f64]) -> f64 {
 }
 
 fn main() {
-    let rounds = number("ROUNDS", "5").max(1);
-    let relax = number("RELAX", "30000");
-    let threads = number("THREADS", "2").max(2);
+    let rounds = number("ROUNDS", 5).max(1);
+    let relax = number("RELAX", 30000);
+    let threads = number("THREADS", 2).max(2);
     let one = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()
@@ -70,7 +55,8 @@ fn main() {
     );
     println!("| N | steps per round | 1 thread ns/particle-step (median) | {threads} threads ns/particle-step (median) | speed-up min | median | max | bit-identical |");
     println!("|---|---|---|---|---|---|---|---|");
-    for n in env_or("NS", "2000 10000").split_whitespace() {
+    let ns = std::env::var("NS").unwrap_or_else(|_| "2000 10000".to_string());
+    for n in ns.split_whitespace() {
         let n: usize = n
             .parse()
             .unwrap_or_else(|_| panic!("NS must hold particle counts (got {n:?})"));
