@@ -1451,10 +1451,15 @@ fn coordinate_blocks<'a>(
 /// µs), and on this VM it then ran its block about half as fast as the thread that never slept
 /// (blocks of the corrector at N = 10⁴: 41 µs on the caller, 78 µs on the woken worker): a
 /// halted vCPU comes back with cold caches. Busy-waiting helpers keep both (BENCHMARKS.md, "Two
-/// cores"). Only when the other threads are free: if no helper starts within 200 µs (a sweep
-/// running other points on them), `f` runs as before and the late helpers exit at once.
+/// cores"). Only when the other threads are free: if the helpers do not all start within 100 µs
+/// (a sweep running other points on them), `f` runs as before, the late helpers exit at once,
+/// and this thread's next 64 calls do not try (so a sweep loses < 2 µs per batch, not 100).
 fn busy_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
     use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+    thread_local! {
+        /// Calls left before this thread tries to start helpers again.
+        static BACK_OFF: std::cell::Cell<u32> = const { std::cell::Cell::new(0) };
+    }
     /// Sets the flag when dropped, also while unwinding: the helpers must not outlive `f`.
     struct Release<'a>(&'a AtomicBool);
     impl Drop for Release<'_> {
@@ -1463,6 +1468,11 @@ fn busy_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
         }
     }
     let helpers = rayon::current_num_threads().saturating_sub(1);
+    let back_off = BACK_OFF.get();
+    if helpers == 0 || back_off > 0 {
+        BACK_OFF.set(back_off.saturating_sub(1));
+        return f();
+    }
     let stop = AtomicBool::new(false);
     let started = AtomicUsize::new(0);
     rayon::scope(|s| {
@@ -1481,12 +1491,13 @@ fn busy_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
             });
         }
         let release = Release(&stop);
-        let deadline = Instant::now() + std::time::Duration::from_micros(200);
+        let deadline = Instant::now() + std::time::Duration::from_micros(100);
         while started.load(Ordering::Acquire) < helpers && Instant::now() < deadline {
             std::hint::spin_loop();
         }
         if started.load(Ordering::Acquire) < helpers {
-            drop(release); // the other threads are busy elsewhere: no helpers this time
+            drop(release); // the other threads are busy elsewhere: no helpers for a while
+            BACK_OFF.set(64);
             return f();
         }
         let r = f();
