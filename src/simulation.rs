@@ -1450,8 +1450,8 @@ fn coordinate_blocks<'a>(
 /// A rayon worker that finds nothing to do soon sleeps; the next parallel loop must wake it (≈ 10
 /// µs), and on this VM it then ran its block about half as fast as the thread that never slept
 /// (blocks of the corrector at N = 10⁴: 41 µs on the caller, 78 µs on the woken worker): a
-/// halted vCPU comes back with cold caches. Busy-waiting helpers keep both (BENCHMARKS.md, "Two
-/// cores"). Only when the other threads are free: if the helpers do not all start within 100 µs
+/// halted vCPU comes back with cold caches. Busy-waiting helpers keep both (BENCHMARKS.md, "Sixth
+/// round"). Only when the other threads are free: if the helpers do not all start within 100 µs
 /// (a sweep running other points on them), `f` runs as before, the late helpers exit at once,
 /// and this thread's next 64 calls do not try (so a sweep loses < 2 µs per batch, not 100).
 fn busy_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
