@@ -20,7 +20,7 @@ use grainbox::simulation::Simulation;
 use std::time::Instant;
 
 mod common;
-use common::{number, paper_scene};
+use common::{median, number, paper_scene};
 
 /// Median ns per particle of `forces` over `reps` evaluations, the states taken in turn.
 fn per_particle(states: &mut [Simulation], reps: usize, rounds: usize) -> f64 {
@@ -36,8 +36,7 @@ fn per_particle(states: &mut [Simulation], reps: usize, rounds: usize) -> f64 {
             start.elapsed().as_secs_f64() * 1e9 / (reps * n) as f64
         })
         .collect();
-    t.sort_by(f64::total_cmp);
-    t[t.len() / 2]
+    median(&mut t)
 }
 
 fn main() {

@@ -17,7 +17,7 @@ use grainbox::simulation::Simulation;
 use std::time::Instant;
 
 mod common;
-use common::{number, paper_scene};
+use common::{median, number, paper_scene};
 
 fn settled(n: usize, relax: usize) -> Simulation {
     let mut sim = protocol::build(&paper_scene(n)).expect("insertion");
@@ -30,11 +30,6 @@ fn settled(n: usize, relax: usize) -> Simulation {
     }
     sim.parallel_min = 0; // the pool's size alone decides
     sim
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
 }
 
 fn main() {

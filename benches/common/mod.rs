@@ -24,3 +24,10 @@ pub fn number(key: &str, default: usize) -> usize {
         Err(_) => default,
     }
 }
+
+/// The median of `v` (sorted in place; the upper one of the middle two for an even count).
+#[allow(dead_code)] // (not every bench takes medians itself)
+pub fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
