@@ -705,14 +705,16 @@ impl Simulation {
         };
     }
 
-    /// Gravity and the pair forces, into `p.fx`, `p.fy`, `p.torque` (overwritten). The rows are
-    /// cut into one block per thread ([`Plan`]; one block when serial); a block's task owns its
-    /// particles' forces and its rows' pairs. A pair whose second partner lies in a later block
-    /// ("crossing") is evaluated first (pass 1, into `ext_buf`); pass 2 then, per block, starts
-    /// its particles from gravity, subtracts the crossing forces they receive by increasing first
-    /// partner, and runs its rows, taking crossing pairs from the buffer. Every particle thus gets
-    /// the same terms in the same order as in one serial sweep over the rows: bit-identical for
-    /// any number of threads.
+    /// Gravity and the pair forces, into `p.fx`, `p.fy`, `p.torque` (overwritten). The pairs are
+    /// visited in the [`Plan`]'s order — those touching at the build first, then the others —
+    /// and the rows cut into one block per thread (one block when serial); a block's task owns
+    /// its particles' forces and its rows' pairs. A pair whose second partner lies in a later
+    /// block ("crossing") is evaluated first (pass 1, into `ext_buf`); pass 2 then, per block,
+    /// starts its particles from gravity, receives the touching crossing forces of earlier
+    /// blocks, visits its touching pairs, receives the other crossing forces, visits its other
+    /// pairs, taking its own crossing pairs from the buffer. Every particle thus gets the same
+    /// terms in the same order as in one serial sweep over the plan: bit-identical for any number
+    /// of threads.
     fn pair_forces<const FRICTION: bool, const LEDGER: bool>(&mut self) {
         use rayon::prelude::*;
         let n = self.p.radius.len();
@@ -724,14 +726,26 @@ impl Simulation {
         };
         let nb = &mut self.nb;
         // Once per build (O(N) at every step cost ≈ 3 % of a two-thread step at N = 10⁴); the
-        // particle count is compared every time, since `p` is public.
-        if nb.verified.0 != Some(n) {
+        // particle count is compared every time, since `p` is public. The plan is made from the
+        // table just verified (`verified` is reset whenever the table changes), which is what
+        // lets the loops below index by it unchecked.
+        let fresh = nb.verified.0 != Some(n);
+        if fresh {
             checked_table(&nb.start, &nb.nbr, n);
             nb.verified.0 = Some(n);
         }
-        if self.plan.builds != nb.builds || self.plan.len() != blocks || self.plan.rows[blocks] != n
+        if fresh
+            || self.plan.builds != nb.builds
+            || self.plan.len() != blocks
+            || self.plan.rows[blocks] != n
         {
-            self.plan = Plan::new(&nb.start, &nb.nbr, n, blocks, nb.builds);
+            let at_build = Touching {
+                x: &nb.x_ref,
+                y: &nb.y_ref,
+                rad: &self.p.radius,
+                width: self.width,
+            };
+            self.plan = Plan::new(&nb.start, &nb.nbr, &at_build, n, blocks, nb.builds);
         }
         let plan = &self.plan;
         let m = nb.nbr.len();
@@ -752,8 +766,7 @@ impl Simulation {
         };
         let row_lens = || plan.rows.windows(2).map(|r| r[1] - r[0]);
         if blocks == 1 {
-            // One block, no crossing pairs, every partner in it (`checked_table`); no splitting
-            // (no allocation per step).
+            // One block, no crossing pairs (no splitting, no allocation per step).
             let f = Forces {
                 fx: &mut p.fx[..n],
                 fy: &mut p.fy[..n],
@@ -761,7 +774,7 @@ impl Simulation {
                 first: 0,
             };
             let shear = &mut nb.shear[..m];
-            let (worst, l) = own_pairs::<FRICTION, LEDGER, false>(
+            let (worst, l) = block_pairs::<FRICTION, LEDGER, false>(
                 &v,
                 &law,
                 &t,
@@ -814,11 +827,10 @@ impl Simulation {
                     let first = plan.rows[c];
                     let f = Forces { fx, fy, tq, first };
                     let mass = &mass[first..first + f.fx.len()];
-                    own_pairs::<FRICTION, false, true>(&v, &law, &t, c, shear, ext, f, mass, g).0
+                    block_pairs::<FRICTION, false, true>(&v, &law, &t, c, shear, ext, f, mass, g).0
                 }),
         );
-        // Keep the first pair in table order with the largest overlap, as one sweep would: the
-        // largest ratio, and among equal ones the smallest first partner.
+        // The largest ratio, and among equal ones the smallest first partner, as within a block.
         let mut worst = self.worst_overlap;
         for (w, i) in found {
             if w > worst.0 || (w == worst.0 && w > 0.0 && i < worst.1) {
@@ -1141,7 +1153,9 @@ impl<'a> PairView<'a> {
         );
         let overlap = sum - d;
         let ratio = overlap / if pi.a < aj { pi.a } else { aj };
-        if ratio > worst.0 {
+        // The largest, and among equal ones the smallest first partner: the same whatever the
+        // order of the visits or their split between blocks.
+        if ratio > worst.0 || (ratio == worst.0 && pi.i < worst.1) {
             *worst = (ratio, pi.i);
         }
         let v_n = vx * nx + vy * ny;
@@ -1165,27 +1179,78 @@ impl<'a> PairView<'a> {
     }
 }
 
-/// The parallel pair loop's split of one Verlet table: contiguous blocks of rows, and the pairs
-/// whose second partner lies in a later block than the first ("crossing" pairs).
+/// The order in which the pair loop visits one Verlet table, and its split between tasks.
+///
+/// The pairs that touched at the build come first, then the rest (each part in table order):
+/// whether a listed pair touches is a branch the CPU cannot learn for the ≈ 25,000 pairs of an
+/// N = 10⁴ bed, taken in table order, but between two builds few pairs change side, so in this
+/// order it is nearly always taken, then nearly always not (BENCHMARKS.md, "Seventh round").
+/// The order is a function of the table and the build's positions only, so a run restored from
+/// a checkpoint sums its forces as the uninterrupted run did.
 #[derive(Debug, Clone, Default, PartialEq)]
 struct Plan {
     /// The Verlet build this plan was made for.
     builds: u64,
     /// Block c holds the rows (particles) `rows[c]..rows[c + 1]`.
     rows: Vec<usize>,
-    /// Crossing pairs in table order: their pair index and first partner.
+    /// Crossing pairs (second partner in a later block than the first), block by block in the
+    /// loop's order: their pair index and first partner.
     ext_k: Vec<u32>,
     ext_i: Vec<u32>,
     /// Block c's own crossing pairs are `ext_start[c]..ext_start[c + 1]`.
     ext_start: Vec<usize>,
-    /// Per row: where its crossing pairs begin (rows are sorted, so they come last).
-    row_ext: Vec<u32>,
-    /// Per block: the crossing pairs whose second partner it owns, in table order.
+    /// The loop's visits, block by block: first partner, second partner and pair index; a
+    /// crossing pair has `CROSSING` as its second partner and its place in `ext_k` as index.
+    ord_i: Vec<u32>,
+    ord_j: Vec<u32>,
+    ord_k: Vec<u32>,
+    /// Block c's visits are `ord_start[c]..ord_start[c + 1]`, the pairs apart at the build from
+    /// `ord_apart[c]` on.
+    ord_start: Vec<usize>,
+    ord_apart: Vec<usize>,
+    /// Per block: the crossing pairs whose second partner it owns, in the loop's order (all
+    /// touching ones of every block, then all apart ones), and where the apart ones begin.
     incoming: Vec<Vec<u32>>,
+    incoming_apart: Vec<usize>,
+}
+
+/// Marks a crossing pair in `Plan::ord_j`.
+const CROSSING: u32 = u32::MAX;
+
+/// Positions (cm) and radii (cm) for the plan's touch test at the build.
+struct Touching<'a> {
+    x: &'a [f64],
+    y: &'a [f64],
+    rad: &'a [f64],
+    width: f64,
+}
+
+impl Touching<'_> {
+    /// Whether i and j overlapped at these positions (false if one has none: any order is
+    /// correct, this one only the fastest).
+    fn pair(&self, i: usize, j: usize) -> bool {
+        match (self.x.get(i), self.x.get(j), self.y.get(i), self.y.get(j)) {
+            (Some(&xi), Some(&xj), Some(&yi), Some(&yj)) => {
+                let (dx, dy) = (min_image(xi - xj, self.width), yi - yj);
+                let sum = self.rad[i] + self.rad[j];
+                dx * dx + dy * dy < sum * sum
+            }
+            _ => false,
+        }
+    }
 }
 
 impl Plan {
-    fn new(start: &[u32], nbr: &[u32], n: usize, blocks: usize, builds: u64) -> Plan {
+    /// The plan of a table (`start`, `nbr`) that `checked_table` has verified for `n`
+    /// particles, in `blocks` blocks.
+    fn new(
+        start: &[u32],
+        nbr: &[u32],
+        at_build: &Touching,
+        n: usize,
+        blocks: usize,
+        builds: u64,
+    ) -> Plan {
         // Equal numbers of pairs per block (the work), on row boundaries.
         let pairs = start[n] as usize;
         let mut rows = vec![0];
@@ -1198,28 +1263,66 @@ impl Plan {
         let mut plan = Plan {
             builds,
             incoming: vec![Vec::new(); blocks],
-            row_ext: vec![0; n],
+            ord_i: vec![0; pairs],
+            ord_j: vec![0; pairs],
+            ord_k: vec![0; pairs],
             ..Default::default()
         };
+        // Each block fills its own stretch of the visits (one slot per pair of its rows).
+        let mut stretches = Vec::with_capacity(blocks);
+        let (mut oi, mut oj, mut ok) = (
+            &mut plan.ord_i[..],
+            &mut plan.ord_j[..],
+            &mut plan.ord_k[..],
+        );
         for c in 0..blocks {
-            plan.ext_start.push(plan.ext_k.len());
-            let end = rows[c + 1];
-            for i in rows[c]..end {
-                let row = start[i] as usize..start[i + 1] as usize;
-                // Rows hold j > i in increasing order (the build's), so crossing pairs come last.
-                let split = row.start + nbr[row.clone()].partition_point(|&j| (j as usize) < end);
-                plan.row_ext[i] = split as u32;
-                for k in split..row.end {
-                    plan.ext_k.push(k as u32);
-                    plan.ext_i.push(i as u32);
+            let len = (start[rows[c + 1]] - start[rows[c]]) as usize;
+            let (a, rest_i) = std::mem::take(&mut oi).split_at_mut(len);
+            let (b, rest_j) = std::mem::take(&mut oj).split_at_mut(len);
+            let (d, rest_k) = std::mem::take(&mut ok).split_at_mut(len);
+            (oi, oj, ok) = (rest_i, rest_j, rest_k);
+            stretches.push((rows[c]..rows[c + 1], [a, b, d]));
+        }
+        let fill = |(rows, ord): (std::ops::Range<usize>, [&mut [u32]; 3])| {
+            fill_block(start, nbr, at_build, rows, ord)
+        };
+        let parts: Vec<BlockOrder> = if blocks > 1 {
+            use rayon::prelude::*;
+            stretches.into_par_iter().map(fill).collect()
+        } else {
+            stretches.into_iter().map(fill).collect()
+        };
+        let (mut ord_at, mut ext_at) = (0, 0);
+        let mut ext_apart = Vec::with_capacity(blocks);
+        for (c, part) in parts.into_iter().enumerate() {
+            plan.ord_start.push(ord_at);
+            plan.ord_apart.push(ord_at + part.touching);
+            plan.ext_start.push(ext_at);
+            ext_apart.push(ext_at + part.ext_touching);
+            ord_at += (start[rows[c + 1]] - start[rows[c]]) as usize;
+            ext_at += part.ext_k.len();
+            plan.ext_k.extend(part.ext_k);
+            plan.ext_i.extend(part.ext_i);
+        }
+        plan.ord_start.push(ord_at);
+        plan.ext_start.push(ext_at);
+        // A block receives the touching crossing pairs of all earlier blocks, then the apart ones.
+        for apart in [false, true] {
+            if apart {
+                plan.incoming_apart = plan.incoming.iter().map(Vec::len).collect();
+            }
+            for (c, &mid) in ext_apart.iter().enumerate() {
+                let part = if apart {
+                    mid..plan.ext_start[c + 1]
+                } else {
+                    plan.ext_start[c]..mid
+                };
+                for e in part {
+                    let j = nbr[plan.ext_k[e] as usize] as usize;
+                    let owner = rows.partition_point(|&r| r <= j) - 1;
+                    plan.incoming[owner].push(e as u32);
                 }
             }
-        }
-        plan.ext_start.push(plan.ext_k.len());
-        for (e, &k) in plan.ext_k.iter().enumerate() {
-            let j = nbr[k as usize] as usize;
-            let owner = rows.partition_point(|&r| r <= j) - 1;
-            plan.incoming[owner].push(e as u32);
         }
         plan.rows = rows;
         plan
@@ -1228,6 +1331,73 @@ impl Plan {
     /// Number of blocks.
     fn len(&self) -> usize {
         self.rows.len().saturating_sub(1)
+    }
+}
+
+/// One block's part of a [`Plan`], from [`fill_block`].
+struct BlockOrder {
+    /// Visits of pairs touching at the build (they come first).
+    touching: usize,
+    /// The block's crossing pairs in its order (pair index, first partner), and how many of
+    /// them touched at the build (they come first).
+    ext_k: Vec<u32>,
+    ext_i: Vec<u32>,
+    ext_touching: usize,
+}
+
+/// Fill block `rows`'s visits `ord` (first partner, second partner, pair index; one slot per
+/// pair of its rows): touching pairs in table order from the front, the others from the back,
+/// then turned round, so that no branch depends on the class (it would cost as much here as in
+/// the force loop). A crossing pair's index is its place in the block's own crossing list.
+fn fill_block(
+    start: &[u32],
+    nbr: &[u32],
+    at_build: &Touching,
+    rows: std::ops::Range<usize>,
+    ord: [&mut [u32]; 3],
+) -> BlockOrder {
+    let [ord_i, ord_j, ord_k] = ord;
+    let end = rows.end;
+    let (mut front, mut back) = (0, ord_i.len());
+    let mut ext = [(Vec::new(), Vec::new()), (Vec::new(), Vec::new())];
+    for i in rows {
+        let row = start[i] as usize..start[i + 1] as usize;
+        for (k, &j) in row.clone().zip(&nbr[row]) {
+            let touch = at_build.pair(i, j as usize);
+            let q = if touch { front } else { back - 1 };
+            ord_i[q] = i as u32;
+            ord_j[q] = j;
+            ord_k[q] = k as u32;
+            // Rare (a block's edge), so a branch.
+            if j as usize >= end {
+                let (ks, is) = &mut ext[usize::from(!touch)];
+                ord_j[q] = CROSSING;
+                ord_k[q] = ks.len() as u32;
+                ks.push(k as u32);
+                is.push(i as u32);
+            }
+            front += usize::from(touch);
+            back -= usize::from(!touch);
+        }
+    }
+    debug_assert_eq!(front, back);
+    ord_i[front..].reverse();
+    ord_j[front..].reverse();
+    ord_k[front..].reverse();
+    let [(mut ext_k, mut ext_i), (apart_k, apart_i)] = ext;
+    let ext_touching = ext_k.len();
+    for (j, k) in ord_j[front..].iter().zip(&mut ord_k[front..]) {
+        if *j == CROSSING {
+            *k += ext_touching as u32;
+        }
+    }
+    ext_k.extend(apart_k);
+    ext_i.extend(apart_i);
+    BlockOrder {
+        touching: front,
+        ext_k,
+        ext_i,
+        ext_touching,
     }
 }
 
@@ -1249,6 +1419,26 @@ struct Forces<'a> {
 }
 
 impl Forces<'_> {
+    /// Add (F_x, F_y) and the torque to particle `i`.
+    ///
+    /// # Safety
+    /// `i − first` must be below the block's length.
+    #[inline(always)]
+    unsafe fn add_unchecked<const FRICTION: bool>(
+        &mut self,
+        i: usize,
+        f_x: f64,
+        f_y: f64,
+        torque: f64,
+    ) {
+        let o = i - self.first;
+        *self.fx.get_unchecked_mut(o) += f_x;
+        *self.fy.get_unchecked_mut(o) += f_y;
+        if FRICTION {
+            *self.tq.get_unchecked_mut(o) += torque;
+        }
+    }
+
     /// [`Forces::react`] without the check.
     ///
     /// # Safety
@@ -1318,10 +1508,11 @@ fn crossing_pairs<const FRICTION: bool>(
     worst
 }
 
-/// Pass 2 of the pair loop for block `c`: its particles start from gravity (`mass`, `g`), take
-/// the crossing forces they receive, then its rows run in order (crossing pairs from `ext`).
+/// Pass 2 of the pair loop for block `c`: its particles start from gravity (`mass`, `g`), then
+/// its pairs run in the plan's order (crossing pairs' forces from `ext`), the crossing forces
+/// the block receives inserted where that order puts them.
 #[allow(clippy::too_many_arguments)]
-fn own_pairs<const FRICTION: bool, const LEDGER: bool, const CROSSING: bool>(
+fn block_pairs<const FRICTION: bool, const LEDGER: bool, const CROSS: bool>(
     v: &PairView,
     law: &CundallStrack,
     t: &Tables,
@@ -1338,85 +1529,116 @@ fn own_pairs<const FRICTION: bool, const LEDGER: bool, const CROSSING: bool>(
     for (fy, m) in f.fy.iter_mut().zip(mass) {
         *fy = -m * g;
     }
-    for &e in &plan.incoming[c] {
-        let j = t.nbr[plan.ext_k[e as usize] as usize] as usize;
-        let [f_x, f_y, f_s] = ext[e as usize];
-        f.react::<FRICTION>(j, f_x, f_y, v.rad[j] * f_s);
-    }
     let (rows, k0) = (
         plan.rows[c]..plan.rows[c + 1],
         t.start[plan.rows[c]] as usize,
     );
-    let (row_ext, shear) = (&plan.row_ext[..], &mut shear[..]);
-    assert!(rows.end <= row_ext.len() && t.start[rows.end] as usize - k0 == shear.len());
+    let (ord, apart) = (plan.ord_start[c]..plan.ord_start[c + 1], plan.ord_apart[c]);
+    assert!(t.start[rows.end] as usize - k0 == shear.len() && rows.end <= v.rad.len());
     assert!(rows.len() == f.fx.len() && f.fx.len() == f.fy.len() && f.fy.len() == f.tq.len());
-    // (So that the compiler drops the bounds checks on rows i and i + 1 and on i's own data.)
-    assert!(rows.end < t.start.len() && rows.end <= v.rad.len());
+    assert!(ord.end <= plan.ord_i.len() && ord.end <= plan.ord_j.len());
+    assert!(ord.end <= plan.ord_k.len() && (ord.start..=ord.end).contains(&apart));
     let mut worst = (0.0, 0);
     let mut ledger = Ledger::default();
-    let mut e = plan.ext_start[c];
-    for i in rows.clone() {
-        let (mut fxi, mut fyi, mut ti) = (0.0, 0.0, 0.0);
-        let pi = v.particle(i);
-        let row = t.start[i] as usize..t.start[i + 1] as usize;
-        // (At most the row's end: the pairs visited stay in the row whatever the plan says.)
-        let split = if CROSSING {
-            (row_ext[i] as usize).min(row.end)
-        } else {
-            row.end
-        };
-        for k in row.start..split {
-            // SAFETY: `checked_table` verified that the rows are ordered and end at the table's
-            // length m (the length of nbr and pair_me), and every j < n; k lies in row i, and
-            // the block's δs are start[rows.start]..start[rows.end] (asserted above).
-            let (j, shear, m_e) = unsafe {
-                (
-                    *t.nbr.get_unchecked(k) as usize,
-                    shear.get_unchecked_mut(k - k0),
-                    *t.pair_me.get_unchecked(k),
-                )
-            };
-            let Some((f_x, f_y, f_s)) =
-                v.pair::<FRICTION, LEDGER>(law, &pi, j, shear, m_e, &mut worst, &mut ledger)
-            else {
-                continue;
-            };
-            fxi += f_x;
-            fyi += f_y;
-            if FRICTION {
-                ti += pi.a * f_s;
-            }
-            // SAFETY: j < n (`checked_table`), the length of rad.
-            let torque = unsafe { v.rad.get_unchecked(j) } * f_s;
-            if CROSSING {
-                f.react::<FRICTION>(j, f_x, f_y, torque);
-            } else {
-                // SAFETY: one block holds every particle: j < n = the arrays' length.
-                unsafe { f.react_unchecked::<FRICTION>(j, f_x, f_y, torque) };
-            }
+    let receive = |f: &mut Forces, part: &[u32]| {
+        for &e in part {
+            let j = t.nbr[plan.ext_k[e as usize] as usize] as usize;
+            let [f_x, f_y, f_s] = ext[e as usize];
+            f.react::<FRICTION>(j, f_x, f_y, v.rad[j] * f_s);
         }
-        if CROSSING {
-            for _ in split..row.end {
-                let [f_x, f_y, f_s] = ext[e];
-                e += 1;
-                fxi += f_x;
-                fyi += f_y;
-                if FRICTION {
-                    ti += pi.a * f_s;
-                }
-            }
-        }
-        // SAFETY: i − first < rows.len() = the block's length (asserted above).
-        unsafe {
-            let o = i - f.first;
-            *f.fx.get_unchecked_mut(o) += fxi;
-            *f.fy.get_unchecked_mut(o) += fyi;
-            if FRICTION {
-                *f.tq.get_unchecked_mut(o) += ti;
-            }
-        }
+    };
+    let (incoming, split) = if CROSS {
+        (&plan.incoming[c][..], plan.incoming_apart[c])
+    } else {
+        (&[][..], 0)
+    };
+    // The block's own crossing pairs' forces (a visit's index for one is its place here).
+    let own_ext = if CROSS {
+        &ext[plan.ext_start[c]..plan.ext_start[c + 1]]
+    } else {
+        &[][..]
+    };
+    receive(&mut f, &incoming[..split]);
+    for q in ord.start..apart {
+        visit::<FRICTION, LEDGER, CROSS>(
+            v,
+            law,
+            t,
+            q,
+            k0,
+            shear,
+            own_ext,
+            &mut f,
+            &mut worst,
+            &mut ledger,
+        );
+    }
+    receive(&mut f, &incoming[split..]);
+    for q in apart..ord.end {
+        visit::<FRICTION, LEDGER, CROSS>(
+            v,
+            law,
+            t,
+            q,
+            k0,
+            shear,
+            own_ext,
+            &mut f,
+            &mut worst,
+            &mut ledger,
+        );
     }
     (worst, ledger)
+}
+
+/// Visit `q` of the plan (within the block whose pairs' δs are `shear`, from pair `k0` on):
+/// the pair's forces on both partners, or a crossing pair's on its first from `ext`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn visit<const FRICTION: bool, const LEDGER: bool, const CROSS: bool>(
+    v: &PairView,
+    law: &CundallStrack,
+    t: &Tables,
+    q: usize,
+    k0: usize,
+    shear: &mut [f64],
+    ext: &[[f64; 3]],
+    f: &mut Forces,
+    worst: &mut (f64, usize),
+    ledger: &mut Ledger,
+) {
+    let plan = t.plan;
+    // SAFETY: q lies in the block's visits (asserted by the caller). The plan was made from the
+    // table `checked_table` verified for this n (see `pair_forces`): every i and j is a particle
+    // of the block (j < the block's end, i at least its start), and k a pair of the block's rows
+    // (k − k0 < shear.len()) or, for a crossing pair, a place in `ext`.
+    let (i, j, k) = unsafe {
+        (
+            *plan.ord_i.get_unchecked(q) as usize,
+            *plan.ord_j.get_unchecked(q),
+            *plan.ord_k.get_unchecked(q) as usize,
+        )
+    };
+    let pi = v.particle(i);
+    if CROSS && j == CROSSING {
+        let [f_x, f_y, f_s] = ext[k];
+        // SAFETY: i is in the block (above).
+        unsafe { f.add_unchecked::<FRICTION>(i, f_x, f_y, pi.a * f_s) };
+        return;
+    }
+    let j = j as usize;
+    // SAFETY: as above.
+    let (shear, m_e) = unsafe { (shear.get_unchecked_mut(k - k0), *t.pair_me.get_unchecked(k)) };
+    let Some((f_x, f_y, f_s)) = v.pair::<FRICTION, LEDGER>(law, &pi, j, shear, m_e, worst, ledger)
+    else {
+        return;
+    };
+    // SAFETY: i and j are in the block (above), j < n = the length of rad.
+    unsafe {
+        f.add_unchecked::<FRICTION>(i, f_x, f_y, pi.a * f_s);
+        let torque = v.rad.get_unchecked(j) * f_s;
+        f.react_unchecked::<FRICTION>(j, f_x, f_y, torque);
+    }
 }
 
 /// One block of `size` particles' six orders.
@@ -1590,7 +1812,100 @@ impl Energy {
 
 #[cfg(test)]
 mod tests {
-    use super::checked_table;
+    use super::{checked_table, Plan, Touching, CROSSING};
+    use crate::rng::Rng;
+
+    /// The plan visits every pair of the table exactly once, each block its own rows' pairs,
+    /// those touching at the build before the others and each part in table order; a crossing
+    /// pair (second partner in a later block) points at its own entry, and the block owning its
+    /// second partner receives it once, touching ones first and each part in table order.
+    #[test]
+    fn plan_visits_every_pair_once_touching_first() {
+        let mut rng = Rng::new(7);
+        let (n, width) = (400, 4.0);
+        let x: Vec<f64> = (0..n).map(|_| width * rng.uniform()).collect();
+        let y: Vec<f64> = (0..n).map(|_| 4.0 * rng.uniform()).collect();
+        let rad: Vec<f64> = (0..n).map(|_| 0.08 + 0.04 * rng.uniform()).collect();
+        // Partners within 30 indices on (as a cell-ordered table), contacts or not.
+        let (mut start, mut nbr) = (vec![0u32], Vec::new());
+        for i in 0..n {
+            for j in i + 1..(i + 30).min(n) {
+                if rng.uniform() < 0.2 {
+                    nbr.push(j as u32);
+                }
+            }
+            start.push(nbr.len() as u32);
+        }
+        checked_table(&start, &nbr, n);
+        let at = Touching {
+            x: &x,
+            y: &y,
+            rad: &rad,
+            width,
+        };
+        let touching = |k: usize, i: usize| at.pair(i, nbr[k] as usize);
+        let row_of = |k: usize| start.partition_point(|&s| s as usize <= k) - 1;
+        assert!(
+            (0..nbr.len()).any(|k| touching(k, row_of(k))),
+            "no touching pair"
+        );
+        for blocks in 1..=4 {
+            let plan = Plan::new(&start, &nbr, &at, n, blocks, 1);
+            assert_eq!(plan.len(), blocks);
+            let mut seen = vec![0; nbr.len()];
+            let mut received = vec![0; plan.ext_k.len()];
+            for c in 0..blocks {
+                let (rows, e0) = (plan.rows[c]..plan.rows[c + 1], plan.ext_start[c]);
+                let mut order = Vec::new();
+                for q in plan.ord_start[c]..plan.ord_start[c + 1] {
+                    let (i, j) = (plan.ord_i[q] as usize, plan.ord_j[q]);
+                    let k = if j == CROSSING {
+                        let e = e0 + plan.ord_k[q] as usize;
+                        assert!(e < plan.ext_start[c + 1] && plan.ext_i[e] as usize == i);
+                        let k = plan.ext_k[e] as usize;
+                        assert!(
+                            nbr[k] as usize >= rows.end,
+                            "crossing pair inside the block"
+                        );
+                        k
+                    } else {
+                        assert!((j as usize) < rows.end && nbr[plan.ord_k[q] as usize] == j);
+                        plan.ord_k[q] as usize
+                    };
+                    assert!(rows.contains(&i) && row_of(k) == i);
+                    let apart = q >= plan.ord_apart[c];
+                    assert_eq!(touching(k, i), !apart, "pair {k} in the wrong part");
+                    order.push((apart, k));
+                    seen[k] += 1;
+                }
+                assert!(
+                    order.windows(2).all(|w| w[0] < w[1]),
+                    "block {c} out of order"
+                );
+                let inc = &plan.incoming[c];
+                let split = plan.incoming_apart[c];
+                let key = |e: u32| {
+                    let k = plan.ext_k[e as usize] as usize;
+                    (!touching(k, row_of(k)), k)
+                };
+                for (o, &e) in inc.iter().enumerate() {
+                    assert!(rows.contains(&(nbr[plan.ext_k[e as usize] as usize] as usize)));
+                    assert_eq!(key(e).0, o >= split);
+                    received[e as usize] += 1;
+                }
+                assert!(inc.windows(2).all(|w| key(w[0]) < key(w[1])));
+            }
+            assert!(
+                seen.iter().all(|&s| s == 1),
+                "{blocks} blocks: a pair not visited once"
+            );
+            assert!(
+                received.iter().all(|&r| r == 1),
+                "{blocks} blocks: crossing not received once"
+            );
+            assert_eq!(plan.ext_k.is_empty(), blocks == 1);
+        }
+    }
 
     /// A well-formed table of 30 rows passes; a partner ≥ n or a row start out of order (in the
     /// vector part or in the tail of the passes) is refused.

@@ -104,8 +104,10 @@ fn a_small_change_of_k_n_fails_the_reference_comparison() {
 
 /// A change of the last bit of the density (a round-off-sized perturbation, like a build that
 /// sums in another order) parts the trajectories, so the sample-by-sample level fails; the
-/// statistics agree within their errors. A real change of the dissipation (γ_n doubled: the
-/// restitution goes from 0.96 to 0.92) fails the statistical level too.
+/// statistics agree within their errors. A real change of the dissipation (γ_n four times: the
+/// restitution goes from 0.96 to 0.85) fails the statistical level too. (γ_n doubled, 0.96 to
+/// 0.92, is within the power of these 20-disk runs only for some realisations: 4.4 σ and 2.8 σ
+/// in mean τ for two of the scenes after the references were last regenerated.)
 #[test]
 fn round_off_passes_statistically_and_a_physics_change_does_not() {
     let dir = tempfile::tempdir().unwrap();
@@ -121,7 +123,7 @@ fn round_off_passes_statistically_and_a_physics_change_does_not() {
         let o = compare(&stored, &ulp, &["--statistical"]);
         assert_eq!(o.status.code(), Some(0), "{name}: {}", text(&o));
 
-        let damped = run_scene(dir.path(), &name, &["contact.gamma_n=400"]);
+        let damped = run_scene(dir.path(), &name, &["contact.gamma_n=800"]);
         let o = compare(&stored, &damped, &["--statistical"]);
         let t = text(&o);
         assert_eq!(o.status.code(), Some(1), "{name}: {t}");
