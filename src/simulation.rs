@@ -1519,6 +1519,58 @@ fn block_pairs<const FRICTION: bool, const LEDGER: bool, const CROSS: bool>(
     c: usize,
     shear: &mut [f64],
     ext: &[[f64; 3]],
+    f: Forces,
+    mass: &[f64],
+    g: f64,
+) -> ((f64, usize), Ledger) {
+    #[cfg(target_arch = "x86_64")]
+    if FRICTION && !LEDGER && std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { block_pairs_avx2::<CROSS>(v, law, t, c, shear, ext, f, mass, g) };
+    }
+    if FRICTION && !LEDGER {
+        block_pairs_kernel::<true, false, CROSS, true>(v, law, t, c, shear, ext, f, mass, g)
+    } else {
+        block_pairs_kernel::<FRICTION, LEDGER, CROSS, false>(v, law, t, c, shear, ext, f, mass, g)
+    }
+}
+
+/// [`block_pairs`] compiled for AVX2, where [`touching_lanes`] runs four lanes in one vector
+/// (the baseline's two-wide code gained nothing). Only the vector width differs (no FMA
+/// contraction): bit-identical to the baseline copy.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn block_pairs_avx2<const CROSS: bool>(
+    v: &PairView,
+    law: &CundallStrack,
+    t: &Tables,
+    c: usize,
+    shear: &mut [f64],
+    ext: &[[f64; 3]],
+    f: Forces,
+    mass: &[f64],
+    g: f64,
+) -> ((f64, usize), Ledger) {
+    block_pairs_kernel::<true, false, CROSS, true>(v, law, t, c, shear, ext, f, mass, g)
+}
+
+/// [`block_pairs`]'s body (inlined into each compiled copy); `LANED` (with friction and without
+/// the ledger) runs the touching visits four at a time ([`touching_lanes`]), else one by one.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn block_pairs_kernel<
+    const FRICTION: bool,
+    const LEDGER: bool,
+    const CROSS: bool,
+    const LANED: bool,
+>(
+    v: &PairView,
+    law: &CundallStrack,
+    t: &Tables,
+    c: usize,
+    shear: &mut [f64],
+    ext: &[[f64; 3]],
     mut f: Forces,
     mass: &[f64],
     g: f64,
@@ -1559,7 +1611,14 @@ fn block_pairs<const FRICTION: bool, const LEDGER: bool, const CROSS: bool>(
         &[][..]
     };
     receive(&mut f, &incoming[..split]);
-    for q in ord.start..apart {
+    let mut q0 = ord.start;
+    if LANED && FRICTION && !LEDGER {
+        while q0 + LANES <= apart {
+            touching_lanes::<CROSS>(v, law, t, q0, k0, shear, own_ext, &mut f, &mut worst);
+            q0 += LANES;
+        }
+    }
+    for q in q0..apart {
         visit::<FRICTION, LEDGER, CROSS>(
             v,
             law,
@@ -1589,6 +1648,129 @@ fn block_pairs<const FRICTION: bool, const LEDGER: bool, const CROSS: bool>(
         );
     }
     (worst, ledger)
+}
+
+/// Visits evaluated side by side.
+const LANES: usize = 4;
+
+/// Visits `q0..q0 + LANES` of the plan with friction, as `visit` would make them one by one,
+/// but the law for all of them at once, lane by lane (the compiler's vector code: a contact's
+/// square root and divisions are most of its cost), then the forces added in the visits' order.
+#[allow(clippy::too_many_arguments, clippy::neg_cmp_op_on_partial_ord)]
+#[inline(always)]
+fn touching_lanes<const CROSS: bool>(
+    v: &PairView,
+    law: &CundallStrack,
+    t: &Tables,
+    q0: usize,
+    k0: usize,
+    shear: &mut [f64],
+    ext: &[[f64; 3]],
+    f: &mut Forces,
+    worst: &mut (f64, usize),
+) {
+    let plan = t.plan;
+    type L = [f64; LANES];
+    let (mut ii, mut jj, mut kk) = ([0usize; LANES], [0u32; LANES], [0usize; LANES]);
+    let (mut xi, mut yi, mut vxi, mut vyi, mut wi, mut ai): (L, L, L, L, L, L) = Default::default();
+    let (mut xj, mut yj, mut x1j, mut y1j, mut w1j, mut aj): (L, L, L, L, L, L) =
+        Default::default();
+    let (mut old, mut me): (L, L) = Default::default();
+    for l in 0..LANES {
+        // SAFETY: as in `visit`; a crossing visit reads particle i as its partner and the
+        // block's first pair (the lane's results are not used).
+        unsafe {
+            let q = q0 + l;
+            let i = *plan.ord_i.get_unchecked(q) as usize;
+            let j = *plan.ord_j.get_unchecked(q);
+            let cross = CROSS && j == CROSSING;
+            let (jn, kn) = if cross {
+                (i, k0)
+            } else {
+                (j as usize, *plan.ord_k.get_unchecked(q) as usize)
+            };
+            ii[l] = i;
+            jj[l] = j;
+            kk[l] = if cross {
+                *plan.ord_k.get_unchecked(q) as usize
+            } else {
+                kn
+            };
+            let at = |s: &[f64], n: usize| *s.get_unchecked(n);
+            xi[l] = at(v.x0, i);
+            yi[l] = at(v.y0, i);
+            vxi[l] = at(v.x1, i) * v.inv_dt;
+            vyi[l] = at(v.y1, i) * v.inv_dt;
+            wi[l] = at(v.w1, i) * v.inv_dt;
+            ai[l] = at(v.rad, i);
+            xj[l] = at(v.x0, jn);
+            yj[l] = at(v.y0, jn);
+            x1j[l] = at(v.x1, jn);
+            y1j[l] = at(v.y1, jn);
+            w1j[l] = at(v.w1, jn);
+            aj[l] = at(v.rad, jn);
+            old[l] = *shear.get_unchecked(kn - k0);
+            me[l] = *t.pair_me.get_unchecked(kn);
+        }
+    }
+    // The law lane by lane: the same operations in the same order as `PairView::pair` and
+    // `CundallStrack::force`, selects for their branches.
+    let (mut touch, mut fx, mut fy, mut fs, mut sh, mut ratio) = (
+        [false; LANES],
+        L::default(),
+        L::default(),
+        L::default(),
+        L::default(),
+        L::default(),
+    );
+    let (w, dt, inv_dt) = (v.width, v.dt, v.inv_dt);
+    for l in 0..LANES {
+        let dx = min_image(xi[l] - xj[l], w);
+        let dy = yi[l] - yj[l];
+        let sum = ai[l] + aj[l];
+        let d2 = dx * dx + dy * dy;
+        // (Written as `pair`'s test: a NaN distance counts as touching, and the health check
+        // then stops the run.)
+        touch[l] = !(d2 >= sum * sum);
+        let d = d2.sqrt();
+        let inv_d = 1.0 / d;
+        let (nx, ny) = (dx * inv_d, dy * inv_d);
+        let (vx, vy) = (vxi[l] - x1j[l] * inv_dt, vyi[l] - y1j[l] * inv_dt);
+        let overlap = sum - d;
+        ratio[l] = overlap / if ai[l] < aj[l] { ai[l] } else { aj[l] };
+        let v_n = vx * nx + vy * ny;
+        let (sx, sy) = (ny, -nx);
+        let slip = vx * sx + vy * sy + ai[l] * wi[l] + aj[l] * w1j[l] * inv_dt;
+        let c = law.force(overlap, v_n, slip, me[l], old[l], dt);
+        sh[l] = c.shear;
+        fs[l] = c.f_s;
+        fx[l] = c.f_n * nx + c.f_s * sx;
+        fy[l] = c.f_n * ny + c.f_s * sy;
+    }
+    for l in 0..LANES {
+        let i = ii[l];
+        if CROSS && jj[l] == CROSSING {
+            let [f_x, f_y, f_s] = ext[kk[l]];
+            // SAFETY: i is in the block.
+            unsafe { f.add_unchecked::<true>(i, f_x, f_y, ai[l] * f_s) };
+            continue;
+        }
+        // SAFETY: as in `visit`.
+        let s = unsafe { shear.get_unchecked_mut(kk[l] - k0) };
+        if !touch[l] {
+            *s = 0.0;
+            continue;
+        }
+        *s = sh[l];
+        if ratio[l] > worst.0 || (ratio[l] == worst.0 && i < worst.1) {
+            *worst = (ratio[l], i);
+        }
+        // SAFETY: as in `visit`.
+        unsafe {
+            f.add_unchecked::<true>(i, fx[l], fy[l], ai[l] * fs[l]);
+            f.react_unchecked::<true>(jj[l] as usize, fx[l], fy[l], aj[l] * fs[l]);
+        }
+    }
 }
 
 /// Visit `q` of the plan (within the block whose pairs' δs are `shear`, from pair `k0` on):
@@ -1812,8 +1994,109 @@ impl Energy {
 
 #[cfg(test)]
 mod tests {
-    use super::{checked_table, Plan, Touching, CROSSING};
+    use super::{
+        block_pairs_kernel, checked_table, Forces, PairView, Plan, Tables, Touching, CROSSING,
+    };
     use crate::rng::Rng;
+
+    /// The touching visits four at a time (`touching_lanes`) give the same forces, torques, δs
+    /// and largest overlap, bit for bit, as the visits one by one, on a vibrating polydisperse
+    /// bed (pairs touching and apart, contacts sticking and sliding).
+    #[test]
+    fn laned_visits_equal_the_visits_one_by_one() {
+        let scene = crate::config::Scene::from_toml(
+            include_str!("../configs/lee_A0.01_f100.toml"),
+            crate::config::Origin::Default,
+            &["particles.count=200".into(), "box.width=2".into()],
+        )
+        .unwrap();
+        let mut sim = crate::protocol::build(&scene).unwrap();
+        // Long enough for the inserted disks to land (a fall of ≈ 0.15 s).
+        for _ in 0..30_000 {
+            sim.step();
+        }
+        sim.start_drive();
+        for _ in 0..500 {
+            sim.step();
+        }
+        let n = sim.p.radius.len();
+        let nb = &sim.nb;
+        let at = Touching {
+            x: &nb.x_ref,
+            y: &nb.y_ref,
+            rad: &sim.p.radius,
+            width: sim.width,
+        };
+        let plan = Plan::new(&nb.start, &nb.nbr, &at, n, 1, nb.builds);
+        let v = PairView::new(
+            &sim.p.x,
+            &sim.p.y,
+            &sim.p.theta,
+            &sim.p.radius,
+            sim.width,
+            sim.dt,
+        );
+        let t = Tables {
+            start: &nb.start,
+            nbr: &nb.nbr,
+            pair_me: &sim.pair_me,
+            plan: &plan,
+        };
+        let run = |laned: bool| {
+            let (mut fx, mut fy, mut tq, mut shear) =
+                (vec![0.0; n], vec![0.0; n], vec![0.0; n], nb.shear.clone());
+            let f = Forces {
+                fx: &mut fx,
+                fy: &mut fy,
+                tq: &mut tq,
+                first: 0,
+            };
+            let (law, mass, g) = (&sim.law, &sim.p.mass[..], sim.gravity);
+            let (worst, _) = if laned {
+                block_pairs_kernel::<true, false, false, true>(
+                    &v,
+                    law,
+                    &t,
+                    0,
+                    &mut shear,
+                    &[],
+                    f,
+                    mass,
+                    g,
+                )
+            } else {
+                block_pairs_kernel::<true, false, false, false>(
+                    &v,
+                    law,
+                    &t,
+                    0,
+                    &mut shear,
+                    &[],
+                    f,
+                    mass,
+                    g,
+                )
+            };
+            let bits = |a: &[f64]| a.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            (bits(&fx), bits(&fy), bits(&tq), bits(&shear), worst)
+        };
+        let (one, four) = (run(false), run(true));
+        let touching = plan.ord_apart[0];
+        assert!(
+            touching >= 40 && plan.ord_i.len() > touching,
+            "{touching} of {}",
+            plan.ord_i.len()
+        );
+        assert!(
+            one.3.iter().filter(|&&s| s != 0).count() >= 40,
+            "too few contacts with δs"
+        );
+        assert!(one.4 .0 > 0.0);
+        assert!(
+            one == four,
+            "laned visits differ from the visits one by one"
+        );
+    }
 
     /// The plan visits every pair of the table exactly once, each block its own rows' pairs,
     /// those touching at the build before the others and each part in table order; a crossing
