@@ -50,6 +50,26 @@ pub struct ContactForce {
 }
 
 impl CundallStrack {
+    /// Normal force of one contact along n̂ (positive = repulsive), dyn: eq. (fn), with the
+    /// onset correction when it is switched on. Arguments as for [`CundallStrack::force`].
+    #[inline(always)]
+    pub fn normal_force(&self, overlap: f64, v_n: f64, m_e: f64, dt: f64) -> f64 {
+        // eq. (fn): linear spring plus dashpot on the normal relative velocity, unclipped.
+        let reach = v_n.abs() * dt;
+        if self.onset_correction && overlap < reach {
+            // The contact began (or ends) within this step, τ dt from the force evaluation: the
+            // evaluation stands for (½ + τ) dt of dashpot, and the spring's kink at the touch
+            // misses k_n |v_n| dt (τ − ½)²/2 (BENCHMARKS.md, "contact onset": the first-order
+            // restitution error at dt = 5e-6 s drops from 8e-4 to below 1e-6 with Gear-5, to ~1e-5 with
+            // velocity Verlet).
+            let tau = overlap / reach;
+            self.k_n * overlap + 0.5 * self.k_n * reach * (tau - 0.5) * (tau - 0.5)
+                - (0.5 + tau) * self.gamma_n * m_e * v_n
+        } else {
+            self.k_n * overlap - self.gamma_n * m_e * v_n
+        }
+    }
+
     /// Forces of one contact.
     ///
     /// * `overlap` = a_i + a_j − |r| > 0, cm;
@@ -69,20 +89,7 @@ impl CundallStrack {
         shear: f64,
         dt: f64,
     ) -> ContactForce {
-        // eq. (fn): linear spring plus dashpot on the normal relative velocity, unclipped.
-        let reach = v_n.abs() * dt;
-        let f_n = if self.onset_correction && overlap < reach {
-            // The contact began (or ends) within this step, τ dt from the force evaluation: the
-            // evaluation stands for (½ + τ) dt of dashpot, and the spring's kink at the touch
-            // misses k_n |v_n| dt (τ − ½)²/2 (BENCHMARKS.md, "contact onset": the first-order
-            // restitution error at dt = 5e-6 s drops from 8e-4 to below 1e-6 with Gear-5, to ~1e-5 with
-            // velocity Verlet).
-            let tau = overlap / reach;
-            self.k_n * overlap + 0.5 * self.k_n * reach * (tau - 0.5) * (tau - 0.5)
-                - (0.5 + tau) * self.gamma_n * m_e * v_n
-        } else {
-            self.k_n * overlap - self.gamma_n * m_e * v_n
-        };
+        let f_n = self.normal_force(overlap, v_n, m_e, dt);
         // δs is the total shear displacement of the contact: integrate the slip rate.
         let shear = shear + slip * dt;
         // eq. (fs): F_s = −sign(δs) min(k_s|δs|, μ|F_n|), written as a clamp (no branches:

@@ -39,6 +39,13 @@ pub struct Simulation {
     /// thread each of a step's parallel loops waits for the pool's threads to wake, and at
     /// N = 10⁴ two threads then gained nothing (BENCHMARKS.md, "Two cores").
     pub parallel_min: usize,
+    /// From this many particles the pair loop visits the pairs that touched at the last build
+    /// first ([`Plan`]) and may run on several threads; below, it runs the rows in table order
+    /// on one thread, which is faster while the CPU can learn which listed pairs touch. The
+    /// order of summation follows this choice (not the thread count): results are
+    /// bit-identical for any number of threads either way, but not between the two orders. Not
+    /// kept in checkpoints (a restored run takes the default, as `grainbox run` always does).
+    pub touching_first_from: usize,
     /// How the parallel pair loop splits the current Verlet table between tasks.
     plan: Plan,
     /// The parallel loop's forces of the pairs that cross a block boundary: (F_x, F_y, F_s) on
@@ -71,6 +78,11 @@ pub struct Simulation {
 /// vibrating bed (BENCHMARKS.md, "Two cores"): N = 1,000 0.97×, 2,000 1.2×, 5,000 1.45×,
 /// 10,000 1.4–1.5×.
 pub const PARALLEL_MIN: usize = 2_000;
+
+/// Default [`Simulation::touching_first_from`]. Measured on the 2-core VM, whole `grainbox run`
+/// measure phases of the row loop against the plan's visits (with the four lanes), one thread
+/// (BENCHMARKS.md, "Seventh round"): N = 100 0.81×, 1,000 0.91×, 3,000 1.21×, 10⁴ ≈ 1.3×.
+pub const TOUCHING_FIRST_FROM: usize = 2_000;
 
 /// The time integrators on offer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -182,6 +194,7 @@ impl Simulation {
             pair_me: Vec::new(),
             sort_every: 0,
             parallel_min: PARALLEL_MIN,
+            touching_first_from: TOUCHING_FIRST_FROM,
             plan: Plan::default(),
             ext_buf: Vec::new(),
             integrator: Integrator::Gear5,
@@ -734,6 +747,34 @@ impl Simulation {
             checked_table(&nb.start, &nb.nbr, n);
             nb.verified.0 = Some(n);
         }
+        if n < self.touching_first_from {
+            let m = nb.nbr.len();
+            let p = &mut self.p;
+            let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, self.width, self.dt);
+            let f = Forces {
+                fx: &mut p.fx[..n],
+                fy: &mut p.fy[..n],
+                tq: &mut p.torque[..n],
+                first: 0,
+            };
+            let (worst, l) = row_pairs::<FRICTION, LEDGER>(
+                &v,
+                &self.law,
+                &nb.start[..n + 1],
+                &nb.nbr[..m],
+                &self.pair_me[..m],
+                &mut nb.shear[..m],
+                f,
+                &p.mass[..n],
+                self.gravity,
+            );
+            self.worst_overlap = worst;
+            if let Some(total) = self.ledger.as_mut() {
+                total.damping += l.damping;
+                total.friction += l.friction;
+            }
+            return;
+        }
         if fresh
             || self.plan.builds != nb.builds
             || self.plan.len() != blocks
@@ -1170,7 +1211,7 @@ impl<'a> PairView<'a> {
             }
             Some((c.f_n * nx + c.f_s * sx, c.f_n * ny + c.f_s * sy, c.f_s))
         } else {
-            let f_n = law.k_n * overlap - law.gamma_n * m_e * v_n; // eq. (fn)
+            let f_n = law.normal_force(overlap, v_n, m_e, self.dt); // eq. (fn), as with friction
             if LEDGER {
                 ledger.add_contact(law, m_e, v_n, 0.0, 0.0, 0.0, 0.0, self.dt);
             }
@@ -1821,6 +1862,72 @@ fn visit<const FRICTION: bool, const LEDGER: bool, const CROSS: bool>(
         let torque = v.rad.get_unchecked(j) * f_s;
         f.react_unchecked::<FRICTION>(j, f_x, f_y, torque);
     }
+}
+
+/// The pair loop of a small bed, one thread: gravity (`mass`, `g`), then the rows in table
+/// order, each row's own terms summed aside and added at its end. Below
+/// [`Simulation::touching_first_from`] particles the CPU learns the whole table's touch pattern,
+/// and this loop beats the plan's visits (BENCHMARKS.md, "Seventh round").
+#[allow(clippy::too_many_arguments)]
+fn row_pairs<const FRICTION: bool, const LEDGER: bool>(
+    v: &PairView,
+    law: &CundallStrack,
+    start: &[u32],
+    nbr: &[u32],
+    pair_me: &[f64],
+    shear: &mut [f64],
+    mut f: Forces,
+    mass: &[f64],
+    g: f64,
+) -> ((f64, usize), Ledger) {
+    let n = mass.len();
+    f.fx.fill(0.0);
+    f.tq.fill(0.0);
+    for (fy, m) in f.fy.iter_mut().zip(mass) {
+        *fy = -m * g;
+    }
+    let m = nbr.len();
+    assert!(start.len() == n + 1 && start[n] as usize == m && shear.len() == m);
+    assert!(pair_me.len() == m && v.rad.len() == n && f.first == 0);
+    assert!(f.fx.len() == n && f.fy.len() == n && f.tq.len() == n);
+    let mut worst = (0.0, 0);
+    let mut ledger = Ledger::default();
+    for i in 0..n {
+        let (mut fxi, mut fyi, mut ti) = (0.0, 0.0, 0.0);
+        let pi = v.particle(i);
+        for k in start[i] as usize..start[i + 1] as usize {
+            // SAFETY: `checked_table` verified that the rows are ordered and end at m (the
+            // length of nbr, pair_me and shear, asserted above), and every j < n.
+            let (j, shear, m_e) = unsafe {
+                (
+                    *nbr.get_unchecked(k) as usize,
+                    shear.get_unchecked_mut(k),
+                    *pair_me.get_unchecked(k),
+                )
+            };
+            let Some((f_x, f_y, f_s)) =
+                v.pair::<FRICTION, LEDGER>(law, &pi, j, shear, m_e, &mut worst, &mut ledger)
+            else {
+                continue;
+            };
+            fxi += f_x;
+            fyi += f_y;
+            if FRICTION {
+                ti += pi.a * f_s;
+            }
+            // SAFETY: j < n (`checked_table`), the length of rad and of the force arrays.
+            unsafe {
+                let torque = v.rad.get_unchecked(j) * f_s;
+                f.react_unchecked::<FRICTION>(j, f_x, f_y, torque);
+            }
+        }
+        f.fx[i] += fxi;
+        f.fy[i] += fyi;
+        if FRICTION {
+            f.tq[i] += ti;
+        }
+    }
+    (worst, ledger)
 }
 
 /// One block of `size` particles' six orders.

@@ -15,6 +15,9 @@ fn bed(n: usize) -> Simulation {
     .expect("valid scene");
     let mut sim = protocol::build(&scene).expect("insertion");
     sim.sort_every = 0;
+    // The plan's visits (the order of large beds, the only one that runs on several threads),
+    // also at these test sizes.
+    sim.touching_first_from = 0;
     sim
 }
 

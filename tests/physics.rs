@@ -949,7 +949,8 @@ fn static_bed_pressure_equals_weight() {
 /// Truth: the spring–dashpot analytics (§1.3) again. The paper's law evaluated once per step
 /// misses part of the dashpot's jump at each end of a contact (first order in dt, ≈ γ_n dt at
 /// worst); `contact.onset_correction` accounts for the partial step and must remove that error
-/// for both integrators, for particle–particle and particle–plate collisions, at the paper's dt.
+/// for both integrators, for particle–particle and particle–plate collisions, at the paper's dt,
+/// with friction and without (μ = 0 takes the engine's frictionless pair path).
 #[test]
 fn onset_correction_removes_the_first_order_error() {
     use grainbox::accuracy::{restitution, Disk, Partner};
@@ -958,14 +959,18 @@ fn onset_correction_removes_the_first_order_error() {
         radius: A,
         density: RHO,
     };
-    for integrator in [Integrator::Gear5, Integrator::VelocityVerlet] {
+    for (integrator, mu) in [
+        (Integrator::Gear5, MU),
+        (Integrator::VelocityVerlet, MU),
+        (Integrator::Gear5, 0.0),
+    ] {
         for partner in [Partner::Disk, Partner::Plate] {
-            let plain = restitution(&paper_law(), disk, partner, DT, integrator, 20);
-            let mut corrected_law = paper_law();
+            let plain = restitution(&law(GAMMA_N, mu, true), disk, partner, DT, integrator, 20);
+            let mut corrected_law = law(GAMMA_N, mu, true);
             corrected_law.onset_correction = true;
             let corrected = restitution(&corrected_law, disk, partner, DT, integrator, 20);
             eprintln!(
-                "{integrator:?} {}: worst |e - e_analytic| {:.2e} plain, {:.2e} with onset correction",
+                "{integrator:?} μ = {mu} {}: worst |e - e_analytic| {:.2e} plain, {:.2e} with onset correction",
                 partner.label(),
                 plain.worst,
                 corrected.worst
@@ -976,7 +981,7 @@ fn onset_correction_removes_the_first_order_error() {
             );
             assert!(
                 corrected.worst < 3e-5 && corrected.worst < plain.worst / 20.0,
-                "{integrator:?} {}: {} vs {}",
+                "{integrator:?} μ = {mu} {}: {} vs {}",
                 partner.label(),
                 corrected.worst,
                 plain.worst

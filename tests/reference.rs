@@ -107,7 +107,7 @@ fn a_small_change_of_k_n_fails_the_reference_comparison() {
 /// statistics agree within their errors. A real change of the dissipation (γ_n four times: the
 /// restitution goes from 0.96 to 0.85) fails the statistical level too. (γ_n doubled, 0.96 to
 /// 0.92, is within the power of these 20-disk runs only for some realisations: 4.4 σ and 2.8 σ
-/// in mean τ for two of the scenes after the references were last regenerated.)
+/// in mean τ for two of the scenes in runs of an engine that summed in another order.)
 #[test]
 fn round_off_passes_statistically_and_a_physics_change_does_not() {
     let dir = tempfile::tempdir().unwrap();

@@ -116,7 +116,26 @@ fn interrupt(scene: &Scene, st: RunState, phase: Phase, at: u64) -> Vec<u8> {
 /// an uninterrupted run.
 #[test]
 fn resume_after_each_phase_is_bit_identical() {
-    let scene = short_scene();
+    resume_is_bit_identical(&short_scene());
+}
+
+/// The same from 2,000 disks on, where the pair loop visits the pairs in the plan's order (made
+/// at each build from the build's positions, which the checkpoint holds).
+#[test]
+fn resume_is_bit_identical_in_the_plan_order() {
+    let scene = quick(&[
+        "particles.count=2000",
+        "box.width=20",
+        "run.relax_steps=3000",
+        "run.warmup_cycles=2",
+        "run.measure_cycles=4",
+    ]);
+    assert!(scene.particles.count >= grainbox::simulation::TOUCHING_FIRST_FROM);
+    resume_is_bit_identical(&scene);
+}
+
+fn resume_is_bit_identical(scene: &Scene) {
+    let scene = scene.clone();
     let reference = protocol::run(
         &scene,
         protocol::build(&scene).unwrap(),
@@ -209,6 +228,7 @@ fn output_is_bit_identical_on_one_and_two_threads() {
         pool.install(|| {
             let mut sim = protocol::build(&scene).unwrap();
             sim.parallel_min = 0;
+            sim.touching_first_from = 0; // the order that runs on several threads
             protocol::run(&scene, sim, &mut Memory::default(), &mut Silent).unwrap()
         })
     };
@@ -602,6 +622,7 @@ fn fused_batches_equal_plain_steps() {
             &format!("contact.mu={mu}"),
         ]);
         let mut a = protocol::build(&scene).unwrap();
+        a.touching_first_from = 0; // the order that runs on several threads
         for _ in 0..3000 {
             a.step(); // the bed still falls: many rebuilds below
         }
