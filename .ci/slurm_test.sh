@@ -25,12 +25,31 @@ exe="$repo/target/release/grainbox"
 work=$(mktemp -d /tmp/grainbox-slurm.XXXXXX)
 chmod 755 "$work"
 cleanup() {
-    local status=$?
+    local status=$? pids=() pid f
     for f in "$work"/slurmd.pid "$work"/slurmctld.pid "$work"/munged.pid; do
-        [ -s "$f" ] && kill "$(cat "$f")" 2>/dev/null || true
+        if [ -s "$f" ]; then
+            pid=$(cat "$f")
+            pids+=("$pid")
+            kill "$pid" 2>/dev/null || true
+        fi
     done
-    # Keep the logs of a failed run for inspection.
-    if [ "$status" = 0 ]; then rm -rf "$work"; else echo "slurm_test: logs kept in $work" >&2; fi
+    # Wait (up to 10 s each) for the daemons to exit: slurmctld saves its state on the way out,
+    # and removing the folder while it writes fails with "Directory not empty".
+    for pid in "${pids[@]}"; do
+        for _ in $(seq 100); do
+            kill -0 "$pid" 2>/dev/null || break
+            sleep 0.1
+        done
+    done
+    # Keep the logs of a failed run for inspection. A folder that still cannot be removed is
+    # reported, not a failure: the test itself has passed.
+    if [ "$status" = 0 ]; then
+        rm -rf "$work" 2>/dev/null || { sleep 1; rm -rf "$work"; } ||
+            echo "slurm_test: could not remove $work" >&2
+    else
+        echo "slurm_test: logs kept in $work" >&2
+    fi
+    return "$status"
 }
 trap cleanup EXIT
 

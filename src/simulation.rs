@@ -1659,35 +1659,25 @@ fn block_pairs_kernel<
             q0 += LANES;
         }
     }
-    for q in q0..apart {
-        visit::<FRICTION, LEDGER, CROSS>(
-            v,
-            law,
-            t,
-            q,
-            k0,
-            shear,
-            own_ext,
-            &mut f,
-            &mut worst,
-            &mut ledger,
-        );
-    }
+    let mut visits = |qs: std::ops::Range<usize>, f: &mut Forces| {
+        for q in qs {
+            visit::<FRICTION, LEDGER, CROSS>(
+                v,
+                law,
+                t,
+                q,
+                k0,
+                shear,
+                own_ext,
+                f,
+                &mut worst,
+                &mut ledger,
+            );
+        }
+    };
+    visits(q0..apart, &mut f);
     receive(&mut f, &incoming[split..]);
-    for q in apart..ord.end {
-        visit::<FRICTION, LEDGER, CROSS>(
-            v,
-            law,
-            t,
-            q,
-            k0,
-            shear,
-            own_ext,
-            &mut f,
-            &mut worst,
-            &mut ledger,
-        );
-    }
+    visits(apart..ord.end, &mut f);
     (worst, ledger)
 }
 
