@@ -718,16 +718,17 @@ impl Simulation {
         };
     }
 
-    /// Gravity and the pair forces, into `p.fx`, `p.fy`, `p.torque` (overwritten). The pairs are
-    /// visited in the [`Plan`]'s order — those touching at the build first, then the others —
-    /// and the rows cut into one block per thread (one block when serial); a block's task owns
-    /// its particles' forces and its rows' pairs. A pair whose second partner lies in a later
-    /// block ("crossing") is evaluated first (pass 1, into `ext_buf`); pass 2 then, per block,
-    /// starts its particles from gravity, receives the touching crossing forces of earlier
-    /// blocks, visits its touching pairs, receives the other crossing forces, visits its other
-    /// pairs, taking its own crossing pairs from the buffer. Every particle thus gets the same
-    /// terms in the same order as in one serial sweep over the plan: bit-identical for any number
-    /// of threads.
+    /// Gravity and the pair forces, into `p.fx`, `p.fy`, `p.torque` (overwritten). Below
+    /// [`Simulation::touching_first_from`] particles the rows run in table order on this thread
+    /// ([`row_pairs`]). From there on the pairs are visited in the [`Plan`]'s order — those
+    /// touching at the build first, then the others — and the rows cut into one block per
+    /// thread (one block when serial); a block's task owns its particles' forces and its rows'
+    /// pairs. A pair whose second partner lies in a later block ("crossing") is evaluated first
+    /// (pass 1, into `ext_buf`); pass 2 then, per block, starts its particles from gravity,
+    /// receives the touching crossing forces of earlier blocks, visits its touching pairs,
+    /// receives the other crossing forces, visits its other pairs, taking its own crossing pairs
+    /// from the buffer. Every particle thus gets the same terms in the same order as in one
+    /// serial sweep over the plan: bit-identical for any number of threads.
     fn pair_forces<const FRICTION: bool, const LEDGER: bool>(&mut self) {
         use rayon::prelude::*;
         let n = self.p.radius.len();
