@@ -1,6 +1,6 @@
 //! The time step: predict → neighbours if needed → forces → correct.
 
-use crate::contact::CundallStrack;
+use crate::contact::{ContactForce, CundallStrack};
 use crate::integrate::{correct_block, correct_predict_block, predict_block};
 use crate::neighbor::{min_image, Domain, Neighbors};
 use crate::state::Particles;
@@ -1186,38 +1186,103 @@ impl<'a> PairView<'a> {
             }
             return None;
         }
-        let d = d2.sqrt();
-        let inv_d = 1.0 / d;
-        let (nx, ny) = (dx * inv_d, dy * inv_d);
-        let (vx, vy) = (
-            pi.vx - at(self.x1) * self.inv_dt,
-            pi.vy - at(self.y1) * self.inv_dt,
-        );
-        let overlap = sum - d;
-        let ratio = overlap / if pi.a < aj { pi.a } else { aj };
+        let c = Frame::of([dx, dy, d2, sum], pi.a, aj);
         // The largest, and among equal ones the smallest first partner: the same whatever the
         // order of the visits or their split between blocks.
-        if ratio > worst.0 || (ratio == worst.0 && pi.i < worst.1) {
-            *worst = (ratio, pi.i);
+        if c.ratio > worst.0 || (c.ratio == worst.0 && pi.i < worst.1) {
+            *worst = (c.ratio, pi.i);
         }
-        let v_n = vx * nx + vy * ny;
+        let c = c.moving(
+            [pi.a, pi.vx, pi.vy, pi.w],
+            [aj, at(self.x1), at(self.y1), at(self.w1)],
+            self.inv_dt,
+        );
         if FRICTION {
-            let (sx, sy) = (ny, -nx); // ŝ: n̂ turned clockwise by π/2
-            let slip = vx * sx + vy * sy + pi.a * pi.w + aj * at(self.w1) * self.inv_dt;
             let old = *shear;
-            let c = law.force(overlap, v_n, slip, m_e, old, self.dt);
-            *shear = c.shear;
+            let (f_x, f_y, f) = c.force(law, m_e, old, self.dt);
+            *shear = f.shear;
             if LEDGER {
-                ledger.add_contact(law, m_e, v_n, slip, c.f_s, old, c.shear, self.dt);
+                ledger.add_contact(law, m_e, c.v_n, c.slip, f.f_s, old, f.shear, self.dt);
             }
-            Some((c.f_n * nx + c.f_s * sx, c.f_n * ny + c.f_s * sy, c.f_s))
+            Some((f_x, f_y, f.f_s))
         } else {
-            let f_n = law.normal_force(overlap, v_n, m_e, self.dt); // eq. (fn), as with friction
+            // eq. (fn), as with friction
+            let f_n = law.normal_force(c.overlap, c.v_n, m_e, self.dt);
             if LEDGER {
-                ledger.add_contact(law, m_e, v_n, 0.0, 0.0, 0.0, 0.0, self.dt);
+                ledger.add_contact(law, m_e, c.v_n, 0.0, 0.0, 0.0, 0.0, self.dt);
             }
-            Some((f_n * nx, f_n * ny, 0.0))
+            Some((f_n * c.nx, f_n * c.ny, 0.0))
         }
+    }
+}
+
+/// A touching pair's contact frame and relative motion: what the law needs, computed once for
+/// the one-by-one visits (`PairView::pair`) and the lanes (`touching_lanes`) alike, so that
+/// both give the same bits.
+struct Frame {
+    /// n̂ = (R_i − R_j)/|R_i − R_j|.
+    nx: f64,
+    ny: f64,
+    /// a_i + a_j − |R_i − R_j|, cm.
+    overlap: f64,
+    /// Overlap / the smaller radius.
+    ratio: f64,
+    /// v·n̂, cm/s.
+    v_n: f64,
+    /// ds/dt along ŝ (n̂ turned clockwise by π/2), rolling included, cm/s.
+    slip: f64,
+}
+
+impl Frame {
+    /// The geometry, from `[dx, dy, dx² + dy², a_i + a_j]` (cm, cm²) and the radii (cm); the
+    /// motion is filled in by [`Frame::moving`].
+    #[inline(always)]
+    fn of(geo: [f64; 4], ai: f64, aj: f64) -> Frame {
+        let [dx, dy, d2, sum] = geo;
+        let d = d2.sqrt();
+        let inv_d = 1.0 / d;
+        let overlap = sum - d;
+        Frame {
+            nx: dx * inv_d,
+            ny: dy * inv_d,
+            overlap,
+            ratio: overlap / if ai < aj { ai } else { aj },
+            v_n: 0.0,
+            slip: 0.0,
+        }
+    }
+
+    /// With the relative motion, from particle i's `[a, v_x, v_y, ω]` (cm, cm/s, 1/s) and j's
+    /// `[a, Δx₁, Δy₁, Δθ₁]` (its Gear first orders, rate × dt), `inv_dt` 1/s.
+    #[inline(always)]
+    fn moving(self, i: [f64; 4], j: [f64; 4], inv_dt: f64) -> Frame {
+        let ([ai, vxi, vyi, wi], [aj, x1j, y1j, w1j]) = (i, j);
+        let (vx, vy) = (vxi - x1j * inv_dt, vyi - y1j * inv_dt);
+        let (sx, sy) = (self.ny, -self.nx);
+        Frame {
+            v_n: vx * self.nx + vy * self.ny,
+            slip: vx * sx + vy * sy + ai * wi + aj * w1j * inv_dt,
+            ..self
+        }
+    }
+
+    /// The Cundall–Strack forces in this frame (δs `shear` before the step, cm): the force on
+    /// i (F_x, F_y), dyn, and the law's result.
+    #[inline(always)]
+    fn force(
+        &self,
+        law: &CundallStrack,
+        m_e: f64,
+        shear: f64,
+        dt: f64,
+    ) -> (f64, f64, ContactForce) {
+        let c = law.force(self.overlap, self.v_n, self.slip, m_e, shear, dt);
+        let (sx, sy) = (self.ny, -self.nx);
+        (
+            c.f_n * self.nx + c.f_s * sx,
+            c.f_n * self.ny + c.f_s * sy,
+            c,
+        )
     }
 }
 
@@ -1745,8 +1810,8 @@ fn touching_lanes<const CROSS: bool>(
             me[l] = *t.pair_me.get_unchecked(kn);
         }
     }
-    // The law lane by lane: the same operations in the same order as `PairView::pair` and
-    // `CundallStrack::force`, selects for their branches.
+    // The law lane by lane, through the same `Frame` as `PairView::pair` (selects for its
+    // branches).
     let (mut touch, mut fx, mut fy, mut fs, mut sh, mut ratio) = (
         [false; LANES],
         L::default(),
@@ -1764,20 +1829,14 @@ fn touching_lanes<const CROSS: bool>(
         // (Written as `pair`'s test: a NaN distance counts as touching, and the health check
         // then stops the run.)
         touch[l] = !(d2 >= sum * sum);
-        let d = d2.sqrt();
-        let inv_d = 1.0 / d;
-        let (nx, ny) = (dx * inv_d, dy * inv_d);
-        let (vx, vy) = (vxi[l] - x1j[l] * inv_dt, vyi[l] - y1j[l] * inv_dt);
-        let overlap = sum - d;
-        ratio[l] = overlap / if ai[l] < aj[l] { ai[l] } else { aj[l] };
-        let v_n = vx * nx + vy * ny;
-        let (sx, sy) = (ny, -nx);
-        let slip = vx * sx + vy * sy + ai[l] * wi[l] + aj[l] * w1j[l] * inv_dt;
-        let c = law.force(overlap, v_n, slip, me[l], old[l], dt);
-        sh[l] = c.shear;
-        fs[l] = c.f_s;
-        fx[l] = c.f_n * nx + c.f_s * sx;
-        fy[l] = c.f_n * ny + c.f_s * sy;
+        let c = Frame::of([dx, dy, d2, sum], ai[l], aj[l]).moving(
+            [ai[l], vxi[l], vyi[l], wi[l]],
+            [aj[l], x1j[l], y1j[l], w1j[l]],
+            inv_dt,
+        );
+        ratio[l] = c.ratio;
+        let (f_x, f_y, f) = c.force(law, me[l], old[l], dt);
+        (fx[l], fy[l], fs[l], sh[l]) = (f_x, f_y, f.f_s, f.shear);
     }
     for l in 0..LANES {
         let i = ii[l];
