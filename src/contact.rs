@@ -52,11 +52,29 @@ pub struct ContactForce {
 impl CundallStrack {
     /// Normal force of one contact along n̂ (positive = repulsive), dyn: eq. (fn), with the
     /// onset correction when it is switched on. Arguments as for [`CundallStrack::force`].
-    #[inline(always)]
     pub fn normal_force(&self, overlap: f64, v_n: f64, m_e: f64, dt: f64) -> f64 {
+        if self.onset_correction {
+            self.normal_force_as::<true>(overlap, v_n, m_e, dt)
+        } else {
+            self.normal_force_as::<false>(overlap, v_n, m_e, dt)
+        }
+    }
+
+    /// [`CundallStrack::normal_force`] with the onset switch fixed at compile time, for the pair
+    /// loop (a run-time test there costs ≈ 4 % of a step, BENCHMARKS.md "Eighth round"): `ONSET`
+    /// must equal `self.onset_correction`.
+    #[inline(always)]
+    pub fn normal_force_as<const ONSET: bool>(
+        &self,
+        overlap: f64,
+        v_n: f64,
+        m_e: f64,
+        dt: f64,
+    ) -> f64 {
+        debug_assert_eq!(ONSET, self.onset_correction);
         // eq. (fn): linear spring plus dashpot on the normal relative velocity, unclipped.
         let reach = v_n.abs() * dt;
-        if self.onset_correction && overlap < reach {
+        if ONSET && overlap < reach {
             // The contact began (or ends) within this step, τ dt from the force evaluation: the
             // evaluation stands for (½ + τ) dt of dashpot, and the spring's kink at the touch
             // misses k_n |v_n| dt (τ − ½)²/2 (BENCHMARKS.md, "contact onset": the first-order
@@ -79,7 +97,6 @@ impl CundallStrack {
     /// * `shear` = δs accumulated since the contact began, cm; `dt` the step, s.
     ///
     /// The torque on i (and on j) is `a · f_s` (eq. tq with r_c = −a_i n̂, so r_c × ŝ = a_i).
-    #[inline(always)]
     pub fn force(
         &self,
         overlap: f64,
@@ -89,19 +106,37 @@ impl CundallStrack {
         shear: f64,
         dt: f64,
     ) -> ContactForce {
-        let f_n = self.normal_force(overlap, v_n, m_e, dt);
+        if self.onset_correction {
+            self.force_as::<true>(overlap, v_n, slip, m_e, shear, dt)
+        } else {
+            self.force_as::<false>(overlap, v_n, slip, m_e, shear, dt)
+        }
+    }
+
+    /// [`CundallStrack::force`] with the onset switch fixed at compile time (as
+    /// [`CundallStrack::normal_force_as`]; `ONSET` must equal `self.onset_correction`).
+    #[inline(always)]
+    pub fn force_as<const ONSET: bool>(
+        &self,
+        overlap: f64,
+        v_n: f64,
+        slip: f64,
+        m_e: f64,
+        shear: f64,
+        dt: f64,
+    ) -> ContactForce {
+        let f_n = self.normal_force_as::<ONSET>(overlap, v_n, m_e, dt);
         // δs is the total shear displacement of the contact: integrate the slip rate.
         let shear = shear + slip * dt;
         // eq. (fs): F_s = −sign(δs) min(k_s|δs|, μ|F_n|), written as a clamp (no branches:
         // whether a contact sticks or slides is unpredictable, a mispredicted branch costs more).
         let cap = self.mu * f_n.abs();
         let f_s = -clamp(self.k_s * shear, cap);
-        // Sliding: the spring stretches no further than the Coulomb limit (Cundall–Strack).
-        let shear = if self.shear_truncation {
-            clamp(shear, cap / self.k_s)
-        } else {
-            shear
-        };
+        // Sliding: the spring stretches no further than the Coulomb limit μ|F_n|/k_s
+        // (Cundall–Strack). Without truncation the divisor is 0, the limit ∞ (or NaN for
+        // cap = 0), which the clamp passes δs through unchanged: one path, no test per contact.
+        let divisor = if self.shear_truncation { self.k_s } else { 0.0 };
+        let shear = clamp(shear, cap / divisor);
         ContactForce { f_n, f_s, shear }
     }
 }

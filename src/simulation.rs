@@ -64,7 +64,9 @@ pub struct Simulation {
     pub ledger: Option<Ledger>,
     /// Largest overlap accepted, as a fraction of the smaller radius, before the step is flagged.
     pub max_overlap: f64,
-    /// Largest overlap / radius of the last force evaluation, and a particle involved.
+    /// Largest overlap / smaller radius of the last force evaluation, and — when that exceeds
+    /// `max_overlap` — a particle of the contact (for a pair, the smallest first partner at
+    /// that ratio), else 0.
     pub worst_overlap: (f64, usize),
     /// Kinetic energy per unit mass (cm²/s²) above which the run counts as blowing up; checked
     /// every 1024 steps.
@@ -703,11 +705,20 @@ impl Simulation {
         self.worst_overlap = (0.0, 0);
         // The law's variants are resolved once here, not per pair: no shear bookkeeping without
         // friction, no energy ledger unless asked for.
-        match (self.rotates(), self.ledger.is_some()) {
-            (true, false) => self.pair_forces::<true, false>(),
-            (false, false) => self.pair_forces::<false, false>(),
-            (true, true) => self.pair_forces::<true, true>(),
-            (false, true) => self.pair_forces::<false, true>(),
+        // (The onset correction's test alone cost ≈ 4 % of a step at N = 1,000.)
+        match (
+            self.rotates(),
+            self.ledger.is_some(),
+            self.law.onset_correction,
+        ) {
+            (true, false, false) => self.pair_forces::<true, false, false>(),
+            (false, false, false) => self.pair_forces::<false, false, false>(),
+            (true, true, false) => self.pair_forces::<true, true, false>(),
+            (false, true, false) => self.pair_forces::<false, true, false>(),
+            (true, false, true) => self.pair_forces::<true, false, true>(),
+            (false, false, true) => self.pair_forces::<false, false, true>(),
+            (true, true, true) => self.pair_forces::<true, true, true>(),
+            (false, true, true) => self.pair_forces::<false, true, true>(),
         }
         let (yb, vb) = self.plates.bottom(t);
         self.bottom_force = self.plate_forces(1.0, yb, vb);
@@ -729,7 +740,7 @@ impl Simulation {
     /// receives the other crossing forces, visits its other pairs, taking its own crossing pairs
     /// from the buffer. Every particle thus gets the same terms in the same order as in one
     /// serial sweep over the plan: bit-identical for any number of threads.
-    fn pair_forces<const FRICTION: bool, const LEDGER: bool>(&mut self) {
+    fn pair_forces<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>(&mut self) {
         use rayon::prelude::*;
         let n = self.p.radius.len();
         // (The ledger's sums would depend on the split: with it the loop stays serial.)
@@ -758,7 +769,7 @@ impl Simulation {
                 tq: &mut p.torque[..n],
                 first: 0,
             };
-            let (worst, l) = row_pairs::<FRICTION, LEDGER>(
+            let (worst, l) = row_pairs::<FRICTION, LEDGER, ONSET>(
                 &v,
                 &self.law,
                 &nb.start[..n + 1],
@@ -769,7 +780,7 @@ impl Simulation {
                 &p.mass[..n],
                 self.gravity,
             );
-            self.worst_overlap = worst;
+            self.found_overlap(worst);
             if let Some(total) = self.ledger.as_mut() {
                 total.damping += l.damping;
                 total.friction += l.friction;
@@ -816,7 +827,7 @@ impl Simulation {
                 first: 0,
             };
             let shear = &mut nb.shear[..m];
-            let (worst, l) = block_pairs::<FRICTION, LEDGER, false>(
+            let (worst, l) = block_pairs::<FRICTION, LEDGER, ONSET, false>(
                 &v,
                 &law,
                 &t,
@@ -827,7 +838,7 @@ impl Simulation {
                 &p.mass[..n],
                 g,
             );
-            self.worst_overlap = worst;
+            self.found_overlap(worst);
             if let Some(total) = self.ledger.as_mut() {
                 total.damping += l.damping;
                 total.friction += l.friction;
@@ -836,7 +847,7 @@ impl Simulation {
         }
         // Several blocks (never with the ledger, see above).
         let mut shear = split_by(&mut nb.shear[..m], pair_lens());
-        let mut found: Vec<(f64, usize)> = Vec::with_capacity(2 * blocks);
+        let mut found: Vec<f64> = Vec::with_capacity(2 * blocks);
         if !plan.ext_k.is_empty() {
             let ext = split_by(
                 &mut self.ext_buf,
@@ -848,7 +859,7 @@ impl Simulation {
                     .zip(ext)
                     .enumerate()
                     .map(|(c, (shear, ext))| {
-                        crossing_pairs::<FRICTION>(&v, &law, &t, c, shear, ext)
+                        crossing_pairs::<FRICTION, ONSET>(&v, &law, &t, c, shear, ext)
                     }),
             );
         }
@@ -869,17 +880,49 @@ impl Simulation {
                     let first = plan.rows[c];
                     let f = Forces { fx, fy, tq, first };
                     let mass = &mass[first..first + f.fx.len()];
-                    block_pairs::<FRICTION, false, true>(&v, &law, &t, c, shear, ext, f, mass, g).0
+                    block_pairs::<FRICTION, false, ONSET, true>(
+                        &v, &law, &t, c, shear, ext, f, mass, g,
+                    )
+                    .0
                 }),
         );
-        // The largest ratio, and among equal ones the smallest first partner, as within a block.
-        let mut worst = self.worst_overlap;
-        for (w, i) in found {
-            if w > worst.0 || (w == worst.0 && w > 0.0 && i < worst.1) {
-                worst = (w, i);
-            }
-        }
-        self.worst_overlap = worst;
+        let worst = found
+            .into_iter()
+            .fold(0.0, |a, w| if w > a { w } else { a });
+        self.found_overlap(worst);
+    }
+
+    /// Record the pair loop's largest overlap ratio, `worst`. The loop keeps the ratio alone
+    /// (keeping its particle as well cost ≈ 5 % of a step at N = 1,000); when it is one the
+    /// health check will report, the particle is found here by a second look at the table (the
+    /// predicted positions are still those the loop saw): the smallest first partner of the
+    /// pairs at that ratio, whatever the visiting order or the split between threads.
+    fn found_overlap(&mut self, worst: f64) {
+        let i = if worst > self.max_overlap {
+            self.overlapping_particle(worst)
+        } else {
+            0
+        };
+        self.worst_overlap = (worst, i);
+    }
+
+    /// The smallest first partner i of a touching pair whose overlap ratio is `ratio`, computed
+    /// exactly as the pair loop does (0 if there is none).
+    fn overlapping_particle(&self, ratio: f64) -> usize {
+        let p = &self.p;
+        let (start, nbr) = (&self.nb.start, &self.nb.nbr);
+        let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, self.width, self.dt);
+        (0..p.len())
+            .find(|&i| {
+                let pi = v.particle(i);
+                (start[i] as usize..start[i + 1] as usize).any(|k| {
+                    let j = nbr[k] as usize;
+                    let (dx, dy) = (min_image(pi.x - v.x0[j], v.width), pi.y - v.y0[j]);
+                    let (d2, sum) = (dx * dx + dy * dy, pi.a + v.rad[j]);
+                    d2 < sum * sum && Frame::of([dx, dy, d2, sum], pi.a, v.rad[j]).ratio == ratio
+                })
+            })
+            .unwrap_or(0)
     }
 
     /// One plate (`up` = +1 bottom, −1 top) at height `plate_y` moving at `plate_v`: adds its
@@ -1105,7 +1148,6 @@ struct PairView<'a> {
 
 /// Particle i's values, read once per row.
 struct PairI {
-    i: usize,
     x: f64,
     y: f64,
     vx: f64,
@@ -1144,7 +1186,6 @@ impl<'a> PairView<'a> {
         // SAFETY: `new` cut every slice of the view to n = rad.len() > i.
         let at = |s: &[f64]| unsafe { *s.get_unchecked(i) };
         PairI {
-            i,
             x: at(self.x0),
             y: at(self.y0),
             vx: at(self.x1) * self.inv_dt,
@@ -1157,14 +1198,14 @@ impl<'a> PairView<'a> {
     /// One pair (i, j): `None` when apart (δs forgotten), else the force on i (dyn) and F_s.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn pair<const FRICTION: bool, const LEDGER: bool>(
+    fn pair<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>(
         &self,
         law: &CundallStrack,
         pi: &PairI,
         j: usize,
         shear: &mut f64,
         m_e: f64,
-        worst: &mut (f64, usize),
+        worst: &mut f64,
         ledger: &mut Ledger,
     ) -> Option<(f64, f64, f64)> {
         debug_assert!(j < self.rad.len());
@@ -1187,11 +1228,8 @@ impl<'a> PairView<'a> {
             return None;
         }
         let c = Frame::of([dx, dy, d2, sum], pi.a, aj);
-        // The largest, and among equal ones the smallest first partner: the same whatever the
-        // order of the visits or their split between blocks.
-        if c.ratio > worst.0 || (c.ratio == worst.0 && pi.i < worst.1) {
-            *worst = (c.ratio, pi.i);
-        }
+        // The largest ratio, whatever the order of the visits (its particle: `found_overlap`).
+        *worst = if c.ratio > *worst { c.ratio } else { *worst };
         let c = c.moving(
             [pi.a, pi.vx, pi.vy, pi.w],
             [aj, at(self.x1), at(self.y1), at(self.w1)],
@@ -1199,7 +1237,7 @@ impl<'a> PairView<'a> {
         );
         if FRICTION {
             let old = *shear;
-            let (f_x, f_y, f) = c.force(law, m_e, old, self.dt);
+            let (f_x, f_y, f) = c.force::<ONSET>(law, m_e, old, self.dt);
             *shear = f.shear;
             if LEDGER {
                 ledger.add_contact(law, m_e, c.v_n, c.slip, f.f_s, old, f.shear, self.dt);
@@ -1207,7 +1245,7 @@ impl<'a> PairView<'a> {
             Some((f_x, f_y, f.f_s))
         } else {
             // eq. (fn), as with friction
-            let f_n = law.normal_force(c.overlap, c.v_n, m_e, self.dt);
+            let f_n = law.normal_force_as::<ONSET>(c.overlap, c.v_n, m_e, self.dt);
             if LEDGER {
                 ledger.add_contact(law, m_e, c.v_n, 0.0, 0.0, 0.0, 0.0, self.dt);
             }
@@ -1269,14 +1307,14 @@ impl Frame {
     /// The Cundall–Strack forces in this frame (δs `shear` before the step, cm): the force on
     /// i (F_x, F_y), dyn, and the law's result.
     #[inline(always)]
-    fn force(
+    fn force<const ONSET: bool>(
         &self,
         law: &CundallStrack,
         m_e: f64,
         shear: f64,
         dt: f64,
     ) -> (f64, f64, ContactForce) {
-        let c = law.force(self.overlap, self.v_n, self.slip, m_e, shear, dt);
+        let c = law.force_as::<ONSET>(self.overlap, self.v_n, self.slip, m_e, shear, dt);
         let (sx, sy) = (self.ny, -self.nx);
         (
             c.f_n * self.nx + c.f_s * sx,
@@ -1584,24 +1622,24 @@ impl Forces<'_> {
 }
 
 /// Pass 1 of the pair loop for block `c`: its crossing pairs, forces into `out`. `shear` holds
-/// the block's pairs' δs. Returns the largest overlap ratio and a particle.
-fn crossing_pairs<const FRICTION: bool>(
+/// the block's pairs' δs. Returns the largest overlap ratio.
+fn crossing_pairs<const FRICTION: bool, const ONSET: bool>(
     v: &PairView,
     law: &CundallStrack,
     t: &Tables,
     c: usize,
     shear: &mut [f64],
     out: &mut [[f64; 3]],
-) -> (f64, usize) {
+) -> f64 {
     let plan = t.plan;
     let k0 = t.start[plan.rows[c]] as usize;
     let e0 = plan.ext_start[c];
-    let mut worst = (0.0, 0);
+    let mut worst = 0.0;
     let mut ledger = Ledger::default();
     for (o, f) in out.iter_mut().enumerate() {
         let (k, i) = (plan.ext_k[e0 + o] as usize, plan.ext_i[e0 + o] as usize);
         *f = v
-            .pair::<FRICTION, false>(
+            .pair::<FRICTION, false, ONSET>(
                 law,
                 &v.particle(i),
                 t.nbr[k] as usize,
@@ -1619,7 +1657,7 @@ fn crossing_pairs<const FRICTION: bool>(
 /// its pairs run in the plan's order (crossing pairs' forces from `ext`), the crossing forces
 /// the block receives inserted where that order puts them.
 #[allow(clippy::too_many_arguments)]
-fn block_pairs<const FRICTION: bool, const LEDGER: bool, const CROSS: bool>(
+fn block_pairs<const FRICTION: bool, const LEDGER: bool, const ONSET: bool, const CROSS: bool>(
     v: &PairView,
     law: &CundallStrack,
     t: &Tables,
@@ -1629,16 +1667,19 @@ fn block_pairs<const FRICTION: bool, const LEDGER: bool, const CROSS: bool>(
     f: Forces,
     mass: &[f64],
     g: f64,
-) -> ((f64, usize), Ledger) {
+) -> (f64, Ledger) {
+    let laned = FRICTION && !LEDGER && !ONSET;
     #[cfg(target_arch = "x86_64")]
-    if FRICTION && !LEDGER && std::arch::is_x86_feature_detected!("avx2") {
+    if laned && std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2 (checked just above).
         return unsafe { block_pairs_avx2::<CROSS>(v, law, t, c, shear, ext, f, mass, g) };
     }
-    if FRICTION && !LEDGER {
-        block_pairs_kernel::<true, false, CROSS, true>(v, law, t, c, shear, ext, f, mass, g)
+    if laned {
+        block_pairs_kernel::<true, false, false, CROSS, true>(v, law, t, c, shear, ext, f, mass, g)
     } else {
-        block_pairs_kernel::<FRICTION, LEDGER, CROSS, false>(v, law, t, c, shear, ext, f, mass, g)
+        block_pairs_kernel::<FRICTION, LEDGER, ONSET, CROSS, false>(
+            v, law, t, c, shear, ext, f, mass, g,
+        )
     }
 }
 
@@ -1658,17 +1699,19 @@ unsafe fn block_pairs_avx2<const CROSS: bool>(
     f: Forces,
     mass: &[f64],
     g: f64,
-) -> ((f64, usize), Ledger) {
-    block_pairs_kernel::<true, false, CROSS, true>(v, law, t, c, shear, ext, f, mass, g)
+) -> (f64, Ledger) {
+    block_pairs_kernel::<true, false, false, CROSS, true>(v, law, t, c, shear, ext, f, mass, g)
 }
 
-/// [`block_pairs`]'s body (inlined into each compiled copy); `LANED` (with friction and without
-/// the ledger) runs the touching visits four at a time ([`touching_lanes`]), else one by one.
+/// [`block_pairs`]'s body (inlined into each compiled copy); `LANED` (with friction, without
+/// the ledger and the onset correction) runs the touching visits four at a time
+/// ([`touching_lanes`]), else one by one.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn block_pairs_kernel<
     const FRICTION: bool,
     const LEDGER: bool,
+    const ONSET: bool,
     const CROSS: bool,
     const LANED: bool,
 >(
@@ -1681,7 +1724,7 @@ fn block_pairs_kernel<
     mut f: Forces,
     mass: &[f64],
     g: f64,
-) -> ((f64, usize), Ledger) {
+) -> (f64, Ledger) {
     let plan = t.plan;
     f.fx.fill(0.0);
     f.tq.fill(0.0);
@@ -1697,7 +1740,7 @@ fn block_pairs_kernel<
     assert!(rows.len() == f.fx.len() && f.fx.len() == f.fy.len() && f.fy.len() == f.tq.len());
     assert!(ord.end <= plan.ord_i.len() && ord.end <= plan.ord_j.len());
     assert!(ord.end <= plan.ord_k.len() && (ord.start..=ord.end).contains(&apart));
-    let mut worst = (0.0, 0);
+    let mut worst = 0.0;
     let mut ledger = Ledger::default();
     let receive = |f: &mut Forces, part: &[u32]| {
         for &e in part {
@@ -1719,7 +1762,7 @@ fn block_pairs_kernel<
     };
     receive(&mut f, &incoming[..split]);
     let mut q0 = ord.start;
-    if LANED && FRICTION && !LEDGER {
+    if LANED && FRICTION && !LEDGER && !ONSET {
         while q0 + LANES <= apart {
             touching_lanes::<CROSS>(v, law, t, q0, k0, shear, own_ext, &mut f, &mut worst);
             q0 += LANES;
@@ -1727,7 +1770,7 @@ fn block_pairs_kernel<
     }
     let mut visits = |qs: std::ops::Range<usize>, f: &mut Forces| {
         for q in qs {
-            visit::<FRICTION, LEDGER, CROSS>(
+            visit::<FRICTION, LEDGER, ONSET, CROSS>(
                 v,
                 law,
                 t,
@@ -1764,7 +1807,7 @@ fn touching_lanes<const CROSS: bool>(
     shear: &mut [f64],
     ext: &[[f64; 3]],
     f: &mut Forces,
-    worst: &mut (f64, usize),
+    worst: &mut f64,
 ) {
     let plan = t.plan;
     type L = [f64; LANES];
@@ -1835,7 +1878,7 @@ fn touching_lanes<const CROSS: bool>(
             inv_dt,
         );
         ratio[l] = c.ratio;
-        let (f_x, f_y, f) = c.force(law, me[l], old[l], dt);
+        let (f_x, f_y, f) = c.force::<false>(law, me[l], old[l], dt);
         (fx[l], fy[l], fs[l], sh[l]) = (f_x, f_y, f.f_s, f.shear);
     }
     for l in 0..LANES {
@@ -1853,9 +1896,7 @@ fn touching_lanes<const CROSS: bool>(
             continue;
         }
         *s = sh[l];
-        if ratio[l] > worst.0 || (ratio[l] == worst.0 && i < worst.1) {
-            *worst = (ratio[l], i);
-        }
+        *worst = if ratio[l] > *worst { ratio[l] } else { *worst };
         // SAFETY: as in `visit`.
         unsafe {
             f.add_unchecked::<true>(i, fx[l], fy[l], ai[l] * fs[l]);
@@ -1868,7 +1909,7 @@ fn touching_lanes<const CROSS: bool>(
 /// the pair's forces on both partners, or a crossing pair's on its first from `ext`.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn visit<const FRICTION: bool, const LEDGER: bool, const CROSS: bool>(
+fn visit<const FRICTION: bool, const LEDGER: bool, const ONSET: bool, const CROSS: bool>(
     v: &PairView,
     law: &CundallStrack,
     t: &Tables,
@@ -1877,7 +1918,7 @@ fn visit<const FRICTION: bool, const LEDGER: bool, const CROSS: bool>(
     shear: &mut [f64],
     ext: &[[f64; 3]],
     f: &mut Forces,
-    worst: &mut (f64, usize),
+    worst: &mut f64,
     ledger: &mut Ledger,
 ) {
     let plan = t.plan;
@@ -1902,7 +1943,8 @@ fn visit<const FRICTION: bool, const LEDGER: bool, const CROSS: bool>(
     let j = j as usize;
     // SAFETY: as above.
     let (shear, m_e) = unsafe { (shear.get_unchecked_mut(k - k0), *t.pair_me.get_unchecked(k)) };
-    let Some((f_x, f_y, f_s)) = v.pair::<FRICTION, LEDGER>(law, &pi, j, shear, m_e, worst, ledger)
+    let Some((f_x, f_y, f_s)) =
+        v.pair::<FRICTION, LEDGER, ONSET>(law, &pi, j, shear, m_e, worst, ledger)
     else {
         return;
     };
@@ -1919,7 +1961,7 @@ fn visit<const FRICTION: bool, const LEDGER: bool, const CROSS: bool>(
 /// [`Simulation::touching_first_from`] particles the CPU learns the whole table's touch pattern,
 /// and this loop beats the plan's visits (BENCHMARKS.md, "Seventh round").
 #[allow(clippy::too_many_arguments)]
-fn row_pairs<const FRICTION: bool, const LEDGER: bool>(
+fn row_pairs<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>(
     v: &PairView,
     law: &CundallStrack,
     start: &[u32],
@@ -1929,7 +1971,7 @@ fn row_pairs<const FRICTION: bool, const LEDGER: bool>(
     mut f: Forces,
     mass: &[f64],
     g: f64,
-) -> ((f64, usize), Ledger) {
+) -> (f64, Ledger) {
     let n = mass.len();
     f.fx.fill(0.0);
     f.tq.fill(0.0);
@@ -1940,7 +1982,7 @@ fn row_pairs<const FRICTION: bool, const LEDGER: bool>(
     assert!(start.len() == n + 1 && start[n] as usize == m && shear.len() == m);
     assert!(pair_me.len() == m && v.rad.len() == n && f.first == 0);
     assert!(f.fx.len() == n && f.fy.len() == n && f.tq.len() == n);
-    let mut worst = (0.0, 0);
+    let mut worst = 0.0;
     let mut ledger = Ledger::default();
     for i in 0..n {
         let (mut fxi, mut fyi, mut ti) = (0.0, 0.0, 0.0);
@@ -1956,7 +1998,7 @@ fn row_pairs<const FRICTION: bool, const LEDGER: bool>(
                 )
             };
             let Some((f_x, f_y, f_s)) =
-                v.pair::<FRICTION, LEDGER>(law, &pi, j, shear, m_e, &mut worst, &mut ledger)
+                v.pair::<FRICTION, LEDGER, ONSET>(law, &pi, j, shear, m_e, &mut worst, &mut ledger)
             else {
                 continue;
             };
@@ -2210,7 +2252,7 @@ mod tests {
             };
             let (law, mass, g) = (&sim.law, &sim.p.mass[..], sim.gravity);
             let (worst, _) = if laned {
-                block_pairs_kernel::<true, false, false, true>(
+                block_pairs_kernel::<true, false, false, false, true>(
                     &v,
                     law,
                     &t,
@@ -2222,7 +2264,7 @@ mod tests {
                     g,
                 )
             } else {
-                block_pairs_kernel::<true, false, false, false>(
+                block_pairs_kernel::<true, false, false, false, false>(
                     &v,
                     law,
                     &t,
@@ -2248,11 +2290,52 @@ mod tests {
             one.3.iter().filter(|&&s| s != 0).count() >= 40,
             "too few contacts with δs"
         );
-        assert!(one.4 .0 > 0.0);
+        assert!(one.4 > 0.0);
         assert!(
             one == four,
             "laned visits differ from the visits one by one"
         );
+    }
+
+    /// The pair loop keeps only the largest overlap ratio; beyond `max_overlap` the particle is
+    /// looked up afterwards. Two disks pushed 0.6 of the smaller radius into each other (a
+    /// ratio computed here from the positions) must be found, by value and by particle, in the
+    /// row loop and in the plan's order on one and on two blocks; below the limit no particle
+    /// is named.
+    #[test]
+    fn the_deepest_overlap_is_found_with_its_particle() {
+        let scene = crate::config::Scene::from_toml(
+            include_str!("../configs/lee_A0.01_f100.toml"),
+            crate::config::Origin::Default,
+            &["particles.count=300".into(), "box.width=3".into()],
+        )
+        .unwrap();
+        for (first_from, threads) in [(usize::MAX, 1), (0, 1), (0, 2)] {
+            let mut sim = crate::protocol::build(&scene).unwrap();
+            sim.touching_first_from = first_from;
+            sim.parallel_min = 0;
+            let (a, b) = (17, 230);
+            let (ra, rb) = (sim.p.radius[a], sim.p.radius[b]);
+            let want = 0.6;
+            // b to the right of a, at the distance that gives overlap / min(ra, rb) = want.
+            let d = ra + rb - want * ra.min(rb);
+            let (xa, ya) = (sim.p.x.r[0][a], sim.p.y.r[0][a]);
+            sim.p.x.r[0][b] = (xa + d).rem_euclid(sim.width);
+            sim.p.y.r[0][b] = ya;
+            sim.rebuild();
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| sim.forces(0.0));
+            let (ratio, i) = sim.worst_overlap;
+            let what = format!("touching_first_from {first_from}, {threads} thread(s)");
+            assert!((ratio - want).abs() < 1e-9, "{what}: ratio {ratio}");
+            assert!(i == a || i == b, "{what}: particle {i}, not {a} or {b}");
+            sim.max_overlap = 0.7;
+            pool.install(|| sim.forces(0.0));
+            assert_eq!(sim.worst_overlap, (ratio, 0), "{what}: below the limit");
+        }
     }
 
     /// The plan visits every pair of the table exactly once, each block its own rows' pairs,
