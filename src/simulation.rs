@@ -769,17 +769,15 @@ impl Simulation {
                 tq: &mut p.torque[..n],
                 first: 0,
             };
-            let (worst, l) = row_pairs::<FRICTION, LEDGER, ONSET>(
-                &v,
-                &self.law,
-                &nb.start[..n + 1],
-                &nb.nbr[..m],
-                &self.pair_me[..m],
-                &mut nb.shear[..m],
-                f,
-                &p.mass[..n],
-                self.gravity,
-            );
+            let rows = Rows {
+                start: &nb.start[..n + 1],
+                nbr: &nb.nbr[..m],
+                pair_me: &self.pair_me[..m],
+                shear: &mut nb.shear[..m],
+                mass: &p.mass[..n],
+                g: self.gravity,
+            };
+            let (worst, l) = row_pairs::<FRICTION, LEDGER, ONSET>(&v, &self.law, rows, f);
             self.found_overlap(worst);
             if let Some(total) = self.ledger.as_mut() {
                 total.damping += l.damping;
@@ -1956,22 +1954,66 @@ fn visit<const FRICTION: bool, const LEDGER: bool, const ONSET: bool, const CROS
     }
 }
 
-/// The pair loop of a small bed, one thread: gravity (`mass`, `g`), then the rows in table
-/// order, each row's own terms summed aside and added at its end. Below
-/// [`Simulation::touching_first_from`] particles the CPU learns the whole table's touch pattern,
-/// and this loop beats the plan's visits (BENCHMARKS.md, "Seventh round").
-#[allow(clippy::too_many_arguments)]
+/// The whole table, for the row loop: rows `start`, partners `nbr`, effective masses `pair_me`
+/// (g) and δs `shear` (cm) per pair; the particles' masses (g) and gravity `g` (cm/s²).
+struct Rows<'a> {
+    start: &'a [u32],
+    nbr: &'a [u32],
+    pair_me: &'a [f64],
+    shear: &'a mut [f64],
+    mass: &'a [f64],
+    g: f64,
+}
+
+/// The pair loop of a small bed, one thread: gravity, then the rows in table order, each row's
+/// own terms summed aside and added at its end. Below [`Simulation::touching_first_from`]
+/// particles the CPU learns the whole table's touch pattern, and this loop beats the plan's
+/// visits (BENCHMARKS.md, "Seventh round"). Compiled for AVX2 where the CPU has it
+/// ([`row_pairs_avx2`]).
 fn row_pairs<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>(
     v: &PairView,
     law: &CundallStrack,
-    start: &[u32],
-    nbr: &[u32],
-    pair_me: &[f64],
-    shear: &mut [f64],
-    mut f: Forces,
-    mass: &[f64],
-    g: f64,
+    rows: Rows,
+    f: Forces,
 ) -> (f64, Ledger) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { row_pairs_avx2::<FRICTION, LEDGER, ONSET>(v, law, rows, f) };
+    }
+    row_pairs_kernel::<FRICTION, LEDGER, ONSET>(v, law, rows, f)
+}
+
+/// [`row_pairs`] compiled for AVX2: the same scalar code in three-operand (VEX) form, which
+/// saves the register copies of the two-operand baseline (≈ 5 % of a step at N = 1,000,
+/// BENCHMARKS.md "Eighth round"). No FMA contraction: bit-identical to the baseline copy.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn row_pairs_avx2<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>(
+    v: &PairView,
+    law: &CundallStrack,
+    rows: Rows,
+    f: Forces,
+) -> (f64, Ledger) {
+    row_pairs_kernel::<FRICTION, LEDGER, ONSET>(v, law, rows, f)
+}
+
+/// [`row_pairs`]'s body (inlined into each compiled copy).
+#[inline(always)]
+fn row_pairs_kernel<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>(
+    v: &PairView,
+    law: &CundallStrack,
+    rows: Rows,
+    mut f: Forces,
+) -> (f64, Ledger) {
+    let Rows {
+        start,
+        nbr,
+        pair_me,
+        shear,
+        mass,
+        g,
+    } = rows;
     let n = mass.len();
     f.fx.fill(0.0);
     f.tq.fill(0.0);
