@@ -159,6 +159,11 @@ pub fn correct_predict_block(
     wrap: Option<f64>,
 ) -> bool {
     #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU supports AVX-512F (checked just above).
+        return unsafe { correct_predict_avx512(r, force, inv_mass, dt, wrap) };
+    }
+    #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2 (checked just above).
         return unsafe { correct_predict_avx2(r, force, inv_mass, dt, wrap) };
@@ -183,6 +188,18 @@ fn correct_predict_kernel(
 }
 
 #[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn correct_predict_avx512(
+    r: [&mut [f64]; 6],
+    force: &[f64],
+    inv_mass: &[f64],
+    dt: f64,
+    wrap: Option<f64>,
+) -> bool {
+    correct_predict_kernel(r, force, inv_mass, dt, wrap)
+}
+
+#[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn correct_predict_avx2(
     r: [&mut [f64]; 6],
@@ -194,8 +211,10 @@ unsafe fn correct_predict_avx2(
     correct_predict_kernel(r, force, inv_mass, dt, wrap)
 }
 
-// The same loops compiled twice: for the baseline x86-64 (SSE2) and for AVX2, chosen at run time.
-// Only the vector width differs (no FMA contraction), so both give bit-identical results.
+// The same loops compiled twice: for the baseline x86-64 (SSE2) and for AVX2, chosen at run time;
+// the fused pass, which runs 19 steps in 20, a third time for AVX-512 (eight lanes: 1.02–1.03× a
+// whole step at N = 1,000, neutral at 10⁴; BENCHMARKS.md "Eighth round"). Only the vector width
+// differs (no FMA contraction), so all give bit-identical results.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn predict_avx2(r: [&mut [f64]; 6]) {
