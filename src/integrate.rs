@@ -129,8 +129,7 @@ pub fn predict_block(r: [&mut [f64]; 6]) {
         unsafe { predict_avx2(r) };
         return;
     }
-    let [r0, r1, r2, r3, r4, r5] = r;
-    predict_kernel(r0, r1, r2, r3, r4, r5);
+    predict_orders(r);
 }
 
 /// Corrector on one block of the six orders; `force` and `inv_mass` hold the block's particles.
@@ -141,8 +140,7 @@ pub fn correct_block(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f6
         unsafe { correct_avx2(r, force, inv_mass, dt) };
         return;
     }
-    let [r0, r1, r2, r3, r4, r5] = r;
-    correct_kernel::<false, false>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt, 0.0);
+    correct_orders(r, force, inv_mass, dt);
 }
 
 /// The corrector of this step and the predictor of the next in one pass: each order is read and
@@ -187,44 +185,42 @@ fn correct_predict_kernel(
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn correct_predict_avx512(
-    r: [&mut [f64]; 6],
-    force: &[f64],
-    inv_mass: &[f64],
-    dt: f64,
-    wrap: Option<f64>,
-) -> bool {
-    correct_predict_kernel(r, force, inv_mass, dt, wrap)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn correct_predict_avx2(
-    r: [&mut [f64]; 6],
-    force: &[f64],
-    inv_mass: &[f64],
-    dt: f64,
-    wrap: Option<f64>,
-) -> bool {
-    correct_predict_kernel(r, force, inv_mass, dt, wrap)
+/// `unsafe fn $name(args) -> ret`: `$kernel` compiled for the CPU feature `$feature` (the caller
+/// checks that the CPU has it), one line per compiled copy.
+macro_rules! compiled_for {
+    ($feature:literal: fn $name:ident($($arg:ident: $ty:ty),*) $(-> $ret:ty)? = $kernel:path) => {
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = $feature)]
+        unsafe fn $name($($arg: $ty),*) $(-> $ret)? {
+            $kernel($($arg),*)
+        }
+    };
 }
 
 // The same loops compiled twice: for the baseline x86-64 (SSE2) and for AVX2, chosen at run time;
 // the fused pass, which runs 19 steps in 20, a third time for AVX-512 (eight lanes: 1.02–1.03× a
 // whole step at N = 1,000, neutral at 10⁴; BENCHMARKS.md "Eighth round"). Only the vector width
 // differs (no FMA contraction), so all give bit-identical results.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn predict_avx2(r: [&mut [f64]; 6]) {
+compiled_for!("avx2": fn predict_avx2(r: Orders) = predict_orders);
+compiled_for!("avx2": fn correct_avx2(r: Orders, f: &[f64], m: &[f64], dt: f64) = correct_orders);
+compiled_for!("avx2": fn correct_predict_avx2(
+    r: Orders, f: &[f64], m: &[f64], dt: f64, wrap: Option<f64>) -> bool = correct_predict_kernel);
+compiled_for!("avx512f": fn correct_predict_avx512(
+    r: Orders, f: &[f64], m: &[f64], dt: f64, wrap: Option<f64>) -> bool = correct_predict_kernel);
+
+/// One coordinate's six Gear orders (or one block of them), each a slice of one length.
+type Orders<'a> = [&'a mut [f64]; 6];
+
+/// [`predict_kernel`] on the six orders.
+#[inline(always)]
+fn predict_orders(r: [&mut [f64]; 6]) {
     let [r0, r1, r2, r3, r4, r5] = r;
     predict_kernel(r0, r1, r2, r3, r4, r5)
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn correct_avx2(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f64) {
+/// [`correct_kernel`] (corrector alone) on the six orders.
+#[inline(always)]
+fn correct_orders(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f64) {
     let [r0, r1, r2, r3, r4, r5] = r;
     correct_kernel::<false, false>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt, 0.0);
 }
