@@ -61,8 +61,8 @@ impl CundallStrack {
     }
 
     /// [`CundallStrack::normal_force`] with the onset switch fixed at compile time, for the pair
-    /// loop (a run-time test there costs ≈ 4 % of a step, BENCHMARKS.md "Eighth round"): `ONSET`
-    /// must equal `self.onset_correction`.
+    /// loop (its run-time test and the truncation flag's cost ≈ 9 % of a step at N = 1,000,
+    /// BENCHMARKS.md "Eighth round"): `ONSET` must equal `self.onset_correction`.
     #[inline(always)]
     pub fn normal_force_as<const ONSET: bool>(
         &self,

@@ -705,7 +705,8 @@ impl Simulation {
         self.worst_overlap = (0.0, 0);
         // The law's variants are resolved once here, not per pair: no shear bookkeeping without
         // friction, no energy ledger unless asked for.
-        // (The onset correction's test alone cost ≈ 4 % of a step at N = 1,000.)
+        // (Testing the onset switch per contact, with the truncation flag, cost ≈ 9 % of a step
+        // at N = 1,000.)
         match (
             self.rotates(),
             self.ledger.is_some(),
