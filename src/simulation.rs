@@ -825,18 +825,15 @@ impl Simulation {
                 tq: &mut p.torque[..n],
                 first: 0,
             };
-            let shear = &mut nb.shear[..m];
-            let (worst, l) = block_pairs::<FRICTION, LEDGER, ONSET, false>(
-                &v,
-                &law,
-                &t,
-                0,
-                shear,
-                &[],
+            let block = BlockJob {
+                c: 0,
+                shear: &mut nb.shear[..m],
+                ext: &[],
                 f,
-                &p.mass[..n],
+                mass: &p.mass[..n],
                 g,
-            );
+            };
+            let (worst, l) = block_pairs::<FRICTION, LEDGER, ONSET, false>(&v, &law, &t, block);
             self.found_overlap(worst);
             if let Some(total) = self.ledger.as_mut() {
                 total.damping += l.damping;
@@ -879,10 +876,15 @@ impl Simulation {
                     let first = plan.rows[c];
                     let f = Forces { fx, fy, tq, first };
                     let mass = &mass[first..first + f.fx.len()];
-                    block_pairs::<FRICTION, false, ONSET, true>(
-                        &v, &law, &t, c, shear, ext, f, mass, g,
-                    )
-                    .0
+                    let block = BlockJob {
+                        c,
+                        shear,
+                        ext,
+                        f,
+                        mass,
+                        g,
+                    };
+                    block_pairs::<FRICTION, false, ONSET, true>(&v, &law, &t, block).0
                 }),
         );
         let worst = found
@@ -1652,33 +1654,37 @@ fn crossing_pairs<const FRICTION: bool, const ONSET: bool>(
     worst
 }
 
-/// Pass 2 of the pair loop for block `c`: its particles start from gravity (`mass`, `g`), then
-/// its pairs run in the plan's order (crossing pairs' forces from `ext`), the crossing forces
-/// the block receives inserted where that order puts them.
-#[allow(clippy::too_many_arguments)]
+/// One block's share of pass 2: block number `c`, its pairs' δs `shear` (cm), the crossing
+/// forces `ext` of pass 1 (dyn), its force arrays `f`, its particles' masses (g) and gravity
+/// `g` (cm/s²).
+struct BlockJob<'a> {
+    c: usize,
+    shear: &'a mut [f64],
+    ext: &'a [[f64; 3]],
+    f: Forces<'a>,
+    mass: &'a [f64],
+    g: f64,
+}
+
+/// Pass 2 of the pair loop for one block: its particles start from gravity, then its pairs run
+/// in the plan's order (crossing pairs' forces from `ext`), the crossing forces the block
+/// receives inserted where that order puts them.
 fn block_pairs<const FRICTION: bool, const LEDGER: bool, const ONSET: bool, const CROSS: bool>(
     v: &PairView,
     law: &CundallStrack,
     t: &Tables,
-    c: usize,
-    shear: &mut [f64],
-    ext: &[[f64; 3]],
-    f: Forces,
-    mass: &[f64],
-    g: f64,
+    block: BlockJob,
 ) -> (f64, Ledger) {
     let laned = FRICTION && !LEDGER && !ONSET;
     #[cfg(target_arch = "x86_64")]
     if laned && std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2 (checked just above).
-        return unsafe { block_pairs_avx2::<CROSS>(v, law, t, c, shear, ext, f, mass, g) };
+        return unsafe { block_pairs_avx2::<CROSS>(v, law, t, block) };
     }
     if laned {
-        block_pairs_kernel::<true, false, false, CROSS, true>(v, law, t, c, shear, ext, f, mass, g)
+        block_pairs_kernel::<true, false, false, CROSS, true>(v, law, t, block)
     } else {
-        block_pairs_kernel::<FRICTION, LEDGER, ONSET, CROSS, false>(
-            v, law, t, c, shear, ext, f, mass, g,
-        )
+        block_pairs_kernel::<FRICTION, LEDGER, ONSET, CROSS, false>(v, law, t, block)
     }
 }
 
@@ -1687,25 +1693,18 @@ fn block_pairs<const FRICTION: bool, const LEDGER: bool, const ONSET: bool, cons
 /// contraction): bit-identical to the baseline copy.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments)]
 unsafe fn block_pairs_avx2<const CROSS: bool>(
     v: &PairView,
     law: &CundallStrack,
     t: &Tables,
-    c: usize,
-    shear: &mut [f64],
-    ext: &[[f64; 3]],
-    f: Forces,
-    mass: &[f64],
-    g: f64,
+    block: BlockJob,
 ) -> (f64, Ledger) {
-    block_pairs_kernel::<true, false, false, CROSS, true>(v, law, t, c, shear, ext, f, mass, g)
+    block_pairs_kernel::<true, false, false, CROSS, true>(v, law, t, block)
 }
 
 /// [`block_pairs`]'s body (inlined into each compiled copy); `LANED` (with friction, without
 /// the ledger and the onset correction) runs the touching visits four at a time
 /// ([`touching_lanes`]), else one by one.
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn block_pairs_kernel<
     const FRICTION: bool,
@@ -1717,13 +1716,16 @@ fn block_pairs_kernel<
     v: &PairView,
     law: &CundallStrack,
     t: &Tables,
-    c: usize,
-    shear: &mut [f64],
-    ext: &[[f64; 3]],
-    mut f: Forces,
-    mass: &[f64],
-    g: f64,
+    block: BlockJob,
 ) -> (f64, Ledger) {
+    let BlockJob {
+        c,
+        shear,
+        ext,
+        mut f,
+        mass,
+        g,
+    } = block;
     let plan = t.plan;
     f.fx.fill(0.0);
     f.tq.fill(0.0);
@@ -1986,7 +1988,7 @@ fn row_pairs<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>(
 }
 
 /// [`row_pairs`] compiled for AVX2: the same scalar code in three-operand (VEX) form, which
-/// saves the register copies of the two-operand baseline (≈ 5 % of a step at N = 1,000,
+/// saves the register copies of the two-operand baseline (≈ 4 % of a step at N = 1,000,
 /// BENCHMARKS.md "Eighth round"). No FMA contraction: bit-identical to the baseline copy.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
@@ -2237,7 +2239,8 @@ impl Energy {
 #[cfg(test)]
 mod tests {
     use super::{
-        block_pairs_kernel, checked_table, Forces, PairView, Plan, Tables, Touching, CROSSING,
+        block_pairs_kernel, checked_table, BlockJob, Forces, PairView, Plan, Tables, Touching,
+        CROSSING,
     };
     use crate::rng::Rng;
 
@@ -2293,31 +2296,19 @@ mod tests {
                 tq: &mut tq,
                 first: 0,
             };
-            let (law, mass, g) = (&sim.law, &sim.p.mass[..], sim.gravity);
+            let block = BlockJob {
+                c: 0,
+                shear: &mut shear,
+                ext: &[],
+                f,
+                mass: &sim.p.mass,
+                g: sim.gravity,
+            };
+            let law = &sim.law;
             let (worst, _) = if laned {
-                block_pairs_kernel::<true, false, false, false, true>(
-                    &v,
-                    law,
-                    &t,
-                    0,
-                    &mut shear,
-                    &[],
-                    f,
-                    mass,
-                    g,
-                )
+                block_pairs_kernel::<true, false, false, false, true>(&v, law, &t, block)
             } else {
-                block_pairs_kernel::<true, false, false, false, false>(
-                    &v,
-                    law,
-                    &t,
-                    0,
-                    &mut shear,
-                    &[],
-                    f,
-                    mass,
-                    g,
-                )
+                block_pairs_kernel::<true, false, false, false, false>(&v, law, &t, block)
             };
             let bits = |a: &[f64]| a.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             (bits(&fx), bits(&fy), bits(&tq), bits(&shear), worst)
