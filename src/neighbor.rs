@@ -465,8 +465,20 @@ impl Neighbors {
                     // Rows ylo..=yhi of column xx: 3 × 3 cells in three runs instead of nine
                     // (measured: the build 1.13× faster at N = 100, 1.23× at 1,000, 1.35× at
                     // 10⁴). Every candidate is tested, j > i among them, without a branch.
-                    let members =
-                        &sorted[count[xx * ny + ylo] as usize..count[xx * ny + yhi + 1] as usize];
+                    let (base, hi) = (xx * ny, count[xx * ny + yhi + 1] as usize);
+                    let mut lo = count[base + ylo] as usize;
+                    // A cell lists its members in increasing index (the counting sort visits
+                    // them in order), so one whose last member is ≤ i holds no partner: the
+                    // run starts after such leading cells. In the spatial numbering these are
+                    // the whole column on the left and the cell below.
+                    for cell in base + ylo..=base + yhi {
+                        let end = count[cell + 1] as usize;
+                        if end > lo && sorted[end - 1] as usize > i {
+                            break;
+                        }
+                        lo = end;
+                    }
+                    let members = &sorted[lo..hi];
                     let mut len = row.len();
                     row.resize(len + members.len(), 0);
                     for &j in members {
