@@ -479,15 +479,17 @@ impl Neighbors {
                         lo = end;
                     }
                     let members = &sorted[lo..hi];
-                    let mut len = row.len();
-                    row.resize(len + members.len(), 0);
+                    // Candidates are written into spare capacity (no zeroing call per run):
+                    // every slot below the final `len` was written before `len` passed it.
+                    row.reserve(members.len());
+                    let (mut len, slots) = (row.len(), row.as_mut_ptr());
                     for &j in members {
                         let j = j as usize;
                         // SAFETY: `sorted` is a permutation of 0..n (the counting sort above)
                         // and x, y, a have length n (asserted on entry); len counts at most
-                        // the candidates `row` was just resized for.
+                        // the candidates `row` was just reserved for.
                         let (xj, yj, aj) = unsafe {
-                            *row.get_unchecked_mut(len) = j as u32;
+                            slots.add(len).write(j as u32);
                             (
                                 *x.get_unchecked(j),
                                 *y.get_unchecked(j),
@@ -499,7 +501,8 @@ impl Neighbors {
                         let cut = ai + aj + skin;
                         len += ((j > i) & (dx * dx + dy * dy < cut * cut)) as usize;
                     }
-                    row.truncate(len);
+                    // SAFETY: slots 0..len are initialised (above) and within the capacity.
+                    unsafe { row.set_len(len) };
                 }
                 row.sort_unstable();
                 nbr.extend_from_slice(&row);
