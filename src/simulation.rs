@@ -51,6 +51,9 @@ pub struct Simulation {
     /// The parallel loop's forces of the pairs that cross a block boundary: (F_x, F_y, F_s) on
     /// the first partner, in the plan's order.
     ext_buf: Vec<[f64; 3]>,
+    /// Each plate candidate's F_y of the last force evaluation, dyn (bottom, top; 0 without
+    /// contact): the plates' totals are summed from it in list order.
+    plate_fy: Vec<f64>,
     /// Renumber the particles spatially every this many Verlet builds (0 = never). Particle
     /// indices then change during the run: code that follows one particle must leave it at 0.
     pub sort_every: u64,
@@ -199,6 +202,7 @@ impl Simulation {
             touching_first_from: TOUCHING_FIRST_FROM,
             plan: Plan::default(),
             ext_buf: Vec::new(),
+            plate_fy: Vec::new(),
             integrator: Integrator::Gear5,
             ledger: None,
             max_overlap: 0.5,
@@ -707,21 +711,37 @@ impl Simulation {
         // friction, no energy ledger unless asked for.
         // (Testing the onset switch per contact, with the truncation flag, cost ≈ 9 % of a step
         // at N = 1,000.)
-        match (
+        let (yb, vb) = self.plates.bottom(t);
+        let plates = [
+            PlateJob {
+                up: 1.0,
+                y: yb,
+                v: vb,
+            },
+            PlateJob {
+                up: -1.0,
+                y: self.plates.height + yb,
+                v: vb,
+            },
+        ];
+        let with_plates = match (
             self.rotates(),
             self.ledger.is_some(),
             self.law.onset_correction,
         ) {
-            (true, false, false) => self.pair_forces::<true, false, false>(),
-            (false, false, false) => self.pair_forces::<false, false, false>(),
-            (true, true, false) => self.pair_forces::<true, true, false>(),
-            (false, true, false) => self.pair_forces::<false, true, false>(),
-            (true, false, true) => self.pair_forces::<true, false, true>(),
-            (false, false, true) => self.pair_forces::<false, false, true>(),
-            (true, true, true) => self.pair_forces::<true, true, true>(),
-            (false, true, true) => self.pair_forces::<false, true, true>(),
+            (true, false, false) => self.pair_forces::<true, false, false>(plates),
+            (false, false, false) => self.pair_forces::<false, false, false>(plates),
+            (true, true, false) => self.pair_forces::<true, true, false>(plates),
+            (false, true, false) => self.pair_forces::<false, true, false>(plates),
+            (true, false, true) => self.pair_forces::<true, false, true>(plates),
+            (false, false, true) => self.pair_forces::<false, false, true>(plates),
+            (true, true, true) => self.pair_forces::<true, true, true>(plates),
+            (false, true, true) => self.pair_forces::<false, true, true>(plates),
+        };
+        if let Some([bottom, top]) = with_plates {
+            (self.bottom_force, self.top_force) = (bottom, top);
+            return;
         }
-        let (yb, vb) = self.plates.bottom(t);
         self.bottom_force = self.plate_forces(1.0, yb, vb);
         self.top_force = if self.nb.top.is_empty() {
             0.0
@@ -740,8 +760,15 @@ impl Simulation {
     /// receives the touching crossing forces of earlier blocks, visits its touching pairs,
     /// receives the other crossing forces, visits its other pairs, taking its own crossing pairs
     /// from the buffer. Every particle thus gets the same terms in the same order as in one
-    /// serial sweep over the plan: bit-identical for any number of threads.
-    fn pair_forces<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>(&mut self) {
+    /// serial sweep over the plan: bit-identical for any number of threads. With several blocks
+    /// each block then adds its particles' contacts with the `plates` (as the serial
+    /// [`Simulation::plate_forces`] would after the loop, in the same order) and the plates'
+    /// total forces (bottom, top; dyn) are returned; otherwise `None`, the plates left to the
+    /// caller.
+    fn pair_forces<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>(
+        &mut self,
+        plates: [PlateJob; 2],
+    ) -> Option<[f64; 2]> {
         use rayon::prelude::*;
         let n = self.p.radius.len();
         // (The ledger's sums would depend on the split: with it the loop stays serial.)
@@ -784,7 +811,7 @@ impl Simulation {
                 total.damping += l.damping;
                 total.friction += l.friction;
             }
-            return;
+            return None;
         }
         if fresh
             || self.plan.builds != nb.builds
@@ -839,7 +866,7 @@ impl Simulation {
                 total.damping += l.damping;
                 total.friction += l.friction;
             }
-            return;
+            return None;
         }
         // Several blocks (never with the ledger, see above).
         let mut shear = split_by(&mut nb.shear[..m], pair_lens());
@@ -860,37 +887,85 @@ impl Simulation {
             );
         }
         let ext = &self.ext_buf[..];
+        // Each block also takes its particles' plate contacts once its pairs are done (a
+        // particle's pair forces are then complete): the plates' candidate lists are sorted, so
+        // each block's are one piece of them. Serially, after the loop, they cost twice as much
+        // on two threads as on one (the block's force lines travel to the other core and back).
+        let cut = |list: &[u32]| -> Vec<usize> {
+            let at = |r: usize| list.partition_point(|&i| (i as usize) < r);
+            plan.rows.windows(2).map(|r| at(r[1]) - at(r[0])).collect()
+        };
+        let (b_cut, t_cut) = (cut(&nb.bottom), cut(&nb.top));
+        let n_b = nb.bottom.len();
+        self.plate_fy.clear();
+        self.plate_fy.resize(n_b + nb.top.len(), 0.0);
+        let (b_fy, t_fy) = self.plate_fy.split_at_mut(n_b);
+        let plate_parts = split_by(&mut nb.bottom_shear[..n], row_lens())
+            .into_iter()
+            .zip(split_by(&mut nb.top_shear[..n], row_lens()))
+            .zip(split_by(b_fy, b_cut.iter().copied()))
+            .zip(split_by(t_fy, t_cut.iter().copied()));
+        let (b_list, t_list) = (
+            split_by_ref(&nb.bottom, b_cut.iter().copied()),
+            split_by_ref(&nb.top, t_cut.iter().copied()),
+        );
         let parts: Vec<_> = split_by(&mut p.fx[..n], row_lens())
             .into_iter()
             .zip(split_by(&mut p.fy[..n], row_lens()))
             .zip(split_by(&mut p.torque[..n], row_lens()))
             .zip(shear)
-            .map(|(((fx, fy), tq), shear)| (fx, fy, tq, shear))
+            .zip(plate_parts)
+            .zip(b_list.into_iter().zip(t_list))
+            .map(|(((((fx, fy), tq), shear), plate), lists)| (fx, fy, tq, shear, plate, lists))
             .collect();
         let mass = &p.mass[..n];
-        found.par_extend(
-            parts
-                .into_par_iter()
-                .enumerate()
-                .map(|(c, (fx, fy, tq, shear))| {
-                    let first = plan.rows[c];
-                    let f = Forces { fx, fy, tq, first };
-                    let mass = &mass[first..first + f.fx.len()];
-                    let block = BlockJob {
-                        c,
-                        shear,
-                        ext,
-                        f,
-                        mass,
-                        g,
-                    };
-                    block_pairs::<FRICTION, false, ONSET, true>(&v, &law, &t, block).0
-                }),
-        );
+        let done: Vec<_> = parts
+            .into_par_iter()
+            .enumerate()
+            .map(|(c, (fx, fy, tq, shear, plate, lists))| {
+                let (first, len) = (plan.rows[c], fx.len());
+                let f = Forces {
+                    fx: &mut *fx,
+                    fy: &mut *fy,
+                    tq: &mut *tq,
+                    first,
+                };
+                let block = BlockJob {
+                    c,
+                    shear,
+                    ext,
+                    f,
+                    mass: &mass[first..first + len],
+                    g,
+                };
+                let pairs = block_pairs::<FRICTION, false, ONSET, true>(&v, &law, &t, block).0;
+                let mut f = Forces { fx, fy, tq, first };
+                let (((b_shear, t_shear), b_fy), t_fy) = plate;
+                let [bottom, top] = [
+                    (plates[0], lists.0, b_shear, b_fy),
+                    (plates[1], lists.1, t_shear, t_fy),
+                ]
+                .map(|(plate, list, shear, fy)| {
+                    let job = PlateRows { list, shear, fy };
+                    plate_rows(&v, &law, mass, plate, FRICTION, job, &mut f, None)
+                });
+                (pairs, bottom, top)
+            })
+            .collect();
         let worst = found
             .into_iter()
+            .chain(done.iter().map(|d| d.0))
             .fold(0.0, |a, w| if w > a { w } else { a });
         self.found_overlap(worst);
+        // The plates' deepest contacts in list order (bottom, then top), after the pairs'.
+        for d in done.iter().map(|d| d.1).chain(done.iter().map(|d| d.2)) {
+            if d.0 > self.worst_overlap.0 {
+                self.worst_overlap = d;
+            }
+        }
+        let total = |fy: &[f64]| fy.iter().fold(0.0, |t, &f| t + f);
+        let (b_fy, t_fy) = self.plate_fy.split_at(n_b);
+        Some([total(b_fy), total(t_fy)])
     }
 
     /// Record the pair loop's largest overlap ratio, `worst`. The loop keeps the ratio alone
@@ -926,84 +1001,58 @@ impl Simulation {
             .unwrap_or(0)
     }
 
-    /// One plate (`up` = +1 bottom, −1 top) at height `plate_y` moving at `plate_v`: adds its
-    /// forces to its candidates and returns the vertical force it exerts, dyn.
+    /// One plate's contacts with its candidate list, added to the forces; returns the plate's
+    /// total normal force on the particles (dyn, the bottom pressure's numerator). `up` = +1 for
+    /// the bottom plate at `plate_y` (cm), −1 for the top; `plate_v` its speed, cm/s.
     fn plate_forces(&mut self, up: f64, plate_y: f64, plate_v: f64) -> f64 {
-        let dt = self.dt;
-        let inv_dt = 1.0 / dt;
-        let law = self.law;
-        let friction = self.rotates();
+        let plate = PlateJob {
+            up,
+            y: plate_y,
+            v: plate_v,
+        };
+        let (law, friction, n) = (self.law, self.rotates(), self.p.len());
         let p = &mut self.p;
         let (list, shear) = if up > 0.0 {
             (&self.nb.bottom, &mut self.nb.bottom_shear)
         } else {
             (&self.nb.top, &mut self.nb.top_shear)
         };
-        let mut total = 0.0;
-        let mut ledger = Ledger::default();
-        for &i in list {
-            let i = i as usize;
-            let (a, m) = (p.radius[i], p.mass[i]);
-            let (vx, vy) = (p.x.r[1][i] * inv_dt, p.y.r[1][i] * inv_dt);
-            let w = if friction {
-                p.theta.r[1][i] * inv_dt
-            } else {
-                0.0
-            };
-            let old = shear[i];
-            match plate_contact(
-                &law,
-                up,
-                p.y.r[0][i],
-                vx,
-                vy,
-                w,
-                a,
-                m,
-                plate_y,
-                plate_v,
-                old,
-                dt,
-            ) {
-                Some(f) => {
-                    p.fx[i] += f.fx;
-                    p.fy[i] += f.fy;
-                    p.torque[i] += f.torque;
-                    shear[i] = f.shear;
-                    total += f.fy;
-                    let ratio = (a - up * (p.y.r[0][i] - plate_y)) / a;
-                    if ratio > self.worst_overlap.0 {
-                        self.worst_overlap = (ratio, i);
-                    }
-                    if self.ledger.is_some() {
-                        let slip = up * vx + a * w;
-                        let f_s = f.fx * up;
-                        ledger.add_contact(
-                            &law,
-                            m,
-                            up * (vy - plate_v),
-                            slip,
-                            f_s,
-                            old,
-                            f.shear,
-                            dt,
-                        );
-                        ledger.plate_work += f.fy * plate_v * dt;
-                    }
-                }
-                None => {
-                    if self.ledger.is_some() {
-                        ledger.friction += 0.5 * law.k_s * shear[i] * shear[i];
-                    }
-                    shear[i] = 0.0;
-                }
-            }
+        let mut fy = std::mem::take(&mut self.plate_fy);
+        fy.clear();
+        fy.resize(list.len(), 0.0);
+        let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, self.width, self.dt);
+        let mut f = Forces {
+            fx: &mut p.fx[..n],
+            fy: &mut p.fy[..n],
+            tq: &mut p.torque[..n],
+            first: 0,
+        };
+        let mut ledger = self.ledger.map(|_| Ledger::default());
+        let job = PlateRows {
+            list,
+            shear: &mut shear[..n],
+            fy: &mut fy,
+        };
+        let worst = plate_rows(
+            &v,
+            &law,
+            &p.mass,
+            plate,
+            friction,
+            job,
+            &mut f,
+            ledger.as_mut(),
+        );
+        if worst.0 > self.worst_overlap.0 {
+            self.worst_overlap = worst;
         }
-        if let Some(l) = self.ledger.as_mut() {
-            l.damping += ledger.damping;
-            l.friction += ledger.friction;
-            l.plate_work += ledger.plate_work;
+        if let (Some(l), Some(total)) = (ledger, self.ledger.as_mut()) {
+            total.damping += l.damping;
+            total.friction += l.friction;
+            total.plate_work += l.plate_work;
         }
+        let total = fy.iter().fold(0.0, |t, &f| t + f);
+        self.plate_fy = fy;
         total
     }
 
@@ -1554,6 +1603,78 @@ struct Tables<'a> {
     nbr: &'a [u32],
     pair_me: &'a [f64],
     plan: &'a Plan,
+}
+
+/// A plate as the force loops see it: `up` = +1 for the bottom plate (n̂ = +ŷ), −1 for the top;
+/// its height `y` (cm) and speed `v` (cm/s).
+#[derive(Clone, Copy)]
+struct PlateJob {
+    up: f64,
+    y: f64,
+    v: f64,
+}
+
+/// A plate's candidates within one block of particles (the block of the [`Forces`] they go
+/// to): their numbers (increasing), the plate's δs of the block's particles (indexed like the
+/// forces, from `first`), and where each candidate's F_y goes (0 without contact).
+struct PlateRows<'a> {
+    list: &'a [u32],
+    shear: &'a mut [f64],
+    fy: &'a mut [f64],
+}
+
+/// The plate's contacts with its candidates (the wall law, [`plate_contact`]) added to their
+/// forces in list order; returns the largest overlap / radius and the first candidate at it
+/// ((0, 0) without contact). The ledger, when given, receives the contacts' dissipation and
+/// the plate's work.
+#[allow(clippy::too_many_arguments)]
+fn plate_rows(
+    v: &PairView,
+    law: &CundallStrack,
+    mass: &[f64],
+    plate: PlateJob,
+    friction: bool,
+    job: PlateRows,
+    f: &mut Forces,
+    mut ledger: Option<&mut Ledger>,
+) -> (f64, usize) {
+    let (dt, inv_dt, up) = (v.dt, v.inv_dt, plate.up);
+    let mut worst = (0.0, 0);
+    for (&i, fy) in job.list.iter().zip(job.fy.iter_mut()) {
+        let i = i as usize;
+        let k = i - f.first;
+        let (a, m) = (v.rad[i], mass[i]);
+        let (vx, vy) = (v.x1[i] * inv_dt, v.y1[i] * inv_dt);
+        let w = if friction { v.w1[i] * inv_dt } else { 0.0 };
+        let old = job.shear[k];
+        let y = v.y0[i];
+        match plate_contact(law, up, y, vx, vy, w, a, m, plate.y, plate.v, old, dt) {
+            Some(c) => {
+                f.fx[k] += c.fx;
+                f.fy[k] += c.fy;
+                f.tq[k] += c.torque;
+                job.shear[k] = c.shear;
+                *fy = c.fy;
+                let ratio = (a - up * (y - plate.y)) / a;
+                if ratio > worst.0 {
+                    worst = (ratio, i);
+                }
+                if let Some(l) = ledger.as_deref_mut() {
+                    let f_s = c.fx * up;
+                    let (v_n, slip) = (up * (vy - plate.v), up * vx + a * w);
+                    l.add_contact(law, m, v_n, slip, f_s, old, c.shear, dt);
+                    l.plate_work += c.fy * plate.v * dt;
+                }
+            }
+            None => {
+                if let Some(l) = ledger.as_deref_mut() {
+                    l.friction += 0.5 * law.k_s * old * old;
+                }
+                job.shear[k] = 0.0;
+            }
+        }
+    }
+    worst
 }
 
 /// One block's share of the force arrays: particles `first..first + fx.len()`.
@@ -2160,6 +2281,18 @@ fn split_by<T>(v: &mut [T], lens: impl Iterator<Item = usize>) -> Vec<&mut [T]> 
     let mut rest = v;
     for len in lens {
         let (now, later) = std::mem::take(&mut rest).split_at_mut(len);
+        out.push(now);
+        rest = later;
+    }
+    out
+}
+
+/// `v` cut into consecutive pieces of the given lengths, to read.
+fn split_by_ref<T>(v: &[T], lens: impl Iterator<Item = usize>) -> Vec<&[T]> {
+    let mut out = Vec::new();
+    let mut rest = v;
+    for len in lens {
+        let (now, later) = rest.split_at(len);
         out.push(now);
         rest = later;
     }

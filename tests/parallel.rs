@@ -27,6 +27,8 @@ fn state_bits(sim: &Simulation) -> Vec<u64> {
         .iter()
         .flat_map(|g| g.r.iter().flatten().map(|v| v.to_bits()))
         .chain(sim.nb.shear.iter().map(|v| v.to_bits()))
+        .chain(sim.nb.bottom_shear.iter().map(|v| v.to_bits()))
+        .chain(sim.nb.top_shear.iter().map(|v| v.to_bits()))
         .collect()
 }
 
@@ -59,6 +61,14 @@ fn parallel_pair_loop_is_bit_identical_to_serial() {
         );
         assert_eq!(state_bits(&serial), state_bits(&par), "{threads} threads");
         assert_eq!(serial.bottom_force.to_bits(), par.bottom_force.to_bits());
+        // (The blocks take their own plate contacts: the deepest one is still the serial one.)
+        assert!(par.bottom_force > 0.0, "the bed should rest on the plate");
+        let (a, b) = (serial.worst_overlap, par.worst_overlap);
+        assert_eq!(
+            (a.0.to_bits(), a.1),
+            (b.0.to_bits(), b.1),
+            "{threads} threads"
+        );
     }
 }
 
