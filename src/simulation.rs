@@ -876,15 +876,16 @@ impl Simulation {
                 &mut self.ext_buf,
                 plan.ext_start.windows(2).map(|e| e[1] - e[0]),
             );
-            found.par_extend(
-                shear
-                    .par_iter_mut()
-                    .zip(ext)
-                    .enumerate()
-                    .map(|(c, (shear, ext))| {
-                        crossing_pairs::<FRICTION, ONSET>(&v, &law, &t, c, shear, ext)
-                    }),
-            );
+            let cross = |(c, (shear, ext)): (usize, (&mut &mut [f64], &mut [[f64; 3]]))| {
+                crossing_pairs::<FRICTION, ONSET>(&v, &law, &t, c, shear, ext)
+            };
+            // Tens of pairs take less than handing them to the other threads and waiting for
+            // them (the same values either way: each pair's force is its own).
+            if plan.ext_k.len() < CROSSING_ON_THREADS {
+                found.extend(shear.iter_mut().zip(ext).enumerate().map(cross));
+            } else {
+                found.par_extend(shear.par_iter_mut().zip(ext).enumerate().map(cross));
+            }
         }
         let ext = &self.ext_buf[..];
         // Each block also takes its particles' plate contacts once its pairs are done (a
@@ -2274,6 +2275,12 @@ fn busy_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
         r
     })
 }
+
+/// From this many pairs crossing a block boundary the parallel pair loop evaluates them on all
+/// threads (its pass 1), below on the calling thread. Two threads at N = 10⁴: 6–1,484 crossing
+/// pairs per build in the relaxation (median 30); the pass took 5–6 µs a step on both threads
+/// (mostly the hand-over), 4.1 on one (scratch timers; the settled bed's 1.5–2.6 → 1.1 µs).
+const CROSSING_ON_THREADS: usize = 512;
 
 /// `v` cut into consecutive pieces of the given lengths.
 fn split_by<T>(v: &mut [T], lens: impl Iterator<Item = usize>) -> Vec<&mut [T]> {
