@@ -86,8 +86,38 @@ pub fn spatial_order(x: &[f64], y: &[f64], width: f64, reach: f64) -> Vec<u32> {
         let cy = ((y[i] - y_min) / reach) as u64;
         (cx, cy)
     };
-    let mut order: Vec<u32> = (0..x.len() as u32).collect();
-    order.sort_by_key(|&i| (key(i as usize), i));
+    let keys: Vec<(u64, u64)> = (0..x.len()).map(key).collect();
+    let ny = keys
+        .iter()
+        .map(|k| k.1)
+        .max()
+        .map_or(1, |m| m.saturating_add(1));
+    let n = x.len() as u64;
+    if nx.saturating_mul(ny) > 8 * n.max(1) {
+        // (A few particles far above the bed would make the cell count explode: sort instead.)
+        let mut order: Vec<u32> = (0..n as u32).collect();
+        order.sort_unstable_by_key(|&i| (keys[i as usize], i));
+        return order;
+    }
+    // A counting sort by cell (column-major), stable in the particle number: the order by
+    // (column, row, number) in O(N) — the comparison sort took ≈ 2 ms at N = 10⁴ in a falling
+    // bed, where each renumbering reorders much.
+    let cell: Vec<usize> = keys
+        .iter()
+        .map(|&(cx, cy)| (cx * ny + cy) as usize)
+        .collect();
+    let mut first = vec![0u32; (nx * ny) as usize + 1];
+    for &c in &cell {
+        first[c + 1] += 1;
+    }
+    for c in 1..first.len() {
+        first[c] += first[c - 1];
+    }
+    let mut order = vec![0u32; x.len()];
+    for (i, &c) in cell.iter().enumerate() {
+        order[first[c] as usize] = i as u32;
+        first[c] += 1;
+    }
     order
 }
 
@@ -569,6 +599,36 @@ impl Neighbors {
 mod tests {
     use super::*;
     use crate::rng::Rng;
+
+    /// Truth: the spatial order is the order by (column of cells, row of cells, particle
+    /// number) by definition; a plain sort of those keys, written out here, must agree — for a
+    /// bed and for one with a particle far above it (the path without a cell count).
+    #[test]
+    fn spatial_order_is_by_column_row_and_number() {
+        let mut rng = Rng::new(7);
+        let (n, width, reach) = (3000, 10.0, 0.34);
+        let mut x: Vec<f64> = (0..n).map(|_| rng.uniform() * width).collect();
+        let mut y: Vec<f64> = (0..n).map(|_| 0.1 + rng.uniform() * 2.0).collect();
+        x[5] = width - 1e-12; // the last column's edge
+        for tall in [false, true] {
+            if tall {
+                y[17] = 1.0e4;
+            }
+            let y_min = y.iter().cloned().fold(f64::INFINITY, f64::min);
+            let nx = (width / reach).floor();
+            let key = |i: usize| {
+                let cx = ((x[i] / width * nx) as u64).min(nx as u64 - 1);
+                ((cx, ((y[i] - y_min) / reach) as u64), i)
+            };
+            let mut want: Vec<usize> = (0..n).collect();
+            want.sort_by_key(|&i| key(i));
+            let got: Vec<usize> = spatial_order(&x, &y, width, reach)
+                .into_iter()
+                .map(|i| i as usize)
+                .collect();
+            assert_eq!(got, want, "tall = {tall}");
+        }
+    }
 
     /// The Verlet table holds exactly the pairs a brute-force search finds.
     #[test]
