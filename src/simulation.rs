@@ -40,9 +40,9 @@ pub struct Simulation {
     /// N = 10⁴ two threads then gained nothing (BENCHMARKS.md, "Two cores").
     pub parallel_min: usize,
     /// From this many particles the pair loop visits the pairs that touched at the last build
-    /// first ([`Plan`]) and may run on several threads; below, it runs the rows in table order
-    /// on one thread, which is faster while the CPU can learn which listed pairs touch. The
-    /// order of summation follows this choice (not the thread count): results are
+    /// first (the parallel loop's plan) and may run on several threads; below, it runs the rows
+    /// in table order on one thread, which is faster while the CPU can learn which listed pairs
+    /// touch. The order of summation follows this choice (not the thread count): results are
     /// bit-identical for any number of threads either way, but not between the two orders. Not
     /// kept in checkpoints (a restored run takes the default, as `grainbox run` always does).
     pub touching_first_from: usize,
