@@ -892,11 +892,13 @@ impl Simulation {
         // particle's pair forces are then complete): the plates' candidate lists are sorted, so
         // each block's are one piece of them. Serially, after the loop, they cost twice as much
         // on two threads as on one (the block's force lines travel to the other core and back).
-        let cut = |list: &[u32]| -> Vec<usize> {
-            let at = |r: usize| list.partition_point(|&i| (i as usize) < r);
-            plan.rows.windows(2).map(|r| at(r[1]) - at(r[0])).collect()
+        // Where each block's candidates start in the plates' lists (and where the lists end).
+        let at = |list: &[u32]| -> Vec<usize> {
+            let start = |r: usize| list.partition_point(|&i| (i as usize) < r);
+            plan.rows.iter().map(|&r| start(r)).collect()
         };
-        let (b_cut, t_cut) = (cut(&nb.bottom), cut(&nb.top));
+        let (b_at, t_at) = (at(&nb.bottom), at(&nb.top));
+        let lens = |at: &[usize]| at.windows(2).map(|w| w[1] - w[0]).collect::<Vec<_>>();
         let n_b = nb.bottom.len();
         self.plate_fy.clear();
         self.plate_fy.resize(n_b + nb.top.len(), 0.0);
@@ -904,26 +906,22 @@ impl Simulation {
         let plate_parts = split_by(&mut nb.bottom_shear[..n], row_lens())
             .into_iter()
             .zip(split_by(&mut nb.top_shear[..n], row_lens()))
-            .zip(split_by(b_fy, b_cut.iter().copied()))
-            .zip(split_by(t_fy, t_cut.iter().copied()));
-        let (b_list, t_list) = (
-            split_by_ref(&nb.bottom, b_cut.iter().copied()),
-            split_by_ref(&nb.top, t_cut.iter().copied()),
-        );
+            .zip(split_by(b_fy, lens(&b_at).into_iter()))
+            .zip(split_by(t_fy, lens(&t_at).into_iter()));
+        let (bottom, top) = (&nb.bottom[..], &nb.top[..]);
         let parts: Vec<_> = split_by(&mut p.fx[..n], row_lens())
             .into_iter()
             .zip(split_by(&mut p.fy[..n], row_lens()))
             .zip(split_by(&mut p.torque[..n], row_lens()))
             .zip(shear)
             .zip(plate_parts)
-            .zip(b_list.into_iter().zip(t_list))
-            .map(|(((((fx, fy), tq), shear), plate), lists)| (fx, fy, tq, shear, plate, lists))
+            .map(|((((fx, fy), tq), shear), plate)| (fx, fy, tq, shear, plate))
             .collect();
         let mass = &p.mass[..n];
         let done: Vec<_> = parts
             .into_par_iter()
             .enumerate()
-            .map(|(c, (fx, fy, tq, shear, plate, lists))| {
+            .map(|(c, (fx, fy, tq, shear, plate))| {
                 let (first, len) = (plan.rows[c], fx.len());
                 let f = Forces {
                     fx: &mut *fx,
@@ -943,8 +941,8 @@ impl Simulation {
                 let mut f = Forces { fx, fy, tq, first };
                 let (((b_shear, t_shear), b_fy), t_fy) = plate;
                 let [bottom, top] = [
-                    (plates[0], lists.0, b_shear, b_fy),
-                    (plates[1], lists.1, t_shear, t_fy),
+                    (plates[0], &bottom[b_at[c]..b_at[c + 1]], b_shear, b_fy),
+                    (plates[1], &top[t_at[c]..t_at[c + 1]], t_shear, t_fy),
                 ]
                 .map(|(plate, list, shear, fy)| {
                     let job = PlateRows { list, shear, fy };
@@ -964,9 +962,8 @@ impl Simulation {
                 self.worst_overlap = d;
             }
         }
-        let total = |fy: &[f64]| fy.iter().fold(0.0, |t, &f| t + f);
         let (b_fy, t_fy) = self.plate_fy.split_at(n_b);
-        Some([total(b_fy), total(t_fy)])
+        Some([sum_in_order(b_fy), sum_in_order(t_fy)])
     }
 
     /// Record the pair loop's largest overlap ratio, `worst`. The loop keeps the ratio alone
@@ -1052,7 +1049,7 @@ impl Simulation {
             total.friction += l.friction;
             total.plate_work += l.plate_work;
         }
-        let total = fy.iter().fold(0.0, |t, &f| t + f);
+        let total = sum_in_order(&fy);
         self.plate_fy = fy;
         total
     }
@@ -2294,16 +2291,10 @@ fn split_by<T>(v: &mut [T], lens: impl Iterator<Item = usize>) -> Vec<&mut [T]> 
     out
 }
 
-/// `v` cut into consecutive pieces of the given lengths, to read.
-fn split_by_ref<T>(v: &[T], lens: impl Iterator<Item = usize>) -> Vec<&[T]> {
-    let mut out = Vec::new();
-    let mut rest = v;
-    for len in lens {
-        let (now, later) = rest.split_at(len);
-        out.push(now);
-        rest = later;
-    }
-    out
+/// The plain sum from the first value to the last (the serial loops' order, so that every path
+/// that sums the same values gets the same bits).
+fn sum_in_order(v: &[f64]) -> f64 {
+    v.iter().fold(0.0, |t, &x| t + x)
 }
 
 /// Particles per task of the parallel elementwise loops: one block per thread (the blocks never
