@@ -1,11 +1,12 @@
 //! One thread against all threads, on the same bed in one process (a bench binary, not criterion).
 //!
 //! `cargo bench --bench threads` (environment, all optional: `NS="2000 10000"` particle counts,
-//! `ROUNDS=5` alternating rounds, `RELAX=30000` settling steps, `THREADS=2` the second pool).
+//! `ROUNDS=5` alternating rounds, `RELAX=30000` settling steps, `THREADS=2` the second pool,
+//! `WORK=4000000` particle-steps per round and copy — longer rounds average the host's moods).
 //!
 //! For each N: the paper's scene (configs/lee_A0.01_f100.toml, W = N/100, a ~20-layer bed) is
 //! settled with fixed plates and driven for one cycle; the state is then cloned, and the two copies
-//! step in turn, C steps each (about 4e6 particle-steps, in batches of 20 as between two samples
+//! step in turn, C steps each (about WORK particle-steps, in batches of 20 as between two samples
 //! of a run: `Simulation::advance`), one on a 1-thread rayon pool and one on
 //! a THREADS-thread pool, ROUNDS times: A B A B … so that the shared host's changing speed hits
 //! both alike. Printed: the median ns per particle-step of each, the speed-up of every round (A
@@ -57,7 +58,7 @@ fn main() {
             .unwrap_or_else(|_| panic!("NS must hold particle counts (got {n:?})"));
         let base = settled(n, relax);
         let (mut a, mut b) = (base.clone(), base);
-        let steps = (4_000_000 / n).max(200) / 20 * 20;
+        let steps = (number("WORK", 4_000_000) / n).max(200) / 20 * 20;
         let (mut ta, mut tb, mut ratio) = (vec![], vec![], vec![]);
         for _ in 0..rounds {
             let t = Instant::now();
