@@ -7,6 +7,12 @@
 //! `ROUNDS=3` alternating rounds). Printed per N: µs per pass on one and two threads (medians)
 //! and the speed-up of each round's pair. BENCHMARKS.md, "Ninth round", uses it to tell what the
 //! corrector's memory traffic allows from what the threading costs.
+//!
+//! Then what handing a parallel region to the second thread costs by itself: a region of two
+//! near-empty blocks, (a) split by rayon to a helper that waits busily in `rayon::yield_now`
+//! (how the engine's step runs, `busy_pool` in src/simulation.rs), (b) published to a persistent
+//! helper that spins on a counter (a team with a spin barrier), (c) both blocks on the calling
+//! thread. Printed: µs per region, medians over the rounds ("Tenth round").
 
 use grainbox::integrate::{correct_predict_block, predict_block, Gear};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -65,6 +71,71 @@ fn timed(n: usize, threads: usize, reps: usize, fused: bool) -> f64 {
     start.elapsed().as_secs_f64() * 1e6 / reps as f64
 }
 
+/// A block's near-empty work (a few dozen ns), kept from being optimised away.
+fn tiny(c: usize, r: usize) -> u64 {
+    let mut a = (r * 2 + c) as u64;
+    for k in 0..32 {
+        a = std::hint::black_box(a.wrapping_mul(6364136223846793005).wrapping_add(k));
+    }
+    a
+}
+
+/// µs per two-block region over `reps` regions: `how` = 0 rayon with a busy helper, 1 a spinning
+/// persistent helper, 2 the calling thread alone.
+fn hand_over(how: usize, reps: usize) -> f64 {
+    use std::sync::atomic::AtomicBool;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .expect("a two-thread pool");
+    let (stop, epoch, done) = (
+        AtomicBool::new(false),
+        AtomicUsize::new(0),
+        AtomicUsize::new(0),
+    );
+    let mut sum = 0u64;
+    let start = Instant::now();
+    pool.install(|| {
+        rayon::scope(|s| {
+            if how < 2 {
+                s.spawn(|_| {
+                    let mut seen = 0;
+                    while !stop.load(Ordering::Acquire) {
+                        let e = epoch.load(Ordering::Acquire);
+                        if how == 1 && e != seen {
+                            seen = e;
+                            std::hint::black_box(tiny(1, e));
+                            done.fetch_add(1, Ordering::AcqRel);
+                        } else if rayon::yield_now() != Some(rayon::Yield::Executed) {
+                            std::hint::spin_loop();
+                        }
+                    }
+                });
+            }
+            for r in 0..reps {
+                sum += match how {
+                    0 => {
+                        let (a, b) = rayon::join(|| tiny(0, r), || tiny(1, r));
+                        a ^ b
+                    }
+                    1 => {
+                        epoch.store(r + 1, Ordering::Release);
+                        let a = tiny(0, r);
+                        while done.load(Ordering::Acquire) < r + 1 {
+                            std::hint::spin_loop();
+                        }
+                        a
+                    }
+                    _ => tiny(0, r) ^ tiny(1, r),
+                };
+            }
+            stop.store(true, Ordering::Release);
+        })
+    });
+    std::hint::black_box(sum);
+    start.elapsed().as_secs_f64() * 1e6 / reps as f64
+}
+
 fn main() {
     let rounds = number("ROUNDS", 3).max(1);
     let ns = std::env::var("NS").unwrap_or_else(|_| "10000 30000".to_string());
@@ -91,5 +162,23 @@ fn main() {
                 ratios.join(" / ")
             );
         }
+    }
+    println!();
+    println!("| region of two near-empty blocks | µs per region (median) | per round |");
+    println!("|---|---|---|");
+    let names = [
+        "rayon::join, helper busy in rayon::yield_now (the engine's step)",
+        "persistent helper spinning on a counter (spin barrier)",
+        "both blocks on the calling thread",
+    ];
+    let mut times: Vec<Vec<f64>> = vec![Vec::new(); 3];
+    for _ in 0..rounds {
+        for (how, t) in times.iter_mut().enumerate() {
+            t.push(hand_over(how, 200_000));
+        }
+    }
+    for (name, mut t) in names.iter().zip(times) {
+        let each: Vec<String> = t.iter().map(|v| format!("{v:.3}")).collect();
+        println!("| {name} | {:.3} | {} |", median(&mut t), each.join(" / "));
     }
 }
