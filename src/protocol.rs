@@ -13,7 +13,8 @@ use crate::wall::Plates;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-/// From this many particles on, the protocol renumbers them spatially every 16 Verlet builds.
+/// From this many particles on, the protocol renumbers them spatially once they are inserted
+/// and then every 16 Verlet builds.
 pub const SORT_MIN_PARTICLES: usize = 1000;
 
 /// Area fraction of the loose insertion band (random sequential insertion jams near 0.55).
@@ -196,11 +197,20 @@ pub fn insert(scene: &Scene, rng: &mut Rng) -> Result<Particles, RunError> {
     ))
 }
 
-/// Build the simulation of a scene: insertion with the scene's seed, plates fixed.
+/// Build the simulation of a scene: insertion with the scene's seed, plates fixed; from
+/// [`SORT_MIN_PARTICLES`] on, the particles numbered in spatial order.
 pub fn build(scene: &Scene) -> Result<Simulation, RunError> {
     let mut rng = Rng::new(scene.run.seed);
     let p = insert(scene, &mut rng)?;
-    Ok(assemble(scene, p))
+    let mut sim = assemble(scene, p);
+    // The insertion order is random in space: renumber now, not at the 16th build. (Until then,
+    // at N = 10⁴ on two threads, ≈ 1,450 pairs per build crossed the blocks' boundary, ≈ 10
+    // after it, and those 16 builds span 24 % of a 20,000-step relaxation: BENCHMARKS.md,
+    // "Tenth round".)
+    if sim.sort_every > 0 {
+        sim.sort_spatially();
+    }
+    Ok(sim)
 }
 
 /// The simulation of a scene around given particles: the scene's law, plates (fixed), geometry,

@@ -14,6 +14,27 @@ fn quick(sets: &[&str]) -> Scene {
     .unwrap()
 }
 
+/// A large bed leaves `build` numbered in spatial order (insertion places disks at random, and
+/// the periodic renumbering would first come at the 16th Verlet build); a small one keeps its
+/// insertion order.
+#[test]
+fn a_large_bed_starts_in_spatial_order() {
+    for (n, w, sorted) in [("2000", "20.0", true), ("500", "5.0", false)] {
+        let scene = quick(&[&format!("particles.count={n}"), &format!("box.width={w}")]);
+        let sim = protocol::build(&scene).unwrap();
+        let p = &sim.p;
+        let a_max = p.radius.iter().cloned().fold(0.0, f64::max);
+        let order = grainbox::neighbor::spatial_order(
+            &p.x.r[0],
+            &p.y.r[0],
+            sim.width,
+            2.0 * a_max + sim.nb.skin,
+        );
+        let in_order = order.iter().enumerate().all(|(k, &i)| i as usize == k);
+        assert_eq!(in_order, sorted, "N = {n}");
+    }
+}
+
 /// Insertion scales with N/W: 10⁴ disks in W = 100 are placed without overlap above the plate.
 #[test]
 fn insertion_scales_with_n_over_w_and_never_overlaps() {
