@@ -13,7 +13,12 @@ fn bed(n: usize) -> Simulation {
         &sets,
     )
     .expect("valid scene");
-    let mut sim = protocol::build(&scene).expect("insertion");
+    // Inserted and assembled without `build`'s spatial renumbering: the insertion's random
+    // order makes hundreds of pairs cross the blocks' boundaries (the crossing pass then runs on
+    // the threads too) and gives the renumbering test something to reorder.
+    let mut rng = grainbox::rng::Rng::new(scene.run.seed);
+    let p = protocol::insert(&scene, &mut rng).expect("insertion");
+    let mut sim = protocol::assemble(&scene, p);
     sim.sort_every = 0;
     // The plan's visits (the order of large beds, the only one that runs on several threads),
     // also at these test sizes.
