@@ -2274,10 +2274,10 @@ fn busy_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
 }
 
 /// From this many pairs crossing a block boundary the parallel pair loop evaluates them on all
-/// threads (its pass 1), below on the calling thread. Two threads at N = 10⁴: 6–1,484 crossing
-/// pairs per build in the relaxation (median 30); the pass took 5–6 µs a step on both threads
+/// threads (its pass 1), below on the calling thread. Two threads at N = 10⁴ in spatial order:
+/// 6–47 crossing pairs per build in the relaxation; the pass took 5–6 µs a step on both threads
 /// (a region waits for its slower block), 4.1 on one (scratch timers; the settled bed's 1.5–2.6
-/// → 1.1 µs).
+/// → 1.1 µs). A bed in random order (≈ 1,450 at N = 10⁴) takes the threads.
 const CROSSING_ON_THREADS: usize = 512;
 
 /// `v` cut into consecutive pieces of the given lengths.
