@@ -106,19 +106,27 @@ pub fn spatial_order(x: &[f64], y: &[f64], width: f64, reach: f64) -> Vec<u32> {
         .iter()
         .map(|&(cx, cy)| (cx * ny + cy) as usize)
         .collect();
-    let mut first = vec![0u32; (nx * ny) as usize + 1];
-    for &c in &cell {
-        first[c + 1] += 1;
+    by_cell(&cell, (nx * ny) as usize).1
+}
+
+/// The particles 0..n grouped by cell (`cells[i]` < `ncell`), in increasing number within a
+/// cell (a counting sort): where each cell's run starts in the order (`ncell` + 1 entries, the
+/// last = n) and the order itself.
+fn by_cell(cells: &[usize], ncell: usize) -> (Vec<u32>, Vec<u32>) {
+    let mut start = vec![0u32; ncell + 1];
+    for &c in cells {
+        start[c + 1] += 1;
     }
-    for c in 1..first.len() {
-        first[c] += first[c - 1];
+    for c in 0..ncell {
+        start[c + 1] += start[c];
     }
-    let mut order = vec![0u32; x.len()];
-    for (i, &c) in cell.iter().enumerate() {
-        order[first[c] as usize] = i as u32;
-        first[c] += 1;
+    let mut fill = start.clone();
+    let mut order = vec![0u32; cells.len()];
+    for (i, &c) in cells.iter().enumerate() {
+        order[fill[c] as usize] = i as u32;
+        fill[c] += 1;
     }
-    order
+    (start, order)
 }
 
 /// The rows 0..n cut into one consecutive piece per rayon thread when `parallel` (and there are
@@ -455,25 +463,13 @@ impl Neighbors {
             cx * ny + cy
         };
         let ncell = nx * ny;
-        let mut count = vec![0u32; ncell + 1];
         let cells: Vec<usize> = if parallel && rayon::current_num_threads() > 1 {
             use rayon::prelude::*;
             (0..n).into_par_iter().map(cell_of).collect()
         } else {
             (0..n).map(cell_of).collect()
         };
-        for &c in &cells {
-            count[c + 1] += 1;
-        }
-        for c in 0..ncell {
-            count[c + 1] += count[c];
-        }
-        let mut fill = count.clone();
-        let mut sorted = vec![0u32; n];
-        for (i, &c) in cells.iter().enumerate() {
-            sorted[fill[c] as usize] = i as u32;
-            fill[c] += 1;
-        }
+        let (count, sorted) = by_cell(&cells, ncell);
 
         let (skin, width) = (self.skin, dom.width);
         // Rows `rows` of the table: partners appended to `nbr`, each row's end to `ends`.
