@@ -2327,15 +2327,17 @@ unsafe fn finite_avx2(v: &[f64]) -> bool {
 #[inline(always)]
 #[allow(clippy::eq_op)] // x − x is the point: 0 or NaN
 fn finite_lanes(v: &[f64]) -> bool {
-    let mut acc = [0.0f64; 4];
-    let mut it = v.chunks_exact(4);
+    // Sixteen lanes, so that four vectors add side by side: with four (one AVX2 vector) the
+    // loop waited on one addition's latency per four values (≈ 2.5 % of a step at N = 1,000).
+    let mut acc = [0.0f64; 16];
+    let mut it = v.chunks_exact(16);
     for c in &mut it {
-        for l in 0..4 {
+        for l in 0..16 {
             acc[l] += c[l] - c[l];
         }
     }
     let rest: f64 = it.remainder().iter().map(|x| x - x).sum();
-    (acc[0] + acc[1] + acc[2] + acc[3] + rest) == 0.0
+    acc.iter().sum::<f64>() + rest == 0.0
 }
 
 /// Wrap by one period W (cm) every x that left [0, W); true when some x is still outside.
