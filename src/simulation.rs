@@ -1326,7 +1326,10 @@ impl Frame {
     fn of(geo: [f64; 4], ai: f64, aj: f64) -> Frame {
         let [dx, dy, d2, sum] = geo;
         let d = d2.sqrt();
-        let inv_d = 1.0 / d;
+        // 1/d as d/d²: the division no longer waits for the square root, which shortens a
+        // contact's longest chain of latencies (1.07–1.10× a whole step at N = 1,000, 1.04× at
+        // 10⁴, BENCHMARKS.md "Eleventh round"); within 2 ulp of 1/d.
+        let inv_d = d * (1.0 / d2);
         let overlap = sum - d;
         Frame {
             nx: dx * inv_d,

@@ -893,20 +893,29 @@ fn momentum_y(sim: &Simulation) -> f64 {
 /// (Newton's second law for the whole bed: the disk–disk forces cancel in pairs).
 #[test]
 fn static_bed_pressure_equals_weight() {
-    // quick.toml: N = 100 disks, W = 1; relax with fixed plates for the paper's 1e5 steps, then
-    // average over 1e5 steps (0.5 s, many periods of the bed's slow elastic breathing mode).
-    let (relax, avg) = (100_000, 100_000);
+    // quick.toml: N = 100 disks, W = 1; relax with fixed plates for the paper's 1e5 steps, and
+    // on in pieces of 1e4 while a disk still moves (22 of 24 seeds are at rest after 1e5 steps,
+    // the others by 1.4e5: a late rattler), then average over 1e5 steps (0.5 s, many periods of
+    // the bed's slow elastic breathing mode).
+    let avg = 100_000;
     let scene = Scene::from_toml(include_str!("../configs/quick.toml"), Origin::Default, &[])
         .expect("quick.toml");
     assert!(scene.drive.amplitude > 0.0 && scene.geometry.gravity == G);
     let mut sim = grainbox::protocol::build(&scene).expect("insertion");
-    for _ in 0..relax {
-        sim.step();
+    let speed = |sim: &Simulation| {
+        (0..sim.p.len())
+            .map(|i| sim.velocity(i).0.hypot(sim.velocity(i).1))
+            .fold(0.0, f64::max)
+    };
+    let mut relax = 0;
+    while relax < 100_000 || (speed(&sim) >= 0.5 && relax < 300_000) {
+        for _ in 0..10_000 {
+            sim.step();
+        }
+        relax += 10_000;
     }
     assert!(sim.plates.drive_start.is_none(), "plates must stay fixed");
-    let v_max = (0..sim.p.len())
-        .map(|i| sim.velocity(i).0.hypot(sim.velocity(i).1))
-        .fold(0.0, f64::max);
+    let v_max = speed(&sim);
     let p0 = momentum_y(&sim);
     let mut sum = 0.0;
     for _ in 0..avg {
