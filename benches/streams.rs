@@ -52,10 +52,10 @@ fn timed(n: usize, threads: usize, reps: usize, fused: bool) -> f64 {
                 let r = c * b..c * b + x[0].len();
                 let (f, m) = (&force[r.clone()], &inv_mass[r]);
                 for rep in 0..reps {
-                    for (g, wrap) in [(&mut x, Some(1e9)), (&mut y, None), (&mut t, None)] {
+                    for g in [&mut x, &mut y, &mut t] {
                         let g = g.each_mut().map(|v| &mut **v);
                         if fused {
-                            correct_predict_block(g, f, m, 5e-6, wrap);
+                            correct_predict_block(g, f, m, 5e-6);
                         } else {
                             predict_block(g);
                         }

@@ -419,6 +419,8 @@ fn read_state(scene: &Scene, d: &mut Dec) -> DecResult<RunState> {
     {
         return Err("inconsistent neighbour tables".into());
     }
+    // The images follow from the build's positions (`x_ref`), so they are not stored.
+    sim.update_pair_shifts();
     sim.plates.drive_start = d.opt_f64()?;
     sim.time = d.f64()?;
     sim.steps = d.u64()?;

@@ -71,9 +71,24 @@ impl CundallStrack {
         m_e: f64,
         dt: f64,
     ) -> f64 {
+        self.normal_force_step::<ONSET>(overlap, v_n * dt, m_e, self.gamma_n / dt)
+    }
+
+    /// [`CundallStrack::normal_force_as`] per step: `d_n` = v_n dt is the normal approach in
+    /// this step (cm), `damp` = γ_n/dt (1/s²). The pair loop keeps the Gear first orders (rate ×
+    /// dt) as they are, which saves it the conversions to velocities and back.
+    #[inline(always)]
+    pub fn normal_force_step<const ONSET: bool>(
+        &self,
+        overlap: f64,
+        d_n: f64,
+        m_e: f64,
+        damp: f64,
+    ) -> f64 {
         debug_assert_eq!(ONSET, self.onset_correction);
-        // eq. (fn): linear spring plus dashpot on the normal relative velocity, unclipped.
-        let reach = v_n.abs() * dt;
+        // eq. (fn): linear spring plus dashpot on the normal relative velocity (γ_n m_e v_n =
+        // γ_n/dt · m_e · v_n dt), unclipped.
+        let reach = d_n.abs();
         if ONSET && overlap < reach {
             // The contact began (or ends) within this step, τ dt from the force evaluation: the
             // evaluation stands for (½ + τ) dt of dashpot, and the spring's kink at the touch
@@ -82,9 +97,9 @@ impl CundallStrack {
             // velocity Verlet).
             let tau = overlap / reach;
             self.k_n * overlap + 0.5 * self.k_n * reach * (tau - 0.5) * (tau - 0.5)
-                - (0.5 + tau) * self.gamma_n * m_e * v_n
+                - (0.5 + tau) * damp * m_e * d_n
         } else {
-            self.k_n * overlap - self.gamma_n * m_e * v_n
+            self.k_n * overlap - damp * m_e * d_n
         }
     }
 
@@ -125,9 +140,24 @@ impl CundallStrack {
         shear: f64,
         dt: f64,
     ) -> ContactForce {
-        let f_n = self.normal_force_as::<ONSET>(overlap, v_n, m_e, dt);
-        // δs is the total shear displacement of the contact: integrate the slip rate.
-        let shear = shear + slip * dt;
+        self.force_step::<ONSET>(overlap, v_n * dt, slip * dt, m_e, shear, self.gamma_n / dt)
+    }
+
+    /// [`CundallStrack::force_as`] per step (as [`CundallStrack::normal_force_step`]): `d_n` =
+    /// v_n dt and `d_s` = slip × dt (cm, this step's normal approach and slip), `damp` = γ_n/dt.
+    #[inline(always)]
+    pub fn force_step<const ONSET: bool>(
+        &self,
+        overlap: f64,
+        d_n: f64,
+        d_s: f64,
+        m_e: f64,
+        shear: f64,
+        damp: f64,
+    ) -> ContactForce {
+        let f_n = self.normal_force_step::<ONSET>(overlap, d_n, m_e, damp);
+        // δs is the total shear displacement of the contact: add this step's slip.
+        let shear = shear + d_s;
         // eq. (fs): F_s = −sign(δs) min(k_s|δs|, μ|F_n|), written as a clamp (no branches:
         // whether a contact sticks or slides is unpredictable, a mispredicted branch costs more).
         let cap = self.mu * f_n.abs();

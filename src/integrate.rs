@@ -96,14 +96,8 @@ impl Gear {
     }
 
     /// [`correct_predict_block`] on all coordinates.
-    pub fn correct_predict(
-        &mut self,
-        force: &[f64],
-        inv_mass: &[f64],
-        dt: f64,
-        wrap: Option<f64>,
-    ) -> bool {
-        correct_predict_block(orders(&mut self.r), force, inv_mass, dt, wrap)
+    pub fn correct_predict(&mut self, force: &[f64], inv_mass: &[f64], dt: f64) {
+        correct_predict_block(orders(&mut self.r), force, inv_mass, dt);
     }
 
     /// The six orders cut into consecutive blocks of `size` particles (the last may be shorter),
@@ -145,44 +139,26 @@ pub fn correct_block(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f6
 
 /// The corrector of this step and the predictor of the next in one pass: each order is read and
 /// written once instead of twice. The same operations in the same order as [`correct_block`]
-/// followed by [`predict_block`] (bit-identical). With `wrap = Some(W)` (cm) the corrected value
-/// is first brought back into [0, W) by one period, as `Simulation`'s wrap after the corrector
-/// does; returns true when some corrected value is still outside (it moved farther than one
-/// period in one step, or is NaN).
-pub fn correct_predict_block(
-    r: [&mut [f64]; 6],
-    force: &[f64],
-    inv_mass: &[f64],
-    dt: f64,
-    wrap: Option<f64>,
-) -> bool {
+/// followed by [`predict_block`] (bit-identical).
+pub fn correct_predict_block(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f64) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx512f") {
         // SAFETY: the CPU supports AVX-512F (checked just above).
-        return unsafe { correct_predict_avx512(r, force, inv_mass, dt, wrap) };
+        return unsafe { correct_predict_avx512(r, force, inv_mass, dt) };
     }
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2 (checked just above).
-        return unsafe { correct_predict_avx2(r, force, inv_mass, dt, wrap) };
+        return unsafe { correct_predict_avx2(r, force, inv_mass, dt) };
     }
-    correct_predict_kernel(r, force, inv_mass, dt, wrap)
+    correct_predict_kernel(r, force, inv_mass, dt)
 }
 
-/// [`correct_predict_block`]'s kernel, with or without the wrap (inlined into each compiled copy).
+/// [`correct_predict_block`]'s kernel (inlined into each compiled copy).
 #[inline(always)]
-fn correct_predict_kernel(
-    r: [&mut [f64]; 6],
-    force: &[f64],
-    inv_mass: &[f64],
-    dt: f64,
-    wrap: Option<f64>,
-) -> bool {
+fn correct_predict_kernel(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f64) {
     let [r0, r1, r2, r3, r4, r5] = r;
-    match wrap {
-        Some(w) => correct_kernel::<true, true>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt, w),
-        None => correct_kernel::<true, false>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt, 0.0),
-    }
+    correct_kernel::<true>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt);
 }
 
 /// `unsafe fn $name(args) -> ret`: `$kernel` compiled for the CPU feature `$feature` (the caller
@@ -204,9 +180,9 @@ macro_rules! compiled_for {
 compiled_for!("avx2": fn predict_avx2(r: Orders) = predict_orders);
 compiled_for!("avx2": fn correct_avx2(r: Orders, f: &[f64], m: &[f64], dt: f64) = correct_orders);
 compiled_for!("avx2": fn correct_predict_avx2(
-    r: Orders, f: &[f64], m: &[f64], dt: f64, wrap: Option<f64>) -> bool = correct_predict_kernel);
+    r: Orders, f: &[f64], m: &[f64], dt: f64) = correct_predict_kernel);
 compiled_for!("avx512f": fn correct_predict_avx512(
-    r: Orders, f: &[f64], m: &[f64], dt: f64, wrap: Option<f64>) -> bool = correct_predict_kernel);
+    r: Orders, f: &[f64], m: &[f64], dt: f64) = correct_predict_kernel);
 
 /// One coordinate's six Gear orders (or one block of them), each a slice of one length.
 type Orders<'a> = [&'a mut [f64]; 6];
@@ -222,7 +198,7 @@ fn predict_orders(r: [&mut [f64]; 6]) {
 #[inline(always)]
 fn correct_orders(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f64) {
     let [r0, r1, r2, r3, r4, r5] = r;
-    correct_kernel::<false, false>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt, 0.0);
+    correct_kernel::<false>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt);
 }
 
 /// The six orders as slices of one length: the compiler then drops the bounds checks and
@@ -263,19 +239,6 @@ fn predicted(b: [f64; 6]) -> [f64; 6] {
     ]
 }
 
-/// `v` brought into [0, W) by one period where it left it (selects, so loops vectorise); still
-/// outside afterwards only when it moved farther than one period, or is NaN.
-#[inline(always)]
-pub(crate) fn wrap_period(v: f64, w: f64) -> f64 {
-    if v >= w {
-        v - w
-    } else if v < 0.0 {
-        v + w
-    } else {
-        v
-    }
-}
-
 // The kernels take each order as its own argument: references passed directly are known not to
 // alias (inside an array they are not), so the loops vectorise without run-time overlap checks.
 #[inline(always)]
@@ -301,12 +264,11 @@ fn predict_kernel(
     }
 }
 
-/// The corrector loop; with `WRAP` the corrected value is brought into [0, W = `w`) by one period
-/// (returns whether some value is still outside), with `PREDICT` the next step's predictor
-/// follows in the same pass. Constants, so each variant compiles to its own branch-free loop.
+/// The corrector loop; with `PREDICT` the next step's predictor follows in the same pass (a
+/// constant, so each variant compiles to its own branch-free loop).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn correct_kernel<const PREDICT: bool, const WRAP: bool>(
+fn correct_kernel<const PREDICT: bool>(
     r0: &mut [f64],
     r1: &mut [f64],
     r2: &mut [f64],
@@ -316,8 +278,7 @@ fn correct_kernel<const PREDICT: bool, const WRAP: bool>(
     force: &[f64],
     inv_mass: &[f64],
     dt: f64,
-    w: f64,
-) -> bool {
+) {
     let h = 0.5 * dt * dt;
     let n = r0.len();
     let (r1, r2, r3, r4, r5) = (
@@ -328,20 +289,14 @@ fn correct_kernel<const PREDICT: bool, const WRAP: bool>(
         &mut r5[..n],
     );
     let (force, inv_mass) = (&force[..n], &inv_mass[..n]);
-    let mut outside = 0u64;
     for i in 0..n {
-        let mut q = corrected(
+        let q = corrected(
             [r0[i], r1[i], r2[i], r3[i], r4[i], r5[i]],
             force[i] * inv_mass[i] * h,
         );
-        if WRAP {
-            q[0] = wrap_period(q[0], w);
-            outside |= ((q[0] < 0.0) | (q[0] >= w)) as u64;
-        }
         let p = if PREDICT { predicted(q) } else { q };
         (r0[i], r1[i], r2[i], r3[i], r4[i], r5[i]) = (p[0], p[1], p[2], p[3], p[4], p[5]);
     }
-    outside != 0
 }
 
 #[cfg(test)]

@@ -59,6 +59,13 @@ pub struct Simulation {
     pub sort_every: u64,
     /// Effective mass m_i m_j/(m_i + m_j) of each Verlet pair, in the table's order, g.
     pub pair_me: Vec<f64>,
+    /// Each Verlet pair's periodic image in x, in the table's order: −W, 0 or +W (cm), added to
+    /// x_i − x_j in the pair loop. Set at each build from the build's positions; x is wrapped
+    /// into [0, W) only at a build, so between builds every pair keeps its image and the loop
+    /// needs no minimum-image test (a particle leaves [0, W) by less than the skin meanwhile).
+    /// Its two compares and branches per listed pair cost ≈ 1.2× a step at N = 1,000
+    /// (BENCHMARKS.md, "Twelfth round").
+    pub pair_shift: Vec<f64>,
     /// Where step time goes, when profiling is switched on (`grainbox run --profile`).
     pub profile: Option<Profile>,
     /// Time integrator.
@@ -197,6 +204,7 @@ impl Simulation {
             bottom_impulse: 0.0,
             profile: None,
             pair_me: Vec::new(),
+            pair_shift: Vec::new(),
             sort_every: 0,
             parallel_min: PARALLEL_MIN,
             touching_first_from: TOUCHING_FIRST_FROM,
@@ -210,7 +218,6 @@ impl Simulation {
             worst_overlap: (0.0, 0),
             trouble: None,
         };
-        sim.wrap_x();
         sim.rebuild();
         sim
     }
@@ -227,6 +234,9 @@ impl Simulation {
     /// Force a Verlet rebuild now (contact history is carried over). Every `sort_every`-th
     /// build first renumbers the particles in spatial order.
     pub fn rebuild(&mut self) {
+        // The one place x is wrapped into [0, W): each pair's image is then fixed until the next
+        // build (`pair_shift`).
+        self.wrap_x();
         let dom = self.domain();
         if self.sort_every > 0 && self.nb.builds % self.sort_every == 0 {
             self.sort_spatially(); // builds the table too
@@ -302,6 +312,32 @@ impl Simulation {
         self.pair_me.resize(nbr.len(), 0.0);
         let parallel = self.parallel();
         crate::neighbor::each_row_piece(&mut self.pair_me, start, parallel, masses);
+        self.update_pair_shifts();
+    }
+
+    /// [`Simulation::pair_shift`] from the positions of the last build (`nb.x_ref`), exactly
+    /// ±W or 0 (also after a checkpoint is restored, which keeps the table).
+    pub(crate) fn update_pair_shifts(&mut self) {
+        let (x, start, nbr, w) = (&self.nb.x_ref, &self.nb.start, &self.nb.nbr, self.width);
+        let shifts = |rows: std::ops::Range<usize>, out: &mut [f64]| {
+            let base = start[rows.start] as usize;
+            for i in rows {
+                for k in start[i] as usize..start[i + 1] as usize {
+                    let dx = x[i] - x[nbr[k] as usize];
+                    out[k - base] = if dx > 0.5 * w {
+                        -w
+                    } else if dx < -0.5 * w {
+                        w
+                    } else {
+                        0.0
+                    };
+                }
+            }
+        };
+        self.pair_shift.clear();
+        self.pair_shift.resize(nbr.len(), 0.0);
+        let parallel = self.parallel();
+        crate::neighbor::each_row_piece(&mut self.pair_shift, start, parallel, shifts);
     }
 
     fn wrap_x(&mut self) {
@@ -362,10 +398,8 @@ impl Simulation {
     /// ([`crate::integrate::correct_predict_block`]), so between those steps the state holds the
     /// next step's prediction; it is corrected again after the last step, before every
     /// 1,024th step's energy check and before an overlap the health check will report. Callers
-    /// look at the state only between batches. (A NaN, or an x that moved farther than one
-    /// period in one step, leaves the state where the plain steps would not: such a run is
-    /// stopped by the health check anyway.) On several threads the parallel step is fused the
-    /// same way; velocity Verlet and profiling (`--profile`) take plain steps.
+    /// look at the state only between batches. On several threads the parallel step is fused
+    /// the same way; velocity Verlet and profiling (`--profile`) take plain steps.
     pub fn advance(&mut self, k: u64) {
         let fused = self.integrator == Integrator::Gear5 && self.profile.is_none();
         if fused && self.parallel() {
@@ -381,7 +415,7 @@ impl Simulation {
             }
             return;
         }
-        let (dt, width, rotates) = (self.dt, self.width, self.rotates());
+        let (dt, rotates) = (self.dt, self.rotates());
         let mut predicted = false;
         for s in 0..k {
             if !predicted {
@@ -402,15 +436,11 @@ impl Simulation {
                 if rotates {
                     p.theta.correct(&p.torque, &p.inv_inertia, dt);
                 }
-                self.wrap_x();
             } else {
-                let outside = p.x.correct_predict(&p.fx, &p.inv_mass, dt, Some(width));
-                p.y.correct_predict(&p.fy, &p.inv_mass, dt, None);
+                p.x.correct_predict(&p.fx, &p.inv_mass, dt);
+                p.y.correct_predict(&p.fy, &p.inv_mass, dt);
                 if rotates {
-                    p.theta.correct_predict(&p.torque, &p.inv_inertia, dt, None);
-                }
-                if outside {
-                    self.wrap_far();
+                    p.theta.correct_predict(&p.torque, &p.inv_inertia, dt);
                 }
             }
             predicted = !look;
@@ -461,7 +491,7 @@ impl Simulation {
     }
 
     /// [`Simulation::step_gear`] on all threads: the elementwise loops (predictor with the
-    /// displacement test, corrector with the wrap and the finiteness test) in one block of
+    /// displacement test, corrector with the finiteness test) in one block of
     /// particles per thread, the pair loop split as in `pair_forces`. Every
     /// particle sees the same operations as in the serial step: the same bits for any number of
     /// threads. Returns whether every coordinate is finite.
@@ -508,7 +538,7 @@ impl Simulation {
             .reduce(|| 0.0, |a, b| if b > a { b } else { a })
     }
 
-    /// The corrector (and the wrap in x) on all threads, one block of particles per thread;
+    /// The corrector on all threads, one block of particles per thread;
     /// with `then_predict` fused with the next step's predictor ([`Simulation::advance`]).
     /// Returns the largest squared displacement since the last build after that predictor (cm²;
     /// 0 without it) and whether x, y and ẏ are all finite.
@@ -520,40 +550,36 @@ impl Simulation {
         let p = &mut self.p;
         let (fx, fy, tq) = (&p.fx, &p.fy, &p.torque);
         let (inv_m, inv_i) = (&p.inv_mass, &p.inv_inertia);
-        let (outside, shift2, finite) =
-            coordinate_blocks(&mut p.x, &mut p.y, &mut p.theta, b, rotates)
-                .into_par_iter()
-                .enumerate()
-                .map(|(c, (mut x, mut y, t))| {
-                    let r = c * b..c * b + x[0].len();
-                    let (im, ii) = (&inv_m[r.clone()], &inv_i[r.clone()]);
-                    let xs = x.each_mut().map(|v| &mut **v);
-                    let ys = y.each_mut().map(|v| &mut **v);
-                    let (outside, shift2) = if then_predict {
-                        let out = correct_predict_block(xs, &fx[r.clone()], im, dt, Some(width));
-                        correct_predict_block(ys, &fy[r.clone()], im, dt, None);
-                        if let Some(t) = t {
-                            correct_predict_block(t, &tq[r], ii, dt, None);
-                        }
-                        (out, nb.block_shift2(c * b, x[0], y[0], width))
-                    } else {
-                        correct_block(xs, &fx[r.clone()], im, dt);
-                        correct_block(ys, &fy[r.clone()], im, dt);
-                        if let Some(t) = t {
-                            correct_block(t, &tq[r], ii, dt);
-                        }
-                        (wrap_block(x[0], width), 0.0)
-                    };
-                    let finite = all_finite(x[0]) & all_finite(y[0]) & all_finite(y[1]);
-                    (outside, shift2, finite)
-                })
-                .reduce(
-                    || (false, 0.0, true),
-                    |a, b| (a.0 | b.0, if b.1 > a.1 { b.1 } else { a.1 }, a.2 & b.2),
-                );
-        if outside {
-            self.wrap_far();
-        }
+        let (shift2, finite) = coordinate_blocks(&mut p.x, &mut p.y, &mut p.theta, b, rotates)
+            .into_par_iter()
+            .enumerate()
+            .map(|(c, (mut x, mut y, t))| {
+                let r = c * b..c * b + x[0].len();
+                let (im, ii) = (&inv_m[r.clone()], &inv_i[r.clone()]);
+                let xs = x.each_mut().map(|v| &mut **v);
+                let ys = y.each_mut().map(|v| &mut **v);
+                let shift2 = if then_predict {
+                    correct_predict_block(xs, &fx[r.clone()], im, dt);
+                    correct_predict_block(ys, &fy[r.clone()], im, dt);
+                    if let Some(t) = t {
+                        correct_predict_block(t, &tq[r], ii, dt);
+                    }
+                    nb.block_shift2(c * b, x[0], y[0], width)
+                } else {
+                    correct_block(xs, &fx[r.clone()], im, dt);
+                    correct_block(ys, &fy[r.clone()], im, dt);
+                    if let Some(t) = t {
+                        correct_block(t, &tq[r], ii, dt);
+                    }
+                    0.0
+                };
+                let finite = all_finite(x[0]) & all_finite(y[0]) & all_finite(y[1]);
+                (shift2, finite)
+            })
+            .reduce(
+                || (0.0, true),
+                |a, b| (if b.0 > a.0 { b.0 } else { a.0 }, a.1 & b.1),
+            );
         (shift2, finite)
     }
 
@@ -572,8 +598,7 @@ impl Simulation {
         if rotates {
             self.p.theta.predict();
         }
-        // No wrap here: the predictor moves x by less than the skin, min_image copes with a
-        // coordinate just outside [0, W), and the corrector's wrap follows.
+        // No wrap here: x is wrapped at the Verlet builds only (see `pair_shift`).
         self.lap(&mut clock, 0);
         self.neighbors();
         self.lap(&mut clock, 1);
@@ -586,7 +611,6 @@ impl Simulation {
         if rotates {
             p.theta.correct(&p.torque, &p.inv_inertia, dt);
         }
-        self.wrap_x();
         self.lap(&mut clock, 3);
         self.time = t_new;
     }
@@ -609,7 +633,6 @@ impl Simulation {
                 r0[i] += r1[i];
             }
         }
-        self.wrap_x();
         self.lap(&mut clock, 0);
         self.neighbors();
         self.lap(&mut clock, 1);
@@ -790,7 +813,7 @@ impl Simulation {
         if n < self.touching_first_from {
             let m = nb.nbr.len();
             let p = &mut self.p;
-            let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, self.width, self.dt);
+            let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, &self.law, self.dt);
             let f = Forces {
                 fx: &mut p.fx[..n],
                 fy: &mut p.fy[..n],
@@ -801,6 +824,7 @@ impl Simulation {
                 start: &nb.start[..n + 1],
                 nbr: &nb.nbr[..m],
                 pair_me: &self.pair_me[..m],
+                pair_shift: &self.pair_shift[..m],
                 shear: &mut nb.shear[..m],
                 mass: &p.mass[..n],
                 g: self.gravity,
@@ -830,11 +854,12 @@ impl Simulation {
         let m = nb.nbr.len();
         self.ext_buf.resize(plan.ext_k.len(), [0.0; 3]);
         let p = &mut self.p;
-        let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, self.width, self.dt);
+        let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, &self.law, self.dt);
         let t = Tables {
             start: &nb.start[..n + 1],
             nbr: &nb.nbr[..m],
             pair_me: &self.pair_me[..m],
+            pair_shift: &self.pair_shift[..m],
             plan,
         };
         let (law, g) = (self.law, self.gravity);
@@ -985,13 +1010,14 @@ impl Simulation {
     fn overlapping_particle(&self, ratio: f64) -> usize {
         let p = &self.p;
         let (start, nbr) = (&self.nb.start, &self.nb.nbr);
-        let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, self.width, self.dt);
+        let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, &self.law, self.dt);
         (0..p.len())
             .find(|&i| {
                 let pi = v.particle(i);
                 (start[i] as usize..start[i + 1] as usize).any(|k| {
                     let j = nbr[k] as usize;
-                    let (dx, dy) = (min_image(pi.x - v.x0[j], v.width), pi.y - v.y0[j]);
+                    let dx = (pi.x - v.x0[j]) + self.pair_shift[k];
+                    let dy = pi.y - v.y0[j];
                     let (d2, sum) = (dx * dx + dy * dy, pi.a + v.rad[j]);
                     d2 < sum * sum && Frame::of([dx, dy, d2, sum], pi.a, v.rad[j]).ratio == ratio
                 })
@@ -1018,7 +1044,7 @@ impl Simulation {
         let mut fy = std::mem::take(&mut self.plate_fy);
         fy.clear();
         fy.resize(list.len(), 0.0);
-        let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, self.width, self.dt);
+        let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, &self.law, self.dt);
         let mut f = Forces {
             fx: &mut p.fx[..n],
             fy: &mut p.fy[..n],
@@ -1109,7 +1135,13 @@ impl Simulation {
 fn wrap_once(xs: &mut [f64], w: f64) -> bool {
     let mut outside = 0u64;
     for x in xs.iter_mut() {
-        let y = crate::integrate::wrap_period(*x, w);
+        let y = if *x >= w {
+            *x - w
+        } else if *x < 0.0 {
+            *x + w
+        } else {
+            *x
+        };
         *x = y;
         outside |= ((y < 0.0) | (y >= w)) as u64; // a NaN stays NaN: the health check's job
     }
@@ -1189,19 +1221,29 @@ struct PairView<'a> {
     y1: &'a [f64],
     w1: &'a [f64],
     rad: &'a [f64],
-    width: f64,
     dt: f64,
     inv_dt: f64,
+    /// γ_n/dt, 1/s² (the law per step, [`CundallStrack::force_step`]).
+    damp: f64,
 }
 
-/// Particle i's values, read once per row.
+/// Particle i's values, read once per row: position (cm), Gear first orders Δx₁, Δy₁ (cm),
+/// a Δθ₁ (cm) and radius a (cm).
 struct PairI {
     x: f64,
     y: f64,
-    vx: f64,
-    vy: f64,
-    w: f64,
+    x1: f64,
+    y1: f64,
+    aw: f64,
     a: f64,
+}
+
+/// A listed pair's constants for the step: its effective mass m_i m_j/(m_i + m_j) (g) and x
+/// image shift (cm, [`Simulation::pair_shift`]).
+#[derive(Clone, Copy)]
+struct PairK {
+    m_e: f64,
+    shift: f64,
 }
 
 impl<'a> PairView<'a> {
@@ -1210,7 +1252,7 @@ impl<'a> PairView<'a> {
         y: &'a crate::integrate::Gear,
         th: &'a crate::integrate::Gear,
         rad: &'a [f64],
-        width: f64,
+        law: &CundallStrack,
         dt: f64,
     ) -> Self {
         let n = rad.len();
@@ -1221,9 +1263,9 @@ impl<'a> PairView<'a> {
             y1: &y.r[1][..n],
             w1: &th.r[1][..n],
             rad,
-            width,
             dt,
             inv_dt: 1.0 / dt,
+            damp: law.gamma_n / dt,
         }
     }
 
@@ -1236,14 +1278,15 @@ impl<'a> PairView<'a> {
         PairI {
             x: at(self.x0),
             y: at(self.y0),
-            vx: at(self.x1) * self.inv_dt,
-            vy: at(self.y1) * self.inv_dt,
-            w: at(self.w1) * self.inv_dt,
+            x1: at(self.x1),
+            y1: at(self.y1),
+            aw: at(self.rad) * at(self.w1),
             a: at(self.rad),
         }
     }
 
-    /// One pair (i, j): `None` when apart (δs forgotten), else the force on i (dyn) and F_s.
+    /// One pair (i, j) with its constants `pair`: `None` when apart (δs forgotten), else the
+    /// force on i (dyn) and F_s.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn pair<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>(
@@ -1251,8 +1294,8 @@ impl<'a> PairView<'a> {
         law: &CundallStrack,
         pi: &PairI,
         j: usize,
+        pair: PairK,
         shear: &mut f64,
-        m_e: f64,
         worst: &mut f64,
         ledger: &mut Ledger,
     ) -> Option<(f64, f64, f64)> {
@@ -1260,7 +1303,8 @@ impl<'a> PairView<'a> {
         // SAFETY: every caller passes a j from the Verlet table, which `checked_table` has
         // verified to be < n = the length of every slice of the view.
         let at = |s: &[f64]| unsafe { *s.get_unchecked(j) };
-        let dx = min_image(pi.x - at(self.x0), self.width);
+        let m_e = pair.m_e;
+        let dx = (pi.x - at(self.x0)) + pair.shift;
         let dy = pi.y - at(self.y0);
         let aj = at(self.rad);
         let sum = pi.a + aj;
@@ -1279,23 +1323,23 @@ impl<'a> PairView<'a> {
         // The largest ratio, whatever the order of the visits (its particle: `found_overlap`).
         *worst = if c.ratio > *worst { c.ratio } else { *worst };
         let c = c.moving(
-            [pi.a, pi.vx, pi.vy, pi.w],
-            [aj, at(self.x1), at(self.y1), at(self.w1)],
-            self.inv_dt,
+            [pi.x1, pi.y1, pi.aw],
+            [at(self.x1), at(self.y1), aj * at(self.w1)],
         );
+        let (v_n, slip) = (c.d_n * self.inv_dt, c.d_s * self.inv_dt); // (the ledger's rates)
         if FRICTION {
             let old = *shear;
-            let (f_x, f_y, f) = c.force::<ONSET>(law, m_e, old, self.dt);
+            let (f_x, f_y, f) = c.force::<ONSET>(law, m_e, old, self.damp);
             *shear = f.shear;
             if LEDGER {
-                ledger.add_contact(law, m_e, c.v_n, c.slip, f.f_s, old, f.shear, self.dt);
+                ledger.add_contact(law, m_e, v_n, slip, f.f_s, old, f.shear, self.dt);
             }
             Some((f_x, f_y, f.f_s))
         } else {
             // eq. (fn), as with friction
-            let f_n = law.normal_force_as::<ONSET>(c.overlap, c.v_n, m_e, self.dt);
+            let f_n = law.normal_force_step::<ONSET>(c.overlap, c.d_n, m_e, self.damp);
             if LEDGER {
-                ledger.add_contact(law, m_e, c.v_n, 0.0, 0.0, 0.0, 0.0, self.dt);
+                ledger.add_contact(law, m_e, v_n, 0.0, 0.0, 0.0, 0.0, self.dt);
             }
             Some((f_n * c.nx, f_n * c.ny, 0.0))
         }
@@ -1313,10 +1357,10 @@ struct Frame {
     overlap: f64,
     /// Overlap / the smaller radius.
     ratio: f64,
-    /// v·n̂, cm/s.
-    v_n: f64,
-    /// ds/dt along ŝ (n̂ turned clockwise by π/2), rolling included, cm/s.
-    slip: f64,
+    /// This step's normal approach v·n̂ dt, cm.
+    d_n: f64,
+    /// This step's slip along ŝ (n̂ turned clockwise by π/2), rolling included: (ds/dt) dt, cm.
+    d_s: f64,
 }
 
 impl Frame {
@@ -1336,36 +1380,36 @@ impl Frame {
             ny: dy * inv_d,
             overlap,
             ratio: overlap / if ai < aj { ai } else { aj },
-            v_n: 0.0,
-            slip: 0.0,
+            d_n: 0.0,
+            d_s: 0.0,
         }
     }
 
-    /// With the relative motion, from particle i's `[a, v_x, v_y, ω]` (cm, cm/s, 1/s) and j's
-    /// `[a, Δx₁, Δy₁, Δθ₁]` (its Gear first orders, rate × dt), `inv_dt` 1/s.
+    /// With this step's relative motion, from each partner's `[Δx₁, Δy₁, a Δθ₁]` (its Gear first
+    /// orders, rate × dt, the last times its radius; cm).
     #[inline(always)]
-    fn moving(self, i: [f64; 4], j: [f64; 4], inv_dt: f64) -> Frame {
-        let ([ai, vxi, vyi, wi], [aj, x1j, y1j, w1j]) = (i, j);
-        let (vx, vy) = (vxi - x1j * inv_dt, vyi - y1j * inv_dt);
+    fn moving(self, i: [f64; 3], j: [f64; 3]) -> Frame {
+        let ([x1i, y1i, awi], [x1j, y1j, awj]) = (i, j);
+        let (ux, uy) = (x1i - x1j, y1i - y1j);
         let (sx, sy) = (self.ny, -self.nx);
         Frame {
-            v_n: vx * self.nx + vy * self.ny,
-            slip: vx * sx + vy * sy + ai * wi + aj * w1j * inv_dt,
+            d_n: ux * self.nx + uy * self.ny,
+            d_s: ux * sx + uy * sy + (awi + awj),
             ..self
         }
     }
 
-    /// The Cundall–Strack forces in this frame (δs `shear` before the step, cm): the force on
-    /// i (F_x, F_y), dyn, and the law's result.
+    /// The Cundall–Strack forces in this frame (δs `shear` before the step, cm; `damp` = γ_n/dt,
+    /// 1/s²): the force on i (F_x, F_y), dyn, and the law's result.
     #[inline(always)]
     fn force<const ONSET: bool>(
         &self,
         law: &CundallStrack,
         m_e: f64,
         shear: f64,
-        dt: f64,
+        damp: f64,
     ) -> (f64, f64, ContactForce) {
-        let c = law.force_as::<ONSET>(self.overlap, self.v_n, self.slip, m_e, shear, dt);
+        let c = law.force_step::<ONSET>(self.overlap, self.d_n, self.d_s, m_e, shear, damp);
         let (sx, sy) = (self.ny, -self.nx);
         (
             c.f_n * self.nx + c.f_s * sx,
@@ -1603,6 +1647,7 @@ struct Tables<'a> {
     start: &'a [u32],
     nbr: &'a [u32],
     pair_me: &'a [f64],
+    pair_shift: &'a [f64],
     plan: &'a Plan,
 }
 
@@ -1766,8 +1811,11 @@ fn crossing_pairs<const FRICTION: bool, const ONSET: bool>(
                 law,
                 &v.particle(i),
                 t.nbr[k] as usize,
+                PairK {
+                    m_e: t.pair_me[k],
+                    shift: t.pair_shift[k],
+                },
                 &mut shear[k - k0],
-                t.pair_me[k],
                 &mut worst,
                 &mut ledger,
             )
@@ -1935,10 +1983,11 @@ fn touching_lanes<const CROSS: bool>(
     let plan = t.plan;
     type L = [f64; LANES];
     let (mut ii, mut jj, mut kk) = ([0usize; LANES], [0u32; LANES], [0usize; LANES]);
-    let (mut xi, mut yi, mut vxi, mut vyi, mut wi, mut ai): (L, L, L, L, L, L) = Default::default();
+    let (mut xi, mut yi, mut x1i, mut y1i, mut awi, mut ai): (L, L, L, L, L, L) =
+        Default::default();
     let (mut xj, mut yj, mut x1j, mut y1j, mut w1j, mut aj): (L, L, L, L, L, L) =
         Default::default();
-    let (mut old, mut me): (L, L) = Default::default();
+    let (mut old, mut me, mut shift): (L, L, L) = Default::default();
     for l in 0..LANES {
         // SAFETY: as in `visit`; a crossing visit reads particle i as its partner and the
         // block's first pair (the lane's results are not used).
@@ -1962,9 +2011,9 @@ fn touching_lanes<const CROSS: bool>(
             let at = |s: &[f64], n: usize| *s.get_unchecked(n);
             xi[l] = at(v.x0, i);
             yi[l] = at(v.y0, i);
-            vxi[l] = at(v.x1, i) * v.inv_dt;
-            vyi[l] = at(v.y1, i) * v.inv_dt;
-            wi[l] = at(v.w1, i) * v.inv_dt;
+            x1i[l] = at(v.x1, i);
+            y1i[l] = at(v.y1, i);
+            awi[l] = at(v.rad, i) * at(v.w1, i);
             ai[l] = at(v.rad, i);
             xj[l] = at(v.x0, jn);
             yj[l] = at(v.y0, jn);
@@ -1974,6 +2023,7 @@ fn touching_lanes<const CROSS: bool>(
             aj[l] = at(v.rad, jn);
             old[l] = *shear.get_unchecked(kn - k0);
             me[l] = *t.pair_me.get_unchecked(kn);
+            shift[l] = *t.pair_shift.get_unchecked(kn);
         }
     }
     // The law lane by lane, through the same `Frame` as `PairView::pair` (selects for its
@@ -1986,22 +2036,18 @@ fn touching_lanes<const CROSS: bool>(
         L::default(),
         L::default(),
     );
-    let (w, dt, inv_dt) = (v.width, v.dt, v.inv_dt);
     for l in 0..LANES {
-        let dx = min_image(xi[l] - xj[l], w);
+        let dx = (xi[l] - xj[l]) + shift[l];
         let dy = yi[l] - yj[l];
         let sum = ai[l] + aj[l];
         let d2 = dx * dx + dy * dy;
         // (Written as `pair`'s test: a NaN distance counts as touching, and the health check
         // then stops the run.)
         touch[l] = !(d2 >= sum * sum);
-        let c = Frame::of([dx, dy, d2, sum], ai[l], aj[l]).moving(
-            [ai[l], vxi[l], vyi[l], wi[l]],
-            [aj[l], x1j[l], y1j[l], w1j[l]],
-            inv_dt,
-        );
+        let c = Frame::of([dx, dy, d2, sum], ai[l], aj[l])
+            .moving([x1i[l], y1i[l], awi[l]], [x1j[l], y1j[l], aj[l] * w1j[l]]);
         ratio[l] = c.ratio;
-        let (f_x, f_y, f) = c.force::<false>(law, me[l], old[l], dt);
+        let (f_x, f_y, f) = c.force::<false>(law, me[l], old[l], v.damp);
         (fx[l], fy[l], fs[l], sh[l]) = (f_x, f_y, f.f_s, f.shear);
     }
     for l in 0..LANES {
@@ -2065,9 +2111,15 @@ fn visit<const FRICTION: bool, const LEDGER: bool, const ONSET: bool, const CROS
     }
     let j = j as usize;
     // SAFETY: as above.
-    let (shear, m_e) = unsafe { (shear.get_unchecked_mut(k - k0), *t.pair_me.get_unchecked(k)) };
+    let (shear, pair) = unsafe {
+        let pair = PairK {
+            m_e: *t.pair_me.get_unchecked(k),
+            shift: *t.pair_shift.get_unchecked(k),
+        };
+        (shear.get_unchecked_mut(k - k0), pair)
+    };
     let Some((f_x, f_y, f_s)) =
-        v.pair::<FRICTION, LEDGER, ONSET>(law, &pi, j, shear, m_e, worst, ledger)
+        v.pair::<FRICTION, LEDGER, ONSET>(law, &pi, j, pair, shear, worst, ledger)
     else {
         return;
     };
@@ -2085,6 +2137,7 @@ struct Rows<'a> {
     start: &'a [u32],
     nbr: &'a [u32],
     pair_me: &'a [f64],
+    pair_shift: &'a [f64],
     shear: &'a mut [f64],
     mass: &'a [f64],
     g: f64,
@@ -2135,6 +2188,7 @@ fn row_pairs_kernel<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>
         start,
         nbr,
         pair_me,
+        pair_shift,
         shear,
         mass,
         g,
@@ -2147,7 +2201,7 @@ fn row_pairs_kernel<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>
     }
     let m = nbr.len();
     assert!(start.len() == n + 1 && start[n] as usize == m && shear.len() == m);
-    assert!(pair_me.len() == m && v.rad.len() == n && f.first == 0);
+    assert!(pair_me.len() == m && pair_shift.len() == m && v.rad.len() == n && f.first == 0);
     assert!(f.fx.len() == n && f.fy.len() == n && f.tq.len() == n);
     let mut worst = 0.0;
     let mut ledger = Ledger::default();
@@ -2157,16 +2211,26 @@ fn row_pairs_kernel<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>
         for k in start[i] as usize..start[i + 1] as usize {
             // SAFETY: `checked_table` verified that the rows are ordered and end at m (the
             // length of nbr, pair_me and shear, asserted above), and every j < n.
-            let (j, shear, m_e) = unsafe {
+            let (j, shear, pair) = unsafe {
+                let pair = PairK {
+                    m_e: *pair_me.get_unchecked(k),
+                    shift: *pair_shift.get_unchecked(k),
+                };
                 (
                     *nbr.get_unchecked(k) as usize,
                     shear.get_unchecked_mut(k),
-                    *pair_me.get_unchecked(k),
+                    pair,
                 )
             };
-            let Some((f_x, f_y, f_s)) =
-                v.pair::<FRICTION, LEDGER, ONSET>(law, &pi, j, shear, m_e, &mut worst, &mut ledger)
-            else {
+            let Some((f_x, f_y, f_s)) = v.pair::<FRICTION, LEDGER, ONSET>(
+                law,
+                &pi,
+                j,
+                pair,
+                shear,
+                &mut worst,
+                &mut ledger,
+            ) else {
                 continue;
             };
             fxi += f_x;
@@ -2415,13 +2479,14 @@ mod tests {
             &sim.p.y,
             &sim.p.theta,
             &sim.p.radius,
-            sim.width,
+            &sim.law,
             sim.dt,
         );
         let t = Tables {
             start: &nb.start,
             nbr: &nb.nbr,
             pair_me: &sim.pair_me,
+            pair_shift: &sim.pair_shift,
             plan: &plan,
         };
         let run = |laned: bool| {

@@ -14,7 +14,8 @@ pub struct Particles {
     pub inv_mass: Vec<f64>,
     /// 1/I_i with I_i = m_i a_i²/2 (disk), 1/(g cm²).
     pub inv_inertia: Vec<f64>,
-    /// Horizontal position (kept in [0, W)), cm, and its scaled derivatives.
+    /// Horizontal position, cm, and its scaled derivatives. Wrapped into [0, W) at each Verlet
+    /// build; between builds x may leave [0, W) by less than the skin (`Simulation::pair_shift`).
     pub x: Gear,
     /// Vertical position, cm, and its scaled derivatives.
     pub y: Gear,

@@ -784,6 +784,83 @@ fn periodic_contact_same_force() {
     }
 }
 
+/// An oblique, spinning collision of two disks whose centre of mass drifts at 100 cm/s in x, in
+/// the middle of the box (x ≈ 5) and so that the pair crosses x = W ≡ 0 while in contact.
+/// Returns, after every step: the separation (min-imaged Δx, Δy), both velocities and spins.
+fn drifting_collision(x_start: f64) -> (Vec<[f64; 8]>, u64) {
+    let w = 10.0;
+    // Apart by 2.03e-3 cm, closing at 10 cm/s: the contact begins within step 41, not at a
+    // step's end (where round-off could move it by one step, and the dashpot's jump with it).
+    let d = 2.0 * A + 2.03e-3;
+    let (xs, ys) = ([x_start, x_start + 0.8 * d], [0.5, 0.5 + 0.6 * d]);
+    let mut p = Particles::disks(RHO, vec![A, A], &xs, &ys, DT);
+    p.set_motion(0, 100.0 + 4.0, 3.0, 30.0, 0.0, 0.0, DT);
+    p.set_motion(1, 100.0 - 4.0, -3.0, -10.0, 0.0, 0.0, DT);
+    let mut sim = Simulation::new(p, fixed_plates(), paper_law(), w, 0.0, DT, SKIN);
+    let builds = sim.nb.builds;
+    let mut out = Vec::new();
+    for _ in 0..400 {
+        sim.step();
+        let p = &sim.p;
+        let mut dx = p.x.value(1) - p.x.value(0);
+        dx -= w * (dx / w).round();
+        let (v0, v1) = (sim.velocity(0), sim.velocity(1));
+        out.push([
+            dx,
+            p.y.value(1) - p.y.value(0),
+            v0.0,
+            v0.1,
+            v1.0,
+            v1.1,
+            sim.spin(0),
+            sim.spin(1),
+        ]);
+    }
+    assert!(sim.trouble.is_none(), "{:?}", sim.trouble);
+    (out, sim.nb.builds - builds)
+}
+
+/// Truth: periodic in x, so a collision is a function of the relative motion only — the same
+/// drifting collision seen across x = W ≡ 0 while in contact (x is wrapped only at the Verlet
+/// builds, each pair's periodic image kept in between, so one disk leaves [0, W) for a while)
+/// follows the mid-box one to round-off.
+#[test]
+fn collision_across_the_boundary_follows_the_mid_box_one() {
+    // The contact lasts ≈ t_c = 4e-4 s from step ≈ 40 on; the centre of mass moves 0.04 cm in
+    // it: started 0.06 cm before W, the pair is across x = W in the middle of its contact.
+    let (mid, builds) = drifting_collision(5.0 - 0.06);
+    let (edge, _) = drifting_collision(10.0 - 0.06);
+    assert!(
+        builds >= 5,
+        "only {builds} builds: the test must cross some"
+    );
+    let d_n0 = mid[0][0].hypot(mid[0][1]);
+    let d_n = mid
+        .iter()
+        .map(|s| s[0].hypot(s[1]))
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        d_n < 2.0 * A - 1e-3,
+        "no contact: closest {d_n} (start {d_n0})"
+    );
+    let (vx_after, spin_after) = (mid[399][2], mid[399][6]);
+    assert!(
+        (vx_after - 104.0).abs() > 0.1 && (spin_after - 30.0).abs() > 1.0,
+        "no collision"
+    );
+    for (k, (a, b)) in mid.iter().zip(&edge).enumerate() {
+        for c in 0..8 {
+            let scale = if c < 2 { 2.0 * A } else { 100.0 };
+            assert!(
+                (a[c] - b[c]).abs() < 1e-10 * scale,
+                "step {k}, value {c}: mid-box {} vs across the boundary {}",
+                a[c],
+                b[c]
+            );
+        }
+    }
+}
+
 /// Full state (x, y, θ and their rates) of every particle.
 fn snapshot(sim: &Simulation) -> Vec<f64> {
     let p = &sim.p;
