@@ -211,6 +211,9 @@ pub struct Observer {
     pub last_impulse: f64,
     // Per-slab scratch (mass, momentum x, momentum y), reused between samples.
     scratch: Vec<[f64; 3]>,
+    // Per-particle scratch of one sample (slab, v_x, v_y), so that the second pass repeats no
+    // division: the sampling took 2 % of a run at N = 1,000 with three per particle and pass.
+    particles: Vec<(usize, f64, f64)>,
 }
 
 impl Observer {
@@ -223,6 +226,7 @@ impl Observer {
             last_time: sim.time,
             last_impulse: sim.bottom_impulse,
             scratch: vec![[0.0; 3]; slabs],
+            particles: Vec::new(),
         }
     }
 
@@ -235,16 +239,23 @@ impl Observer {
             *s = [0.0; 3];
         }
         let (mut m_tot, mut my, mut mvy) = (0.0, 0.0, 0.0);
+        self.particles.clear();
         for i in 0..n {
             let (vx, vy) = sim.velocity(i);
             let m = p.mass[i];
-            let s = &mut self.scratch[bins.slab(p.y.value(i))];
+            let slab = bins.slab(p.y.value(i));
+            self.particles.push((slab, vx, vy));
+            let s = &mut self.scratch[slab];
             s[0] += m;
             s[1] += m * vx;
             s[2] += m * vy;
             m_tot += m;
             my += m * p.y.value(i);
             mvy += m * vy;
+        }
+        // Each slab's mean velocity (an empty slab's is never asked for).
+        for s in self.scratch.iter_mut() {
+            (s[1], s[2]) = (s[1] / s[0], s[2] / s[0]);
         }
         let phase = sim.plates.phase(sim.time);
         let ph = ((phase / std::f64::consts::TAU * self.fields.phase_bins as f64) as usize)
@@ -254,12 +265,9 @@ impl Observer {
         let mut fluct_tot = 0.0;
         // y_bins = 0: no field grid, nothing to bin (τ alone needs this pass).
         let binned = ny > 0;
-        for i in 0..n {
-            let (vx, vy) = sim.velocity(i);
+        for (i, &(slab, vx, vy)) in self.particles.iter().enumerate() {
             let m = p.mass[i];
-            let slab = bins.slab(p.y.value(i));
-            let s = self.scratch[slab];
-            let (ux, uy) = (s[1] / s[0], s[2] / s[0]);
+            let [_, ux, uy] = self.scratch[slab];
             let f = m * ((vx - ux).powi(2) + (vy - uy).powi(2));
             fluct_tot += f;
             if binned && (1..=ny).contains(&slab) {
