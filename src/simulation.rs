@@ -62,9 +62,8 @@ pub struct Simulation {
     /// Each Verlet pair's periodic image in x, in the table's order: −W, 0 or +W (cm), added to
     /// x_i − x_j in the pair loop. Set at each build from the build's positions; x is wrapped
     /// into [0, W) only at a build, so between builds every pair keeps its image and the loop
-    /// needs no minimum-image test (a particle leaves [0, W) by less than the skin meanwhile).
-    /// Its two compares and branches per listed pair cost ≈ 1.2× a step at N = 1,000
-    /// (BENCHMARKS.md, "Twelfth round").
+    /// needs no minimum-image test (a particle leaves [0, W) by less than the skin meanwhile;
+    /// the test cost ≈ 2.5 % of a step at N = 1,000, BENCHMARKS.md "Twelfth round").
     pub pair_shift: Vec<f64>,
     /// Where step time goes, when profiling is switched on (`grainbox run --profile`).
     pub profile: Option<Profile>,
