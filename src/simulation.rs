@@ -63,7 +63,9 @@ pub struct Simulation {
     /// x_i − x_j in the pair loop. Set at each build from the build's positions; x is wrapped
     /// into [0, W) only at a build, so between builds every pair keeps its image and the loop
     /// needs no minimum-image test (a particle leaves [0, W) by less than the skin meanwhile;
-    /// the test cost ≈ 2.5 % of a step at N = 1,000, BENCHMARKS.md "Twelfth round").
+    /// the test cost ≈ 2.5 % of a step at N = 1,000, BENCHMARKS.md "Twelfth round"). Moving a
+    /// particle by a period by hand between builds (wrapping x yourself) leaves its pairs'
+    /// images wrong, and the displacement test does not see it: call [`Simulation::rebuild`].
     pub pair_shift: Vec<f64>,
     /// Where step time goes, when profiling is switched on (`grainbox run --profile`).
     pub profile: Option<Profile>,
@@ -2209,7 +2211,7 @@ fn row_pairs_kernel<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>
         let pi = v.particle(i);
         for k in start[i] as usize..start[i + 1] as usize {
             // SAFETY: `checked_table` verified that the rows are ordered and end at m (the
-            // length of nbr, pair_me and shear, asserted above), and every j < n.
+            // length of nbr, pair_me, pair_shift and shear, asserted above), and every j < n.
             let (j, shear, pair) = unsafe {
                 let pair = PairK {
                     m_e: *pair_me.get_unchecked(k),
