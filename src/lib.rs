@@ -19,6 +19,7 @@ pub mod neighbor;
 pub mod observe;
 pub mod output;
 pub mod protocol;
+pub mod publish;
 pub mod reproduce;
 pub mod results;
 pub mod rng;

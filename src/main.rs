@@ -15,6 +15,7 @@ use grainbox::config::Scene;
 use grainbox::figures;
 use grainbox::output::H5Writer;
 use grainbox::protocol::{self, Phase, Progress};
+use grainbox::publish::{self, OutputLock};
 use grainbox::runfile::RunFile;
 use grainbox::sweep;
 use grainbox::{accuracy, checkpoint};
@@ -278,21 +279,38 @@ fn resume_command() -> String {
 }
 
 /// Make sure the output can be written before any work: create missing directories (and say
-/// so), and fail on an unwritable path now rather than after the relaxation.
-fn prepare_output(path: &Path) -> Result<(), String> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        if !dir.is_dir() {
-            std::fs::create_dir_all(dir).map_err(|e| {
-                format!(
-                    "output.path = {}: cannot create directory {}: {e}",
-                    path.display(),
-                    dir.display()
-                )
-            })?;
+/// so), take the output's lock (a second writer is refused here, before anything is touched),
+/// and check that the checkpoint can be written, rather than finding out at the first
+/// checkpoint, minutes in.
+fn prepare_output(path: &Path, ckpt: &Path) -> Result<OutputLock, (u8, String)> {
+    let runtime = |e: String| (EXIT_RUNTIME, e);
+    if publish::ensure_parent(path)
+        .map_err(|e| runtime(format!("output.path = {}: {e}", path.display())))?
+    {
+        if let Some(dir) = path.parent() {
             eprintln!("grainbox: created output directory {}", dir.display());
         }
     }
-    Ok(())
+    let lock = OutputLock::acquire(path).map_err(|e| match e {
+        publish::LockError::Held { .. } => (EXIT_INPUT, e.to_string()),
+        e => runtime(e.to_string()),
+    })?;
+    if ckpt.exists() && !ckpt.is_file() {
+        return Err(runtime(format!(
+            "{}: the checkpoint path is not a regular file",
+            ckpt.display()
+        )));
+    }
+    let probe = publish::with_suffix(ckpt, ".tmp");
+    std::fs::File::create(&probe)
+        .and_then(|_| std::fs::remove_file(&probe))
+        .map_err(|e| {
+            runtime(format!(
+                "{}: the checkpoint cannot be written: {e}",
+                probe.display()
+            ))
+        })?;
+    Ok(lock)
 }
 
 /// Run `f` on a thread of a rayon pool of the default size (`RAYON_NUM_THREADS`, else all cores).
@@ -311,10 +329,14 @@ fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
     let path = scene.output.path.clone();
     let ckpt = checkpoint::path_for(&path);
     let t0 = Instant::now();
-    if let Err(e) = prepare_output(&path) {
-        eprintln!("grainbox: {e}");
-        return ExitCode::from(EXIT_RUNTIME);
-    }
+    // Held to the end of the run: no other run, resume or sweep writes this output meanwhile.
+    let _lock = match prepare_output(&path, &ckpt) {
+        Ok(l) => l,
+        Err((code, e)) => {
+            eprintln!("grainbox: {e}");
+            return ExitCode::from(code);
+        }
+    };
     let resumed = if resume && ckpt.exists() {
         match checkpoint::load(&scene, &ckpt) {
             Ok(x) => Some(x),
@@ -348,8 +370,9 @@ fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
         }
         None
     };
-    // The output file is created before the insertion, so that an unwritable path is reported
-    // before any work; a bed that cannot be inserted is bad input and leaves no file behind.
+    // The in-progress file is created before the insertion, so that an unwritable path is
+    // reported before any work; a bed that cannot be inserted is bad input and leaves no file
+    // behind. A complete file already at the path stays as it is until the new one is complete.
     let mut writer = match H5Writer::create(&path, &scene) {
         Ok(w) => w,
         Err(e) => {
@@ -362,8 +385,9 @@ fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
         None => match protocol::build(&scene) {
             Ok(sim) => (protocol::RunState::fresh(sim), 0.0),
             Err(e) => {
-                drop(writer);
-                let _ = std::fs::remove_file(&path);
+                let part = writer.path().to_path_buf();
+                let _ = writer.abort(&e.to_string());
+                let _ = std::fs::remove_file(&part);
                 eprintln!("grainbox: {}: {e}", path.display());
                 return ExitCode::from(EXIT_INPUT);
             }
@@ -407,13 +431,14 @@ fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
         Err(e) => {
             progress.bar.abandon();
             let msg = e.to_string();
-            let _ = writer.abort(&msg);
+            let part = writer.path().to_path_buf();
+            let line = writer.abort(&msg);
             if let protocol::RunError::Interrupted { .. } = e {
                 eprintln!(
                     "grainbox: {msg}: checkpoint {} written; {} keeps the samples up to here \
                      (complete = false). Resume with: {}",
                     ckpt.display(),
-                    path.display(),
+                    part.display(),
                     resume_command()
                 );
                 return ExitCode::from(EXIT_INTERRUPTED);
@@ -427,10 +452,7 @@ fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
             } else {
                 String::new()
             };
-            eprintln!(
-                "grainbox: {msg} ({} keeps the samples up to here, complete = false){hint}",
-                path.display()
-            );
+            eprintln!("grainbox: {line}{hint}");
             return ExitCode::from(EXIT_RUNTIME);
         }
     };
@@ -445,7 +467,7 @@ fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
         outcome.steps,
         wall,
     ) {
-        eprintln!("grainbox: {e} (the file is left with complete = false)");
+        eprintln!("grainbox: {e}");
         return ExitCode::from(EXIT_RUNTIME);
     }
     // The run is complete: its checkpoint has nothing left to offer.
@@ -527,11 +549,18 @@ fn analyze(file: &std::path::Path) -> ExitCode {
     };
     println!("{}", file.display());
     print!("{}", a.table());
-    if let Err(e) = grainbox::runfile::write_analysis(file, &a.record()) {
-        eprintln!("grainbox: {e}");
-        return ExitCode::from(EXIT_RUNTIME);
+    match grainbox::output::write_analysis(file, &a.record()) {
+        Ok(()) => println!("wrote /analysis into {}", file.display()),
+        // A run still writing this file: the analysis above is of the samples so far, and the
+        // file is not ours to change.
+        Err(grainbox::output::StoreError::Busy(e)) => {
+            eprintln!("grainbox: /analysis not stored: {e}")
+        }
+        Err(e) => {
+            eprintln!("grainbox: {e}");
+            return ExitCode::from(EXIT_RUNTIME);
+        }
     }
-    println!("wrote /analysis into {}", file.display());
     ExitCode::SUCCESS
 }
 
@@ -811,10 +840,16 @@ impl SweepBar {
                 bar.inc(point.cost() as u64);
                 st.1 += 1;
                 match &result.outcome {
-                    Ok(()) => bar.suspend(|| {
+                    Ok(sweep::Outcome::Ran) => bar.suspend(|| {
                         println!(
                             "ran {} {} ({:.1} s)",
                             point.index, point.name, result.seconds
+                        )
+                    }),
+                    Ok(sweep::Outcome::Elsewhere(why)) => bar.suspend(|| {
+                        println!(
+                            "left {} {} to another process: {why}",
+                            point.index, point.name
                         )
                     }),
                     Err(e) => {
@@ -939,9 +974,15 @@ fn sweep(args: SweepArgs) -> ExitCode {
     };
     bar.bar.finish_and_clear();
     let failed = report.failed().count();
+    let elsewhere = report.elsewhere().count();
+    let left = if elsewhere > 0 {
+        format!(", left {elsewhere} to another process")
+    } else {
+        String::new()
+    };
     println!(
-        "done: ran {} points ({failed} failed), skipped {} completed, wall {:.1} s",
-        report.ran.len(),
+        "done: ran {} points ({failed} failed), skipped {} completed{left}, wall {:.1} s",
+        report.ran.len() - elsewhere,
         report.skipped.len(),
         t0.elapsed().as_secs_f64()
     );

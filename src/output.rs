@@ -10,7 +10,7 @@
 
 use std::path::{Path, PathBuf};
 
-use hdf5::file::LibraryVersion;
+use hdf5::file::{FileAccessBuilder, FileCloseDegree, LibraryVersion};
 use hdf5::types::VarLenUnicode;
 use hdf5::{Dataset, File, Group, H5Type, Location};
 
@@ -18,10 +18,17 @@ use crate::config::Scene;
 use crate::observe::{Bins, FieldValues, Sample, SERIES};
 use crate::protocol::{Sink, Summary};
 
-/// Writes one run's HDF5 file as the run goes.
+/// Writes one run's HDF5 file as the run goes: `<output>.part` (see [`crate::publish`]), in
+/// HDF5's single-writer/multiple-reader mode once the samples start, renamed to `<output>` by
+/// [`H5Writer::finish`] after its last write and close succeeded. The caller holds the output's
+/// [`crate::publish::OutputLock`].
 pub struct H5Writer {
-    file: File,
+    /// Open until finished or aborted; `None` after a close.
+    file: Option<File>,
+    /// The file being written, `<dest>.part`.
     path: PathBuf,
+    /// Where the complete file goes.
+    dest: PathBuf,
     series: Vec<Dataset>,
     rows: usize,
     width: f64,
@@ -32,6 +39,17 @@ fn unix_now() -> f64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0.0, |d| d.as_secs_f64())
+}
+
+/// How every grainbox file is opened for writing. The 1.10 format (superblock 3) is what SWMR
+/// needs; any HDF5 from 1.10 (2016) on reads it. No sieve buffer: raw data goes to the file in
+/// the write call itself, so a failed write fails that call instead of a later close whose
+/// error nobody sees. `Semi` close: closing a file with an object still open is an error rather
+/// than a close deferred to that object's drop, where a failed final write would be lost.
+pub(crate) fn write_access(p: &mut FileAccessBuilder) -> &mut FileAccessBuilder {
+    p.libver_bounds(LibraryVersion::V110, LibraryVersion::V110)
+        .sieve_buf_size(0)
+        .fclose_degree(FileCloseDegree::Semi)
 }
 
 fn err(e: impl std::fmt::Display, what: &str, path: &Path) -> String {
@@ -77,25 +95,44 @@ fn fixed(
 }
 
 impl H5Writer {
-    /// Create (or truncate) `path` and write the provenance; `complete` starts false.
-    pub fn create(path: &Path, scene: &Scene) -> Result<H5Writer, String> {
+    /// Create (or truncate) the in-progress file `<dest>.part` and write the provenance;
+    /// `complete` starts false. `dest` itself is not touched until [`H5Writer::finish`].
+    pub fn create(dest: &Path, scene: &Scene) -> Result<H5Writer, String> {
+        let path = crate::publish::part_path(dest);
+        // Under the output's lock the temporary file is ours: one that could not be set up
+        // holds nothing and goes.
+        let gone = |e: String| {
+            let _ = std::fs::remove_file(crate::publish::part_path(dest));
+            e
+        };
         let file = File::with_options()
-            .with_fapl(|p| p.libver_bounds(LibraryVersion::Earliest, LibraryVersion::V18))
-            .create(path)
-            .map_err(|e| err(e, "cannot create HDF5 file", path))?;
+            .with_fapl(write_access)
+            .create(&path)
+            .map_err(|e| gone(err(e, "cannot create HDF5 file", &path)))?;
         let mut w = H5Writer {
-            file,
-            path: path.to_path_buf(),
+            file: Some(file),
+            path: path.clone(),
+            dest: dest.to_path_buf(),
             series: Vec::new(),
             rows: 0,
             width: scene.geometry.width,
         };
-        w.init(scene).map_err(|e| err(e, "cannot write", path))?;
+        if let Err(e) = w.init(scene) {
+            let e = err(e, "cannot write", &w.path);
+            let _ = w.close();
+            return Err(gone(e));
+        }
         Ok(w)
     }
 
+    fn file(&self) -> hdf5::Result<&File> {
+        self.file
+            .as_ref()
+            .ok_or_else(|| hdf5::Error::from("the file was already closed after an error"))
+    }
+
     fn init(&mut self, scene: &Scene) -> hdf5::Result<()> {
-        let f = &self.file;
+        let f = self.file()?;
         str_attr(f, "config", &scene.effective_toml)?;
         scalar_attr(f, "seed", scene.run.seed)?;
         str_attr(f, "version", crate::VERSION)?;
@@ -104,6 +141,7 @@ impl H5Writer {
         scalar_attr(f, "start_unix_time", unix_now())?;
         scalar_attr(f, "complete", false)?;
         let g = f.create_group("series")?;
+        let mut series = Vec::new();
         for (name, units) in SERIES {
             let ds = g
                 .new_dataset::<f64>()
@@ -111,21 +149,47 @@ impl H5Writer {
                 .shape(0..)
                 .create(name)?;
             str_attr(&ds, "units", units)?;
-            self.series.push(ds);
+            series.push(ds);
         }
         f.create_group("fields")?;
         f.create_group("summary")?;
-        f.flush()
+        f.flush()?;
+        self.series = series;
+        Ok(())
     }
 
-    /// Path of the file being written.
+    /// Path of the file being written (`<output>.part`).
     pub fn path(&self) -> &Path {
         &self.path
     }
 
-    /// Write the fields, the summary and the run attributes, then mark the file complete.
+    /// Close the file, checking the close: every object first, so that the file's own close is
+    /// the real one and its error is ours.
+    fn close(&mut self) -> hdf5::Result<()> {
+        self.series.clear();
+        match self.file.take() {
+            Some(f) => f.close(),
+            None => Ok(()),
+        }
+    }
+
+    /// Reopen the closed file for the last writes (fields, summary, `complete`), outside SWMR:
+    /// SWMR allows no new objects or attributes.
+    fn reopen(&mut self) -> hdf5::Result<&File> {
+        self.close()?;
+        self.file = Some(
+            File::with_options()
+                .with_fapl(write_access)
+                .open_rw(&self.path)?,
+        );
+        self.file()
+    }
+
+    /// Write the fields, the summary and the run attributes, then mark the file complete, close
+    /// it and rename it to the output path. Any failure: one line, and the file left behind
+    /// (`<output>.part`) says `complete = false`.
     pub fn finish(
-        self,
+        mut self,
         fields: &FieldValues,
         bins: &Bins,
         phase_edges: &[f64],
@@ -133,13 +197,18 @@ impl H5Writer {
         steps: u64,
         wall_seconds: f64,
     ) -> Result<(), String> {
-        let path = self.path.clone();
-        self.finish_inner(fields, bins, phase_edges, summary, steps, wall_seconds)
-            .map_err(|e| err(e, "cannot write", &path))
+        let r = self
+            .finish_inner(fields, bins, phase_edges, summary, steps, wall_seconds)
+            .map_err(|e| err(e, "cannot write", &self.path))
+            .and_then(|_| crate::publish::publish(&self.path, &self.dest));
+        if let Err(e) = r {
+            return Err(self.mark_failed(&e));
+        }
+        Ok(())
     }
 
     fn finish_inner(
-        self,
+        &mut self,
         fields: &FieldValues,
         bins: &Bins,
         phase_edges: &[f64],
@@ -147,7 +216,8 @@ impl H5Writer {
         steps: u64,
         wall_seconds: f64,
     ) -> hdf5::Result<()> {
-        let f = &self.file;
+        let width = self.width;
+        let f = self.reopen()?;
         let g = f.group("fields")?;
         if bins.n == 0 {
             // output.y_bins = 0: no fields were binned; the group stays, empty but for this.
@@ -157,27 +227,23 @@ impl H5Writer {
                 "output.y_bins = 0: no phase-averaged fields (tau is taken about the whole \
                  bed's mean velocity)",
             )?;
-            return self.finish_summary(summary, steps, wall_seconds);
+        } else {
+            let shape = [phase_edges.len() - 1, bins.n];
+            fixed(&g, "density", &shape, &fields.density, "1 (area fraction)")?;
+            fixed(&g, "v_y", &shape, &fields.v_y, "cm/s")?;
+            fixed(&g, "temperature", &shape, &fields.temperature, "cm^2/s^2")?;
+            let edges = bins.edges();
+            fixed(&g, "y_edges", &[edges.len()], &edges, "cm")?;
+            fixed(&g, "phase_edges", &[phase_edges.len()], phase_edges, "rad")?;
+            str_attr(
+                &g,
+                "description",
+                "phase-averaged over the measured cycles; axis 0 = phase bin, axis 1 = height \
+                 bin; temperature T = <|v-u|^2> (both components, u = slab mean velocity), \
+                 mass-weighted",
+            )?;
         }
-        let shape = [phase_edges.len() - 1, bins.n];
-        fixed(&g, "density", &shape, &fields.density, "1 (area fraction)")?;
-        fixed(&g, "v_y", &shape, &fields.v_y, "cm/s")?;
-        fixed(&g, "temperature", &shape, &fields.temperature, "cm^2/s^2")?;
-        let edges = bins.edges();
-        fixed(&g, "y_edges", &[edges.len()], &edges, "cm")?;
-        fixed(&g, "phase_edges", &[phase_edges.len()], phase_edges, "rad")?;
-        str_attr(
-            &g,
-            "description",
-            "phase-averaged over the measured cycles; axis 0 = phase bin, axis 1 = height bin; \
-             temperature T = <|v-u|^2> (both components, u = slab mean velocity), mass-weighted",
-        )?;
-        self.finish_summary(summary, steps, wall_seconds)
-    }
-
-    /// The summary and run attributes, then `complete = true`, and close.
-    fn finish_summary(self, summary: &Summary, steps: u64, wall_seconds: f64) -> hdf5::Result<()> {
-        let f = &self.file;
+        drop(g);
         let s = f.group("summary")?;
         for (name, mean, std) in &summary.stats {
             scalar_attr(&s, &format!("{name}_mean"), *mean)?;
@@ -193,26 +259,71 @@ impl H5Writer {
             "y_exp: cm; v_y: cm/s; tau: cm^2/s^2; p_o, p_o_inst, weight_per_width: dyn/cm; \
              y_rest: cm; total_mass: g; gamma: 1",
         )?;
+        drop(s);
         scalar_attr(f, "steps", steps)?;
         scalar_attr(f, "wall_seconds", wall_seconds)?;
         scalar_attr(f, "end_unix_time", unix_now())?;
-        scalar_attr(f, "width", self.width)?;
+        scalar_attr(f, "width", width)?;
+        // Everything else is on disk before `complete` is set, and `complete` is on disk (the
+        // close succeeded) before the file is renamed to its final path.
         f.flush()?;
         scalar_attr(f, "complete", true)?;
         f.flush()?;
-        self.file.close()
+        self.close()
     }
-}
 
-impl H5Writer {
-    /// The run failed: record why in the `error` attribute, flush, and leave `complete = false`.
-    pub fn abort(self, message: &str) -> Result<(), String> {
-        let path = self.path.clone();
-        (|| -> hdf5::Result<()> {
-            str_attr(&self.file, "error", message)?;
-            self.file.flush()
-        })()
-        .map_err(|e| err(e, "cannot write", &path))
+    /// After a failure: close what is open, then reopen the file and record the failure, so that
+    /// whatever reached the disk before says `complete = false`. Returns the message to print.
+    fn mark_failed(&mut self, message: &str) -> String {
+        let _ = self.close();
+        let marked = (|| -> hdf5::Result<()> {
+            let f = File::with_options()
+                .with_fapl(write_access)
+                .open_rw(&self.path)?;
+            scalar_attr(&f, "complete", false)?;
+            if f.attr("error").is_ok() {
+                f.delete_attr("error")?;
+            }
+            str_attr(&f, "error", message)?;
+            f.flush()?;
+            f.close()
+        })();
+        match marked {
+            Ok(()) => format!(
+                "{message} ({} is left with complete = false)",
+                self.path.display()
+            ),
+            Err(e) => {
+                let e = e
+                    .to_string()
+                    .split_whitespace()
+                    .collect::<Vec<_>>()
+                    .join(" ");
+                // Nothing can be written into it: a file that would still read as complete must
+                // not be left to be taken for a result; any other keeps what it holds.
+                let says_complete = File::open(&self.path)
+                    .and_then(|f| f.attr("complete")?.read_scalar::<bool>())
+                    .unwrap_or(false);
+                if says_complete {
+                    let _ = std::fs::remove_file(&self.path);
+                    format!(
+                        "{message}; {} could not be marked complete = false ({e}) and was removed",
+                        self.path.display()
+                    )
+                } else {
+                    format!(
+                        "{message} ({} is left with complete = false; recording the error in it failed: {e})",
+                        self.path.display()
+                    )
+                }
+            }
+        }
+    }
+
+    /// The run failed: record why in the `error` attribute and leave `complete = false`.
+    /// Returns the line to print.
+    pub fn abort(mut self, message: &str) -> String {
+        self.mark_failed(message)
     }
 }
 
@@ -220,9 +331,15 @@ impl Sink for H5Writer {
     fn start(&mut self, y_rest: f64, _bins: &Bins, _phase_bins: usize) -> Result<(), String> {
         let path = self.path.clone();
         (|| -> hdf5::Result<()> {
-            let s = self.file.group("summary")?;
+            let f = self.file()?;
+            let s = f.group("summary")?;
             scalar_attr(&s, "y_rest", y_rest)?;
-            self.file.flush()
+            drop(s);
+            f.flush()?;
+            // From here on only the series grow: readers may follow the run (SWMR). Nothing is
+            // sampled before this point, so there is nothing to watch earlier.
+            f.start_swmr()?;
+            Ok(())
         })()
         .map_err(|e| err(e, "cannot write", &path))
     }
@@ -239,11 +356,132 @@ impl Sink for H5Writer {
                 ds.resize(b)?;
                 ds.write_slice(&col[..], a..b)?;
             }
-            // Flush after every block: an unflushed HDF5 file may be unreadable after a kill.
-            self.file.flush()
+            // Flush after every block: SWMR readers see whole cycles, and a kill leaves them.
+            self.file()?.flush()
         })()
         .map_err(|e| err(e, "cannot append samples", &path))?;
         self.rows = b;
         Ok(())
     }
+}
+
+/// Why `/analysis` was not stored by [`write_analysis`].
+#[derive(Debug)]
+pub enum StoreError {
+    /// A live process is writing this run (its lock is held): the file is not ours to change.
+    Busy(crate::publish::LockError),
+    /// Reading, writing or renaming failed; the file is unchanged.
+    Failed(String),
+}
+
+impl std::fmt::Display for StoreError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StoreError::Busy(e) => write!(f, "{e}"),
+            StoreError::Failed(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+/// The output path whose lock guards `file`: a run's in-progress `<out>.part` belongs to `<out>`.
+fn guarded_output(file: &Path) -> PathBuf {
+    match file.to_str().and_then(|s| s.strip_suffix(".part")) {
+        Some(stem) if !stem.is_empty() => PathBuf::from(stem),
+        _ => file.to_path_buf(),
+    }
+}
+
+/// Open `path` for writing; a file whose writer died in SWMR mode still carries HDF5's
+/// "open for writing" flags, which refuse a plain open: those are cleared (as `h5clear -s`
+/// does). Used only on a private copy.
+fn open_rw_clearing(path: &Path) -> hdf5::Result<File> {
+    fn access(p: &mut FileAccessBuilder) -> &mut FileAccessBuilder {
+        // Earliest..V110: a file of the older 1.8 layout stays readable by what read it before.
+        p.libver_bounds(LibraryVersion::Earliest, LibraryVersion::V110)
+            .sieve_buf_size(0)
+            .fclose_degree(FileCloseDegree::Semi)
+    }
+    match File::with_options().with_fapl(access).open_rw(path) {
+        Ok(f) => Ok(f),
+        Err(first) => {
+            let mut builder = FileAccessBuilder::new();
+            let fapl = access(&mut builder).finish()?;
+            let name = c"clear_status_flags";
+            let mut yes: u8 = 1;
+            // SAFETY: H5Pset copies the registered size (one hbool_t byte) from `yes`; the
+            // property exists in every 1.10+ file-access list (h5clear uses it).
+            let set = unsafe {
+                hdf5_sys::h5p::H5Pset(fapl.id(), name.as_ptr(), std::ptr::addr_of_mut!(yes).cast())
+            };
+            if set < 0 {
+                return Err(first);
+            }
+            let c = std::ffi::CString::new(path.as_os_str().as_encoded_bytes())
+                .map_err(|_| first.clone())?;
+            // SAFETY: a valid NUL-terminated path and a valid property list.
+            let id = unsafe {
+                hdf5_sys::h5f::H5Fopen(c.as_ptr(), hdf5_sys::h5f::H5F_ACC_RDWR, fapl.id())
+            };
+            if id < 0 {
+                return Err(first);
+            }
+            // SAFETY: `id` is a file identifier just returned by H5Fopen, owned from here on.
+            unsafe { hdf5::from_id::<File>(id) }
+        }
+    }
+}
+
+/// Replace `/analysis` in `path` with `record` (re-running gives the same group, not a second
+/// one), without ever changing `path` in place: under the output's lock, the file is copied to
+/// `<path>.analyze.part`, the group written there, the copy closed and checked, then renamed over
+/// `path`. A kill or a failed write at any point leaves `path` as it was.
+pub fn write_analysis(
+    path: &Path,
+    record: &crate::runfile::AnalysisRecord,
+) -> Result<(), StoreError> {
+    let _lock =
+        crate::publish::OutputLock::acquire(&guarded_output(path)).map_err(|e| match e {
+            crate::publish::LockError::Held { .. } => StoreError::Busy(e),
+            e => StoreError::Failed(e.to_string()),
+        })?;
+    let tmp = crate::publish::with_suffix(path, ".analyze.part");
+    let fail = |e: String| {
+        let _ = std::fs::remove_file(&tmp);
+        StoreError::Failed(e)
+    };
+    std::fs::copy(path, &tmp).map_err(|e| {
+        fail(format!(
+            "{}: cannot copy to {}: {e}",
+            path.display(),
+            tmp.display()
+        ))
+    })?;
+    let write = || -> hdf5::Result<()> {
+        let file = open_rw_clearing(&tmp)?;
+        if file.link_exists("analysis") {
+            file.unlink("analysis")?;
+        }
+        let g = file.create_group("analysis")?;
+        for (name, data, units) in &record.datasets {
+            let ds = g
+                .new_dataset::<f64>()
+                .shape([data.len()])
+                .create(name.as_str())?;
+            ds.write_raw(data)?;
+            str_attr(&ds, "units", units)?;
+        }
+        for (name, value, units) in &record.scalars {
+            scalar_attr(&g, name, *value)?;
+            str_attr(&g, &format!("{name}_units"), units)?;
+        }
+        for (name, text) in &record.notes {
+            str_attr(&g, name, text)?;
+        }
+        str_attr(&g, "version", crate::VERSION)?;
+        drop(g);
+        file.flush()?;
+        file.close()
+    };
+    write().map_err(|e| fail(err(e, "cannot write /analysis", path)))?;
+    crate::publish::publish(&tmp, path).map_err(fail)
 }

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 
 use crate::analysis::run::RunAnalysis;
 use crate::figures::{self, Figure, SweepPoint};
-use crate::runfile::{self, RunFile};
+use crate::runfile::RunFile;
 use crate::sweep::{self, Plan, SweepError};
 
 /// A loaded paper file: both sweeps, validated, with their output directories under `out`.
@@ -424,7 +424,7 @@ pub fn run(
     let (mut ran, mut skipped, mut failed) = (0, 0, Vec::new());
     for plan in [&paper.runs, &paper.fig1] {
         let r = sweep::run(plan, &opts, progress)?;
-        ran += r.ran.len();
+        ran += r.ran.len() - r.elsewhere().count();
         skipped += r.skipped.len();
         for f in r.failed() {
             failed.push(format!(
@@ -446,7 +446,8 @@ pub fn run(
             continue;
         }
         let analysis = RunAnalysis::compute(&file).map_err(err)?;
-        runfile::write_analysis(p.path(), &analysis.record()).map_err(err)?;
+        crate::output::write_analysis(p.path(), &analysis.record())
+            .map_err(|e| err(e.to_string()))?;
         let dir = paper.out.join(&p.name);
         let figs =
             figures::plot_run(&analysis, &format!("grainbox: {}", p.name), &dir).map_err(err)?;

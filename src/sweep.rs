@@ -93,9 +93,7 @@ impl Point {
 
     /// The temporary file a run writes before renaming, `<out>/<name>.h5.part`.
     pub fn part_path(&self) -> PathBuf {
-        let mut p = self.path().as_os_str().to_owned();
-        p.push(".part");
-        PathBuf::from(p)
+        crate::publish::part_path(self.path())
     }
 
     /// Cost estimate used to start long runs first: particle-steps of the protocol.
@@ -499,8 +497,18 @@ pub struct PointResult {
     pub index: usize,
     /// Wall-clock time of the run, s.
     pub seconds: f64,
-    /// `Ok` or the one-line reason it failed (its `.part` file keeps `complete = false`).
-    pub outcome: Result<(), String>,
+    /// What came of it, or the one-line reason it failed (its `.part` file keeps
+    /// `complete = false`).
+    pub outcome: Result<Outcome, String>,
+}
+
+/// What came of a point that did not fail.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    /// Run here and complete.
+    Ran,
+    /// Not run here: another process is running it, or finished it meanwhile (the reason).
+    Elsewhere(String),
 }
 
 /// Progress of a sweep, for the CLI's bar.
@@ -528,7 +536,8 @@ pub enum Event<'a> {
 pub struct Report {
     /// Indices of the points skipped as complete.
     pub skipped: Vec<usize>,
-    /// Every point run, in completion order.
+    /// Every point taken up, in completion order (including those found running or done
+    /// elsewhere when their turn came: [`Outcome::Elsewhere`]).
     pub ran: Vec<PointResult>,
 }
 
@@ -536,6 +545,13 @@ impl Report {
     /// The points that failed.
     pub fn failed(&self) -> impl Iterator<Item = &PointResult> {
         self.ran.iter().filter(|r| r.outcome.is_err())
+    }
+
+    /// The points left to another process (running there, or completed there meanwhile).
+    pub fn elsewhere(&self) -> impl Iterator<Item = &PointResult> {
+        self.ran
+            .iter()
+            .filter(|r| matches!(r.outcome, Ok(Outcome::Elsewhere(_))))
     }
 }
 
@@ -557,24 +573,37 @@ fn same_config(file: &RunFile, point: &Point) -> bool {
         .is_ok_and(|t| without_path(t) == without_path(file.config.clone()))
 }
 
-/// Run one point: `<name>.h5.part`, renamed to `<name>.h5` once complete.
-pub fn run_point(point: &Point) -> Result<(), String> {
+/// Run one point under its output's lock: `<name>.h5.part`, renamed to `<name>.h5` once
+/// complete. A point another process holds (a second sweep on the same directory, a resubmitted
+/// job array) is left to it; one that became complete while this sweep waited is not run again
+/// (unless `force`). So two sweeps may share a directory point by point, and never write one
+/// point twice at once.
+pub fn run_point(point: &Point, force: bool) -> Result<Outcome, String> {
     let scene = &point.scene;
-    let part = point.part_path();
-    if let Some(dir) = part.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| format!("{}: cannot create directory: {e}", dir.display()))?;
+    crate::publish::ensure_parent(point.path())?;
+    let _lock = match crate::publish::OutputLock::acquire(point.path()) {
+        Ok(l) => l,
+        Err(e @ crate::publish::LockError::Held { .. }) => {
+            return Ok(Outcome::Elsewhere(e.to_string()))
+        }
+        Err(e) => return Err(e.to_string()),
+    };
+    if !force {
+        if let Status::Complete(f) = RunFile::status(point.path()) {
+            if same_config(&f, point) {
+                return Ok(Outcome::Elsewhere(format!(
+                    "{}: completed by another process meanwhile",
+                    point.path().display()
+                )));
+            }
+        }
     }
     let t0 = Instant::now();
     let sim = protocol::build(scene).map_err(|e| e.to_string())?;
-    let mut writer = H5Writer::create(&part, scene)?;
+    let mut writer = H5Writer::create(point.path(), scene)?;
     let outcome = match protocol::run(scene, sim, &mut writer, &mut Silent) {
         Ok(o) => o,
-        Err(e) => {
-            let msg = e.to_string();
-            let _ = writer.abort(&msg);
-            return Err(format!("{msg} ({} kept, complete = false)", part.display()));
-        }
+        Err(e) => return Err(writer.abort(&e.to_string())),
     };
     writer.finish(
         &outcome.field_values,
@@ -584,13 +613,7 @@ pub fn run_point(point: &Point) -> Result<(), String> {
         outcome.steps,
         t0.elapsed().as_secs_f64(),
     )?;
-    std::fs::rename(&part, point.path()).map_err(|e| {
-        format!(
-            "cannot rename {} to {}: {e}",
-            part.display(),
-            point.path().display()
-        )
-    })
+    Ok(Outcome::Ran)
 }
 
 /// Run a sweep's points (one shard's, with `opts.shard`) on `opts.jobs` rayon workers, longest
@@ -645,14 +668,15 @@ pub fn run(
                 let point = todo[i];
                 let t0 = Instant::now();
                 // A bug in one run must not take the other points down with it.
-                let outcome =
-                    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_point(point)))
-                        .unwrap_or_else(|_| {
-                            Err(format!(
-                                "internal error (panic) while running; {} is incomplete",
-                                point.part_path().display()
-                            ))
-                        });
+                let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    run_point(point, opts.force)
+                }))
+                .unwrap_or_else(|_| {
+                    Err(format!(
+                        "internal error (panic) while running; {} is incomplete",
+                        point.part_path().display()
+                    ))
+                });
                 let result = PointResult {
                     index: point.index,
                     seconds: t0.elapsed().as_secs_f64(),
@@ -960,16 +984,15 @@ pub fn write_summary(plan: &Plan, s: &Summary) -> Result<Vec<PathBuf>, SweepErro
     let csv_runs = plan.out_dir.join("summary.csv");
     let csv_mean = plan.out_dir.join("summary_mean.csv");
     let h5 = plan.out_dir.join("summary.h5");
-    // Written to a temporary name and renamed, like runs: a reader never sees half a table.
+    // One writer of the tables at a time (two `--summary` at once would share the temporary
+    // names); each table written to a temporary name and renamed, like runs.
+    let _lock = crate::publish::OutputLock::acquire(&h5).map_err(|e| SweepError(e.to_string()))?;
     let write = |path: &Path, text: String| {
-        let tmp = path.with_extension("csv.part");
-        std::fs::write(&tmp, text)
-            .and_then(|_| std::fs::rename(&tmp, path))
-            .map_err(|e| SweepError(format!("{}: cannot write: {e}", path.display())))
+        crate::publish::write_whole(path, text.as_bytes()).map_err(SweepError)
     };
     write(&csv_runs, results::csv(&s.runs))?;
     write(&csv_mean, results::csv(&s.means))?;
-    let tmp = plan.out_dir.join("summary.h5.part");
+    let tmp = crate::publish::part_path(&h5);
     results::write_h5_tables(
         &tmp,
         &[
@@ -985,9 +1008,11 @@ pub fn write_summary(plan: &Plan, s: &Summary) -> Result<Vec<PathBuf>, SweepErro
             ),
         ],
     )
-    .map_err(SweepError)?;
-    std::fs::rename(&tmp, &h5)
-        .map_err(|e| SweepError(format!("{}: cannot write: {e}", h5.display())))?;
+    .map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        SweepError(e)
+    })?;
+    crate::publish::publish(&tmp, &h5).map_err(SweepError)?;
     Ok(vec![csv_runs, csv_mean, h5])
 }
 

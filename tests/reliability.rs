@@ -307,7 +307,7 @@ fn grainbox_run(out: &Path, extra: &[&str]) -> Command {
 
 /// Every series and field of a grainbox file, as bits, and its `complete` flag.
 fn contents(path: &Path) -> (Vec<(String, Vec<u64>)>, bool) {
-    let f = hdf5::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let f = open_any(path);
     let mut out = Vec::new();
     for group in ["series", "fields"] {
         let Ok(g) = f.group(group) else { continue };
@@ -328,8 +328,21 @@ fn contents(path: &Path) -> (Vec<(String, Vec<u64>)>, bool) {
     (out, complete)
 }
 
+/// Open a run file as any HDF5 reader can: plainly, or (a writer killed in SWMR mode leaves
+/// the file flagged as open for writing) in SWMR read mode, as `h5py.File(..., swmr=True)` does.
+fn open_any(path: &Path) -> hdf5::File {
+    hdf5::File::open(path)
+        .or_else(|_| hdf5::File::open_as(path, hdf5::file::OpenMode::ReadSWMR))
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// The in-progress file of a run whose output is `out`.
+fn part(out: &Path) -> PathBuf {
+    grainbox::publish::part_path(out)
+}
+
 fn rows(path: &Path) -> usize {
-    let f = hdf5::File::open(path).unwrap();
+    let f = open_any(path);
     f.dataset("series/y_exp").unwrap().shape()[0]
 }
 
@@ -437,7 +450,11 @@ fn signals_stop_cleanly_and_resume_is_bit_identical() {
             "{err}"
         );
         assert_eq!(err.trim().lines().count(), 1, "{err}");
-        let (_, complete) = contents(&out);
+        assert!(
+            !out.exists(),
+            "nothing appears at the output path before it is complete"
+        );
+        let (_, complete) = contents(&part(&out));
         assert!(!complete);
         assert!(checkpoint::path_for(&out).exists());
         resume_matches(&out, &want, &format!("signal {sig} after step {step}"));
@@ -468,9 +485,13 @@ fn sigkill_leaves_a_readable_file_and_resume_finishes_it() {
             finished += 1; // the jitter outlasted the run: nothing was killed
             continue;
         }
-        let (_, complete) = contents(&out);
+        assert!(
+            !out.exists(),
+            "nothing appears at the output path before it is complete"
+        );
+        let (_, complete) = contents(&part(&out));
         assert!(!complete);
-        let n = rows(&out);
+        let n = rows(&part(&out));
         assert!(n % 100 == 0 && n <= CLI_ROWS, "{n} rows: whole cycles only");
         resume_matches(&out, &want, &format!("SIGKILL after step {step}"));
     }
@@ -591,7 +612,8 @@ fn full_disk_ends_the_run_with_an_error_and_nothing_complete() {
         assert_eq!(o.status.code(), Some(1), "{err}");
         assert!(err.contains("No space left on device"), "{err}");
         assert_eq!(err.trim().lines().count(), 1, "{err}");
-        if let Ok(f) = hdf5::File::open(&out) {
+        assert!(!out.exists(), "a run on a full disk never appears complete");
+        if let Ok(f) = hdf5::File::open(part(&out)) {
             let complete = f.attr("complete").and_then(|a| a.read_scalar::<bool>());
             assert!(
                 !complete.unwrap_or(false),
