@@ -1,12 +1,14 @@
-//! HDF5 output (design.md §5) through the HDF5 C library. The only module that knows HDF5.
+//! Writing run files through the HDF5 C library: a run's file ([`H5Writer`]) and the
+//! `/analysis` group ([`write_analysis`]).
 //!
 //! Layout: `/series/<name>` 1-D, appended one cycle at a time and flushed after each block, so a
 //! killed run leaves a readable file holding every flushed sample; `/fields/{density, v_y,
 //! temperature}` `[phase_bins, y_bins]` with `/fields/{y_edges, phase_edges}` (with
 //! `output.y_bins = 0` the `/fields` group holds only a `description` attribute); `/summary`
 //! attributes; root attributes with the provenance and `complete`, written true last. Every
-//! dataset has a `units` attribute. The file format is bounded to HDF5 1.8 so any HDF5 ≥ 1.8
-//! tool (h5dump, h5py, MATLAB, ...) reads it.
+//! dataset has a `units` attribute. The file format is HDF5 1.10's (SWMR needs it), which any
+//! HDF5 ≥ 1.10 tool (h5dump, h5py, MATLAB, ...) reads. Files are written under a temporary name
+//! and renamed into place when whole ([`crate::publish`]).
 
 use std::path::{Path, PathBuf};
 
