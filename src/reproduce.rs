@@ -416,6 +416,15 @@ pub fn run(
     progress: &(dyn Fn(sweep::Event) + Sync),
 ) -> Result<Report, SweepError> {
     let t0 = std::time::Instant::now();
+    // The report directory is written last, after every run: find out now that it can be.
+    let probe = paper.out.join(".grainbox-write-test");
+    crate::publish::ensure_parent(&probe)
+        .and_then(|_| {
+            std::fs::write(&probe, b"")
+                .and_then(|_| std::fs::remove_file(&probe))
+                .map_err(|e| format!("{}: cannot write: {e}", paper.out.display()))
+        })
+        .map_err(SweepError)?;
     let opts = sweep::Options {
         jobs,
         shard: None,
@@ -479,8 +488,8 @@ pub fn run(
         seconds,
         index,
     };
-    std::fs::write(&report.index, html(paper, &report))
-        .map_err(|e| SweepError(format!("{}: cannot write: {e}", report.index.display())))?;
+    crate::publish::write_whole(&report.index, html(paper, &report).as_bytes())
+        .map_err(SweepError)?;
     Ok(report)
 }
 
