@@ -25,8 +25,10 @@ use crate::simulation::Ledger;
 
 /// First bytes of every checkpoint file.
 const MAGIC: &[u8; 16] = b"grainbox-ckpt\0\0\0";
-/// Version of the layout below; bump on any change.
-const FORMAT: u32 = 1;
+/// Version of the layout below; bump on any change. 2: the scene fingerprint hashes the
+/// trajectory's keys by name and bits ([`scene_fingerprint`]; 1 hashed the whole scene's debug
+/// text, output path and checkpoint cadence included).
+const FORMAT: u32 = 2;
 
 /// The checkpoint file belonging to an output file: `<output>.ckpt`.
 pub fn path_for(output: &Path) -> PathBuf {
@@ -46,12 +48,152 @@ fn fnv1a(bytes: &[u8]) -> u64 {
     h
 }
 
-/// Fingerprint of what determines a run's trajectory: the validated scene, not the TOML text
-/// (a comment edited between kill and resume does not matter).
+/// Fingerprint of exactly the scene values that determine a run's trajectory and what it stores
+/// (the samples of `/series`, the grid of `/fields`), and of nothing else: a checkpoint is
+/// continued only by a scene with the same fingerprint.
+///
+/// Hashed, by name and IEEE-754 bits of the validated value (so `1` and `1.0`, a comment, the
+/// key order, a default written out, or a value moved between the file and `--set` do not
+/// matter): every `particles.*` (`count`, `density`, `radius.mean`, `radius.std`, `radius.min`,
+/// `radius.max`), every `contact.*` (`k_n`, `k_s`, `gamma_n`, `mu`, `shear_truncation`,
+/// `onset_correction`), every `box.*` (`width`, `height`, `gravity`), every `drive.*`
+/// (`amplitude`, `frequency`), `run.dt`, `run.seed`, `run.relax_steps`, `run.warmup_cycles`,
+/// `run.measure_cycles`, `run.samples_per_cycle`, `run.skin`, `run.integrator`,
+/// `run.max_overlap`, `output.y_bins`, `output.phase_bins`, `output.y_max`.
+///
+/// Left out, and so free to change between a stop and `--resume`:
+/// * `output.path` (and `--out`): where to write, not what. The same file spelled another way
+///   (`./dir/a.h5`, `dir/a.h5`, an absolute path), another working directory, a moved run
+///   directory. The checkpoint is looked for at `<output>.ckpt` of the path given.
+/// * `run.checkpoint_every`, `run.checkpoint_minutes`: how often to checkpoint. The cadence
+///   only moves batch boundaries ([`crate::protocol`]'s `Gate::batch` ends a batch at every
+///   checkpoint), and [`crate::simulation::Simulation::advance`] gives the same bits for any
+///   split into batches (`tests/reliability.rs::fused_batches_equal_plain_steps`); a
+///   checkpoint only reads the state.
+/// * every `theory.*` (`t`, `q`, `r`, `gamma`, `e_w`, `a`): read by the analysis only, never by
+///   the simulation.
+///
+/// The resumed file's `config` records the values of the command that finished it. (Outside the
+/// scene, the thread count and `--profile` do not change the bits either.)
+///
+/// Tested end to end in `tests/resume_keys.rs`. The structs are destructured without `..`, so
+/// a field added to [`Scene`] does not compile until it is hashed here or left out on purpose.
 pub fn scene_fingerprint(scene: &Scene) -> u64 {
-    let mut s = scene.clone();
-    s.effective_toml.clear();
-    fnv1a(format!("{s:?}").as_bytes())
+    use crate::config::{
+        BoxGeom, ContactParams, Drive, OutputParams, Particles, RadiusDist, RunParams, TheoryParams,
+    };
+    use crate::simulation::Integrator;
+    let Scene {
+        particles,
+        contact,
+        geometry,
+        drive,
+        run,
+        output,
+        theory,
+        effective_toml: _, // the text: comments and spelling do not change the run
+    } = scene;
+    let Particles {
+        count,
+        density,
+        radius,
+    } = particles;
+    let RadiusDist {
+        mean,
+        std,
+        min,
+        max,
+    } = radius;
+    let ContactParams {
+        k_n,
+        k_s,
+        gamma_n,
+        mu,
+        shear_truncation,
+        onset_correction,
+    } = contact;
+    let BoxGeom {
+        width,
+        height,
+        gravity,
+    } = geometry;
+    let Drive {
+        amplitude,
+        frequency,
+    } = drive;
+    let RunParams {
+        dt,
+        seed,
+        relax_steps,
+        warmup_cycles,
+        measure_cycles,
+        samples_per_cycle,
+        skin,
+        integrator,
+        max_overlap,
+        checkpoint_every: _,   // cadence: batch boundaries only, the same bits
+        checkpoint_minutes: _, // cadence by wall time: the same
+    } = run;
+    let OutputParams {
+        path: _, // where to write, not what
+        y_bins,
+        phase_bins,
+        y_max,
+    } = output;
+    // The analysis' constants: the simulation never reads them.
+    let TheoryParams {
+        t: _,
+        q: _,
+        r: _,
+        gamma: _,
+        e_w: _,
+        a: _,
+    } = theory;
+
+    let mut e = Enc::default();
+    let mut f = |name: &str, v: f64| {
+        e.bytes(name.as_bytes());
+        e.f64(v);
+    };
+    f("particles.density", *density);
+    f("particles.radius.mean", *mean);
+    f("particles.radius.std", *std);
+    f("particles.radius.min", *min);
+    f("particles.radius.max", *max);
+    f("contact.k_n", *k_n);
+    f("contact.k_s", *k_s);
+    f("contact.gamma_n", *gamma_n);
+    f("contact.mu", *mu);
+    f("box.width", *width);
+    f("box.height", *height);
+    f("box.gravity", *gravity);
+    f("drive.amplitude", *amplitude);
+    f("drive.frequency", *frequency);
+    f("run.dt", *dt);
+    f("run.skin", *skin);
+    f("run.max_overlap", *max_overlap);
+    let mut u = |name: &str, v: u64| {
+        e.bytes(name.as_bytes());
+        e.u64(v);
+    };
+    u("particles.count", *count as u64);
+    u("contact.shear_truncation", *shear_truncation as u64);
+    u("contact.onset_correction", *onset_correction as u64);
+    u("run.seed", *seed);
+    u("run.relax_steps", *relax_steps);
+    u("run.warmup_cycles", *warmup_cycles);
+    u("run.measure_cycles", *measure_cycles);
+    u("run.samples_per_cycle", *samples_per_cycle);
+    u("output.y_bins", *y_bins as u64);
+    u("output.phase_bins", *phase_bins as u64);
+    e.bytes(b"run.integrator");
+    e.bytes(match integrator {
+        Integrator::Gear5 => b"gear5",
+        Integrator::VelocityVerlet => b"verlet",
+    });
+    e.bytes(b"output.y_max");
+    e.opt_f64(*y_max);
+    fnv1a(&e.0)
 }
 
 fn program() -> String {
@@ -346,8 +488,10 @@ pub fn decode(
     let fp = d.u64().map_err(damaged)?;
     if fp != scene_fingerprint(scene) {
         return Err(refuse(
-            "written for a different scene (config or --set values changed since): rerun with \
-             the original config, or without --resume to start over"
+            "written for a different scene (a key that shapes the run changed since: one of \
+             particles.*, contact.*, box.*, drive.*, run.* other than run.checkpoint_*, or \
+             output.y_bins, output.phase_bins, output.y_max): rerun with the original values, \
+             or without --resume to start over"
                 .into(),
         ));
     }
@@ -545,6 +689,74 @@ pub fn load(scene: &Scene, path: &Path) -> Result<(RunState, f64), CheckpointErr
 mod tests {
     use super::*;
     use crate::config::Origin;
+
+    /// Each schema key, changed to another valid value, changes the fingerprint exactly when it
+    /// shapes the trajectory or the stored grid ([`scene_fingerprint`]'s list): the output
+    /// path, the checkpoint cadence and the theory constants do not. Every key of the schema
+    /// must be listed here, so a new key forces the same decision in this test.
+    #[test]
+    fn fingerprint_covers_exactly_the_trajectory_keys() {
+        let base = include_str!("../configs/quick.toml");
+        let scene = |sets: &[&str]| {
+            let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+            Scene::from_toml(base, Origin::File("quick.toml".into()), &sets)
+                .unwrap_or_else(|e| panic!("{e}"))
+        };
+        let fp0 = scene_fingerprint(&scene(&[]));
+        // (key, another valid value, whether it changes the fingerprint)
+        let cases: &[(&str, &str, bool)] = &[
+            ("particles.count", "101", true),
+            ("particles.density", "0.11", true),
+            ("particles.radius.mean", "0.101", true),
+            ("particles.radius.std", "0.021", true),
+            ("particles.radius.min", "0.051", true),
+            ("particles.radius.max", "0.151", true),
+            ("contact.k_n", "1.1e5", true),
+            ("contact.k_s", "0.9e5", true),
+            ("contact.gamma_n", "201", true),
+            ("contact.mu", "0.3", true),
+            ("contact.shear_truncation", "false", true),
+            ("contact.onset_correction", "true", true),
+            ("box.width", "1.1", true),
+            ("box.height", "1.1e4", true),
+            ("box.gravity", "980", true),
+            ("drive.amplitude", "0.011", true),
+            ("drive.frequency", "101", true),
+            ("run.dt", "4e-6", true),
+            ("run.seed", "2", true),
+            ("run.relax_steps", "40001", true),
+            ("run.warmup_cycles", "6", true),
+            ("run.measure_cycles", "21", true),
+            ("run.samples_per_cycle", "50", true),
+            ("run.skin", "0.05", true),
+            ("run.integrator", "\"verlet\"", true),
+            ("run.max_overlap", "0.4", true),
+            ("run.checkpoint_every", "3", false),
+            ("run.checkpoint_minutes", "1.5", false),
+            ("output.path", "/elsewhere/./x.h5", false),
+            ("output.y_bins", "20", true),
+            ("output.phase_bins", "50", true),
+            ("output.y_max", "3.0", true),
+            ("theory.t", "2", false),
+            ("theory.q", "2", false),
+            ("theory.r", "2", false),
+            ("theory.gamma", "0.5", false),
+            ("theory.e_w", "0.8", false),
+            ("theory.a", "2", false),
+        ];
+        let keys: Vec<&str> = crate::config::schema_keys().collect();
+        let listed: Vec<&str> = cases.iter().map(|c| c.0).collect();
+        assert_eq!(listed, keys, "every schema key, in schema order");
+        for (key, value, changes) in cases {
+            let fp = scene_fingerprint(&scene(&[&format!("{key}={value}")]));
+            assert_eq!(fp != fp0, *changes, "{key} = {value}");
+        }
+        // Spelling does not matter: an integer for a float, a default written out, --out.
+        let same = scene(&["contact.k_n=100000", "run.seed=1", "output.y_max=0"]);
+        assert_eq!(scene_fingerprint(&same), fp0);
+        let moved = scene(&[]).with_output_path("/tmp/other/run.h5".into());
+        assert_eq!(scene_fingerprint(&moved), fp0);
+    }
 
     /// A checkpoint from another build (here: its program string altered, checksum recomputed so
     /// that only the version differs) is refused, naming both versions.
