@@ -1,9 +1,11 @@
 //! TOML run description → validated [`Scene`].
 //!
 //! The file is parsed once into a `toml::Table`, `--set KEY=VALUE` overrides are applied by dotted
-//! path, and every key is then read, type-checked and range-checked here. The engine only ever sees
-//! a [`Scene`]; every rejection is a [`ConfigError`] whose one-line message names where the value
-//! came from (the file or `--set`), the key and the value. Units are CGS throughout.
+//! path (a table value, `--set 'particles={count=5}'`, replaces the whole table, and keys of the
+//! file it would drop are refused by name), and every key is then read, type-checked and
+//! range-checked here. The engine only ever sees a [`Scene`]; every rejection is a
+//! [`ConfigError`] whose one-line message names where the value came from (the file or `--set`),
+//! the key and the value. Units are CGS throughout.
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -317,6 +319,30 @@ struct Sourced {
     origins: BTreeMap<String, Origin>,
     /// The text's own origin (named for a key that nothing set, even in an empty file).
     file: Origin,
+    /// Every `--set` whose value is a table, in order: such a value replaces the whole table.
+    table_sets: Vec<TableSet>,
+}
+
+/// A `--set KEY={...}`: the table at KEY is replaced, not merged into.
+struct TableSet {
+    /// The dotted key set.
+    key: String,
+    /// The value as written on the command line.
+    raw: String,
+    /// The leaves below `key` that were there before (from the file or an earlier `--set`).
+    replaced: Vec<String>,
+    /// A leaf of the new value as a dotted `--set` (`particles.count=5`), for the hint.
+    example: Option<String>,
+}
+
+impl TableSet {
+    /// `; to change single keys give their dotted paths, e.g. --set particles.count=5`.
+    fn hint(&self) -> String {
+        match &self.example {
+            Some(e) => format!("; to change single keys give their dotted paths, e.g. --set {e}"),
+            None => String::new(),
+        }
+    }
 }
 
 /// Deepest key of the schema (`particles.radius.mean`): tables below this depth are reported as
@@ -337,11 +363,7 @@ fn leaf_paths_at(
     out: &mut Vec<(String, toml::Value)>,
 ) {
     for (k, v) in t {
-        let p = if prefix.is_empty() {
-            k.clone()
-        } else {
-            format!("{prefix}.{k}")
-        };
+        let p = join(prefix, k);
         match v {
             toml::Value::Table(sub) if depth < MAX_KEY_DEPTH => {
                 leaf_paths_at(&p, depth + 1, sub, out)
@@ -349,6 +371,114 @@ fn leaf_paths_at(
             _ => out.push((p, v.clone())),
         }
     }
+}
+
+/// `prefix.k`, or `k` at the top level.
+fn join(prefix: &str, k: &str) -> String {
+    if prefix.is_empty() {
+        k.to_string()
+    } else {
+        format!("{prefix}.{k}")
+    }
+}
+
+/// Number of parts of a dotted key.
+fn depth_of(key: &str) -> usize {
+    key.split('.').count()
+}
+
+/// The schema's kind and default of a leaf key, if it is one.
+fn schema_leaf(key: &str) -> Option<(Kind, Option<&'static str>)> {
+    SCHEMA
+        .iter()
+        .find(|(k, _, _)| *k == key)
+        .map(|(_, kind, d)| (*kind, *d))
+}
+
+/// True when `key` names a table of the schema: a section (`box`) or a sub-table
+/// (`particles.radius`); `""` is the top level.
+fn is_schema_table(key: &str) -> bool {
+    key.is_empty()
+        || SCHEMA.iter().any(|(k, _, _)| {
+            k.len() > key.len() && k.starts_with(key) && k[key.len()..].starts_with('.')
+        })
+}
+
+/// The direct children of the schema table `table`, as full dotted keys in schema order (each
+/// once), sub-tables marked: `particles.count, particles.density, particles.radius (a table)`.
+fn schema_children(table: &str) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for (k, _, _) in SCHEMA {
+        let rest = if table.is_empty() {
+            Some(*k)
+        } else {
+            k.strip_prefix(table).and_then(|r| r.strip_prefix('.'))
+        };
+        let Some(rest) = rest else { continue };
+        let child = join(table, rest.split('.').next().unwrap_or(rest));
+        let shown = if is_schema_table(&child) {
+            format!("{child} (a table)")
+        } else {
+            child
+        };
+        if !out.contains(&shown) {
+            out.push(shown);
+        }
+    }
+    out
+}
+
+/// Why the value of the schema table `table` is refused when it is not a table:
+/// `expected a table (keys mean, std, min, max)`.
+fn expected_table(table: &str) -> String {
+    let names: Vec<String> = schema_children(table)
+        .iter()
+        .map(|c| {
+            let c = c.strip_suffix(" (a table)").unwrap_or(c);
+            c.rsplit('.').next().unwrap_or(c).to_string()
+        })
+        .collect();
+    format!("expected a table (keys {})", names.join(", "))
+}
+
+/// The sections of the schema, for messages: `particles, contact, box, ...`.
+fn sections() -> String {
+    schema_children("")
+        .iter()
+        .map(|c| c.strip_suffix(" (a table)").unwrap_or(c).to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Why the unknown `key` (below the schema table `table`; `inside` = the unknown sub-table it
+/// lies in, if any) is refused, with the keys that are known there.
+fn unknown_key(table: &str, inside: Option<&str>) -> String {
+    if table.is_empty() {
+        let name = inside.unwrap_or("");
+        return format!(
+            "unknown key: no section `{name}` (the sections are {})",
+            sections()
+        );
+    }
+    let known = schema_children(table).join(", ");
+    match inside {
+        Some(sub) => format!("unknown key: {table} has no table `{sub}`; known keys here: {known}"),
+        None => format!("unknown key; known keys here: {known}"),
+    }
+}
+
+/// Why the unknown dotted `key` is refused: [`unknown_key`] below the deepest schema table it
+/// lies in.
+fn unknown_reason(key: &str) -> String {
+    let parts: Vec<&str> = key.split('.').collect();
+    let mut table = String::new();
+    let mut i = 0;
+    while i + 1 < parts.len() && is_schema_table(&join(&table, parts[i])) {
+        table = join(&table, parts[i]);
+        i += 1;
+    }
+    let inside = (table.is_empty() || i + 1 < parts.len()).then_some(parts[i]);
+    unknown_key(&table, inside)
 }
 
 /// Parse one `--set` value: TOML syntax first (numbers, booleans, quoted strings), a bare word
@@ -364,38 +494,6 @@ fn parse_set_value(raw: &str) -> toml::Value {
             .unwrap_or(toml::Value::String(raw.into())),
         _ => toml::Value::String(raw.to_string()),
     }
-}
-
-fn set_path(
-    table: &mut toml::Table,
-    key: &str,
-    value: toml::Value,
-    raw: &str,
-) -> Result<(), ConfigError> {
-    let parts: Vec<&str> = key.split('.').collect();
-    let err = |reason: &str| ConfigError {
-        origin: Origin::Set,
-        key: key.to_string(),
-        value: raw.to_string(),
-        reason: reason.to_string(),
-    };
-    if parts.iter().any(|p| p.is_empty()) {
-        return Err(err(
-            "malformed key (expected a dotted path such as contact.k_n)",
-        ));
-    }
-    let mut cur = table;
-    for p in &parts[..parts.len() - 1] {
-        let entry = cur
-            .entry(p.to_string())
-            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        cur = match entry {
-            toml::Value::Table(t) => t,
-            _ => return Err(err(&format!("`{p}` is a value, not a table"))),
-        };
-    }
-    cur.insert(parts[parts.len() - 1].to_string(), value);
-    Ok(())
 }
 
 impl Sourced {
@@ -419,6 +517,7 @@ impl Sourced {
             table,
             origins,
             file: origin,
+            table_sets: Vec::new(),
         })
     }
 
@@ -431,8 +530,88 @@ impl Sourced {
         })?;
         let key = key.trim();
         let raw = raw.trim();
-        set_path(&mut self.table, key, parse_set_value(raw), raw)?;
+        let value = parse_set_value(raw);
+        self.set_path(key, value.clone(), raw)?;
+        // Whatever was below `key` is gone: the new value's leaves come from this `--set`.
+        let below = format!("{key}.");
+        let replaced: Vec<String> = self
+            .origins
+            .keys()
+            .filter(|k| k.starts_with(&below))
+            .cloned()
+            .collect();
+        self.origins.retain(|k, _| !k.starts_with(&below));
         self.origins.insert(key.to_string(), Origin::Set);
+        if let toml::Value::Table(t) = &value {
+            let mut leaves = Vec::new();
+            leaf_paths_at(key, depth_of(key) + 1, t, &mut leaves);
+            let example = leaves
+                .first()
+                .map(|(k, v)| format!("{k}={}", show_value(v)));
+            for (k, _) in leaves {
+                self.origins.insert(k, Origin::Set);
+            }
+            self.table_sets.push(TableSet {
+                key: key.to_string(),
+                raw: raw.to_string(),
+                replaced,
+                example,
+            });
+        }
+        Ok(())
+    }
+
+    /// Put `value` at the dotted `key`, creating the tables on the way.
+    fn set_path(&mut self, key: &str, value: toml::Value, raw: &str) -> Result<(), ConfigError> {
+        let parts: Vec<&str> = key.split('.').collect();
+        let err = |reason: String| ConfigError {
+            origin: Origin::Set,
+            key: key.to_string(),
+            value: raw.to_string(),
+            reason,
+        };
+        if parts.iter().any(|p| p.is_empty()) {
+            return Err(err(
+                "malformed key (expected a dotted path such as contact.k_n)".into(),
+            ));
+        }
+        // A value on the way: say whose mistake it is before touching anything.
+        let mut prefix = String::new();
+        let mut cur = &self.table;
+        for p in &parts[..parts.len() - 1] {
+            prefix = join(&prefix, p);
+            match cur.get(*p) {
+                None => break,
+                Some(toml::Value::Table(t)) => cur = t,
+                Some(v) => {
+                    return Err(if is_schema_table(&prefix) {
+                        // `box = 3` in the file, then `--set box.width=2`: the file is wrong.
+                        ConfigError {
+                            origin: self.origin(&prefix),
+                            key: prefix.clone(),
+                            value: show_value(v),
+                            reason: expected_table(&prefix),
+                        }
+                    } else if let Some((kind, _)) = schema_leaf(&prefix) {
+                        err(format!("{prefix} takes {}, not a table", kind.name()))
+                    } else {
+                        // Below a key the schema does not have: the `--set` key is unknown.
+                        err(unknown_reason(key))
+                    });
+                }
+            }
+        }
+        let mut cur = &mut self.table;
+        for p in &parts[..parts.len() - 1] {
+            let entry = cur
+                .entry(p.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            cur = match entry {
+                toml::Value::Table(t) => t,
+                _ => unreachable!("checked above"),
+            };
+        }
+        cur.insert(parts[parts.len() - 1].to_string(), value);
         Ok(())
     }
 
@@ -445,12 +624,144 @@ impl Sourced {
         cur.get(parts[parts.len() - 1])
     }
 
+    /// Who set `key`: its own record, else that of the nearest table above it set as a whole (a
+    /// `--set KEY={...}`), else the text itself (a value no leaf recorded, such as an empty
+    /// inline table `k = {}`).
     fn origin(&self, key: &str) -> Origin {
-        // A value no leaf recorded (an empty inline table `k = {}`) came from the text itself.
-        self.origins
-            .get(key)
-            .cloned()
-            .unwrap_or_else(|| self.file.clone())
+        let mut k = key;
+        loop {
+            if let Some(o) = self.origins.get(k) {
+                return o.clone();
+            }
+            match k.rsplit_once('.') {
+                Some((head, _)) => k = head,
+                None => return self.file.clone(),
+            }
+        }
+    }
+
+    /// The error for `table` (a table of the schema, `""` = the top level) or anything below it
+    /// that has the wrong shape: an unknown key (named by its first leaf, with the keys known
+    /// there), a value where a table belongs, a table (or any other wrong type) where a value
+    /// belongs. Recurses only into tables of the schema, so never deeper than [`MAX_KEY_DEPTH`].
+    fn check_shape(&self, table: &str, t: &toml::Table) -> Result<(), ConfigError> {
+        for (k, v) in t {
+            let key = join(table, k);
+            let bad = |key: &str, v: &toml::Value, reason: String| ConfigError {
+                origin: self.origin(key),
+                key: key.to_string(),
+                value: show_value(v),
+                reason,
+            };
+            if is_schema_table(&key) {
+                match v {
+                    toml::Value::Table(sub) => self.check_shape(&key, sub)?,
+                    _ => return Err(bad(&key, v, expected_table(&key))),
+                }
+            } else if let Some((kind, _)) = schema_leaf(&key) {
+                let ok = match kind {
+                    Kind::Int => v.is_integer(),
+                    Kind::Float => v.is_float() || v.is_integer(),
+                    Kind::Bool => v.is_bool(),
+                    Kind::Str => v.is_str(),
+                };
+                if !ok {
+                    let not = if v.is_table() { ", not a table" } else { "" };
+                    return Err(bad(&key, v, format!("expected {}{not}", kind.name())));
+                }
+            } else {
+                // Named by its first leaf: `[x] y = 1` is refused as `x.y`.
+                let mut depth = if table.is_empty() {
+                    1
+                } else {
+                    depth_of(table) + 1
+                };
+                let (mut leaf, mut value) = (key, v);
+                while let toml::Value::Table(sub) = value {
+                    let Some((k, v)) = sub.iter().next().filter(|_| depth < MAX_KEY_DEPTH) else {
+                        break;
+                    };
+                    leaf = join(&leaf, k);
+                    value = v;
+                    depth += 1;
+                }
+                return Err(bad(&leaf, value, unknown_reason(&leaf)));
+            }
+        }
+        Ok(())
+    }
+
+    /// Refuse a `--set KEY={...}` that dropped keys the table had: a table value replaces the
+    /// whole table, so the keys it does not repeat would be missing or silently take their
+    /// defaults (a later `--set` of such a key puts it back).
+    fn check_table_sets(&self) -> Result<(), ConfigError> {
+        for ts in self.table_sets.iter().rev() {
+            // Keys of the schema only: an unknown key the table value drops was never used.
+            let mut lost: Vec<(usize, &str)> = ts
+                .replaced
+                .iter()
+                .filter(|k| self.lookup(k).is_none())
+                .filter_map(|k| {
+                    let at = SCHEMA.iter().position(|(s, _, _)| s == k)?;
+                    Some((at, k.as_str()))
+                })
+                .collect();
+            lost.sort_unstable();
+            let lost: Vec<&str> = lost.into_iter().map(|(_, k)| k).collect();
+            if lost.is_empty() {
+                continue;
+            }
+            let required: Vec<&str> = lost
+                .iter()
+                .copied()
+                .filter(|k| matches!(schema_leaf(k), Some((_, None))))
+                .collect();
+            let what = if required.is_empty() {
+                format!(
+                    "replaces the whole table and drops {} (they would silently take their defaults)",
+                    lost.join(", ")
+                )
+            } else {
+                format!(
+                    "replaces the whole table and leaves {} missing",
+                    required.join(", ")
+                )
+            };
+            return Err(ConfigError {
+                origin: Origin::Set,
+                key: ts.key.clone(),
+                value: ts.raw.clone(),
+                reason: format!("{what}{}", ts.hint()),
+            });
+        }
+        Ok(())
+    }
+
+    /// The error for the required `key` that nothing gave: the file's fault, or that of a
+    /// `--set` whose table value (replacing or creating the table above `key`) lacks it.
+    fn missing(&self, key: &str) -> ConfigError {
+        let by_set = self.table_sets.iter().rev().find(|ts| {
+            key.len() > ts.key.len()
+                && key.starts_with(&ts.key)
+                && key[ts.key.len()..].starts_with('.')
+        });
+        match by_set {
+            Some(ts) => ConfigError {
+                origin: Origin::Set,
+                key: ts.key.clone(),
+                value: ts.raw.clone(),
+                reason: format!(
+                    "a table value leaves the required key {key} missing{}",
+                    ts.hint()
+                ),
+            },
+            None => ConfigError {
+                origin: self.file.clone(),
+                key: key.into(),
+                value: "<missing>".into(),
+                reason: "required key is missing".into(),
+            },
+        }
     }
 }
 
@@ -478,18 +789,9 @@ impl Reader<'_> {
             Some(v) => Ok((v.clone(), self.src.origin(key))),
             None => match default {
                 Some(d) => Ok((parse_set_value(d), Origin::Default)),
-                None => Err(ConfigError {
-                    origin: self.first_origin(),
-                    key: key.into(),
-                    value: "<missing>".into(),
-                    reason: "required key is missing".into(),
-                }),
+                None => Err(self.src.missing(key)),
             },
         }
-    }
-
-    fn first_origin(&self) -> Origin {
-        self.src.file.clone()
     }
 
     fn bad(&self, key: &str, v: &toml::Value, o: Origin, reason: impl Into<String>) -> ConfigError {
@@ -582,67 +884,9 @@ impl Scene {
             src.apply_set(kv)?;
         }
         // Unknown keys and wrong table shapes first: a typo must never be silently ignored.
-        let mut leaves = Vec::new();
-        leaf_paths("", &src.table, &mut leaves);
-        for (key, v) in &leaves {
-            match SCHEMA.iter().find(|(k, _, _)| k == key) {
-                None => {
-                    let section = key.rsplit_once('.').map(|(s, _)| s).unwrap_or("");
-                    let known: Vec<&str> = SCHEMA
-                        .iter()
-                        .filter(|(k, _, _)| k.rsplit_once('.').map(|(s, _)| s) == Some(section))
-                        .map(|(k, _, _)| *k)
-                        .collect();
-                    let hint = if known.is_empty() {
-                        "unknown key (no such section)".to_string()
-                    } else {
-                        format!("unknown key; known keys here: {}", known.join(", "))
-                    };
-                    return Err(ConfigError {
-                        origin: src.origin(key),
-                        key: key.clone(),
-                        value: show_value(v),
-                        reason: hint,
-                    });
-                }
-                Some((_, kind, _)) => {
-                    let ok = match kind {
-                        Kind::Int => v.is_integer(),
-                        Kind::Float => v.is_float() || v.is_integer(),
-                        Kind::Bool => v.is_bool(),
-                        Kind::Str => v.is_str(),
-                    };
-                    if !ok {
-                        return Err(ConfigError {
-                            origin: src.origin(key),
-                            key: key.clone(),
-                            value: show_value(v),
-                            reason: format!("expected {}", kind.name()),
-                        });
-                    }
-                }
-            }
-        }
-        // A section written as a value (e.g. `box = 3`) hides its keys: report it by name.
-        for (key, _, _) in SCHEMA {
-            let mut prefix = String::new();
-            for part in key.split('.').take(key.split('.').count() - 1) {
-                if !prefix.is_empty() {
-                    prefix.push('.');
-                }
-                prefix.push_str(part);
-                if let Some(v) = src.lookup(&prefix) {
-                    if !v.is_table() {
-                        return Err(ConfigError {
-                            origin: src.origin(&prefix),
-                            key: prefix.clone(),
-                            value: show_value(v),
-                            reason: "expected a table".into(),
-                        });
-                    }
-                }
-            }
-        }
+        src.check_shape("", &src.table)?;
+        // Then what a `--set KEY={...}` dropped from the table it replaced.
+        src.check_table_sets()?;
 
         let r = Reader { src: &src };
         let count = r.int("particles.count", 1, MAX_PARTICLES)? as usize;

@@ -11,6 +11,10 @@
 //! naming its key whenever it has one; an accepted scene satisfies the validation's own promises
 //! (finite values, step below the stability limit, memory below the machine's, radius mass,
 //! stroke below the box) and its stored effective TOML validates to the same scene.
+//!
+//! Beside the fuzzing, the exact messages for each family of wrongly shaped input (a value where
+//! a table belongs, a table where a value belongs, unknown keys and tables, a `--set` table value
+//! that replaces a table of the file), from `--set` and from the file, and their exit code 2.
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
@@ -25,6 +29,8 @@ use grainbox::config::{
 use proptest::prelude::*;
 use proptest::sample::{select, Index};
 use proptest::test_runner::{RngAlgorithm, TestCaseError, TestRng, TestRunner};
+
+mod common;
 
 const QUICK: &str = include_str!("../configs/quick.toml");
 const PAPER: &str = include_str!("../configs/lee_A0.01_f100.toml");
@@ -480,5 +486,426 @@ fn load_hostile_paths() {
     // A byte-order mark is either accepted or refused in one line, never a panic.
     if let Err(e) = Scene::load(&bom, &[]) {
         assert!(!e.to_string().contains('\n'), "{e}");
+    }
+}
+
+// ---- wrongly shaped input: the exact messages ---------------------------------------------
+
+/// The `--set` error on quick.toml.
+fn set_error(sets: &[&str]) -> ConfigError {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    match Scene::from_toml(QUICK, Origin::File("quick.toml".into()), &sets) {
+        Err(e) => e,
+        Ok(_) => panic!("{sets:?} accepted"),
+    }
+}
+
+/// quick.toml's sections without `[box]` and without `[particles.radius]` (for files that give
+/// them another shape).
+fn quick_without(section: &str) -> String {
+    let mut out = Vec::new();
+    let mut skipping = false;
+    for line in QUICK.lines() {
+        if line.starts_with('[') {
+            skipping = line.split_whitespace().next() == Some(section);
+        }
+        if !skipping {
+            out.push(line);
+        }
+    }
+    let text = out.join("\n");
+    assert!(!text.contains(section), "{section} still in quick.toml");
+    text
+}
+
+/// One line: `ORIGIN: KEY = VALUE: REASON`, with every part as asserted.
+fn assert_message(e: &ConfigError, origin: &str, key: &str, value: &str, reason: &str) {
+    let msg = e.to_string();
+    assert!(!msg.contains('\n'), "{msg}");
+    assert_eq!(e.key, key, "{msg}");
+    assert_eq!(e.value, value, "{msg}");
+    assert!(e.reason.starts_with(reason), "reason: {msg}");
+    assert!(
+        msg.starts_with(&format!("{origin}: {key} = {value}: {reason}")),
+        "{msg}"
+    );
+}
+
+/// A value (scalar or array) where a section or sub-table belongs is refused by the table's key
+/// as `expected a table`, listing its keys (sub-tables included), from `--set` and from the file.
+#[test]
+fn a_value_for_a_table_is_refused_as_expected_a_table() {
+    for (set, key, value, reason) in [
+        ("box=3", "box", "3", "expected a table (keys width, height, gravity)"),
+        ("particles=3", "particles", "3", "expected a table (keys count, density, radius)"),
+        ("particles.radius=3", "particles.radius", "3", "expected a table (keys mean, std, min, max)"),
+        ("particles.radius=[1]", "particles.radius", "[1]", "expected a table (keys mean, std, min, max)"),
+        (
+            "contact=1",
+            "contact",
+            "1",
+            "expected a table (keys k_n, k_s, gamma_n, mu, shear_truncation, onset_correction)",
+        ),
+        ("drive=true", "drive", "true", "expected a table (keys amplitude, frequency)"),
+        ("run=\"x\"", "run", "\"x\"", "expected a table (keys dt, seed, relax_steps, warmup_cycles, measure_cycles, samples_per_cycle, skin, integrator, max_overlap, checkpoint_every, checkpoint_minutes)"),
+        ("output=[1]", "output", "[1]", "expected a table (keys path, y_bins, phase_bins, y_max)"),
+        ("theory=1.5", "theory", "1.5", "expected a table (keys t, q, r, gamma, e_w, a)"),
+    ] {
+        let e = set_error(&[set]);
+        assert_eq!(e.origin, Origin::Set, "{e}");
+        assert_message(&e, "--set", key, value, reason);
+        assert_eq!(e.reason, reason, "{e}");
+    }
+    // From the file: a section and a sub-table written as values.
+    let file = Origin::File("shape.toml".into());
+    let text = format!("box = 3\n{}", quick_without("[box]"));
+    let e = Scene::from_toml(&text, file.clone(), &[]).unwrap_err();
+    assert_message(
+        &e,
+        "shape.toml",
+        "box",
+        "3",
+        "expected a table (keys width, height, gravity)",
+    );
+    let text =
+        quick_without("[particles.radius]").replace("density = 0.1", "density = 0.1\nradius = 3");
+    let e = Scene::from_toml(&text, file.clone(), &[]).unwrap_err();
+    assert_message(
+        &e,
+        "shape.toml",
+        "particles.radius",
+        "3",
+        "expected a table (keys mean, std, min, max)",
+    );
+    // The file's `box = 3` is the file's mistake even when a `--set` reaches below it.
+    let text = format!("box = 3\n{}", quick_without("[box]"));
+    let e = Scene::from_toml(&text, file, &["box.width=2".to_string()]).unwrap_err();
+    assert_message(
+        &e,
+        "shape.toml",
+        "box",
+        "3",
+        "expected a table (keys width, height, gravity)",
+    );
+}
+
+/// A table where a value belongs is refused by the value's key, `expected <its type>, not a
+/// table`; a `--set` below a value names the value's key and type.
+#[test]
+fn a_table_for_a_value_is_refused_by_its_key_and_type() {
+    for (set, key, value, reason) in [
+        (
+            "contact.k_n={}",
+            "contact.k_n",
+            "{}",
+            "expected a number, not a table",
+        ),
+        (
+            "particles.count={a=1}",
+            "particles.count",
+            "{ a = 1 }",
+            "expected an integer, not a table",
+        ),
+        (
+            "particles.radius.mean={a=1}",
+            "particles.radius.mean",
+            "{ a = 1 }",
+            "expected a number, not a table",
+        ),
+        (
+            "contact.shear_truncation={}",
+            "contact.shear_truncation",
+            "{}",
+            "expected true or false, not a table",
+        ),
+        (
+            "output.path={}",
+            "output.path",
+            "{}",
+            "expected a string, not a table",
+        ),
+        (
+            "run.integrator={}",
+            "run.integrator",
+            "{}",
+            "expected a string, not a table",
+        ),
+        (
+            "theory.a={b=1}",
+            "theory.a",
+            "{ b = 1 }",
+            "expected a number, not a table",
+        ),
+        (
+            "box.width.x=1",
+            "box.width.x",
+            "1",
+            "box.width takes a number, not a table",
+        ),
+        (
+            "particles.radius.mean.x=1",
+            "particles.radius.mean.x",
+            "1",
+            "particles.radius.mean takes a number, not a table",
+        ),
+        (
+            "run.seed.a.b=1",
+            "run.seed.a.b",
+            "1",
+            "run.seed takes an integer, not a table",
+        ),
+    ] {
+        let e = set_error(&[set]);
+        assert_eq!(e.origin, Origin::Set, "{e}");
+        assert_message(&e, "--set", key, value, reason);
+        assert_eq!(e.reason, reason, "{e}");
+    }
+    // Inside a `--set` table value: still `--set`, named by the inner key.
+    let e = set_error(&["particles.radius={mean=\"x\",std=0.02,min=0.05,max=0.15}"]);
+    assert_message(
+        &e,
+        "--set",
+        "particles.radius.mean",
+        "\"x\"",
+        "expected a number",
+    );
+    // From the file.
+    let text = QUICK.replace("k_n = 1.0e5", "k_n = { a = 1 }");
+    let e = Scene::from_toml(&text, Origin::File("shape.toml".into()), &[]).unwrap_err();
+    assert_message(
+        &e,
+        "shape.toml",
+        "contact.k_n",
+        "{ a = 1 }",
+        "expected a number, not a table",
+    );
+}
+
+/// An unknown key is refused by its first leaf, with the keys known where it is (sub-tables
+/// listed and marked); an unknown table inside a section, and an unknown section, say so.
+#[test]
+fn unknown_keys_name_the_known_keys_and_tables_there() {
+    let sections = "(the sections are particles, contact, box, drive, run, output, theory)";
+    let particles =
+        "known keys here: particles.count, particles.density, particles.radius (a table)";
+    for (set, key, value, reason) in [
+        ("particles.colour=1", "particles.colour", "1", format!("unknown key; {particles}")),
+        (
+            "particles.radius.colour=1",
+            "particles.radius.colour",
+            "1",
+            "unknown key; known keys here: particles.radius.mean, particles.radius.std, \
+             particles.radius.min, particles.radius.max"
+                .to_string(),
+        ),
+        ("particles.foo={}", "particles.foo", "{}", format!("unknown key; {particles}")),
+        (
+            "particles.foo.bar=1",
+            "particles.foo.bar",
+            "1",
+            format!("unknown key: particles has no table `foo`; {particles}"),
+        ),
+        (
+            "box.x.y=1",
+            "box.x.y",
+            "1",
+            "unknown key: box has no table `x`; known keys here: box.width, box.height, box.gravity"
+                .to_string(),
+        ),
+        ("nosuch=1", "nosuch", "1", format!("unknown key: no section `nosuch` {sections}")),
+        ("nosuch={}", "nosuch", "{}", format!("unknown key: no section `nosuch` {sections}")),
+        ("nosuch.a.b=1", "nosuch.a.b", "1", format!("unknown key: no section `nosuch` {sections}")),
+        ("theory.b=1", "theory.b", "1", "unknown key; known keys here: theory.t, theory.q, theory.r, theory.gamma, theory.e_w, theory.a".to_string()),
+    ] {
+        let e = set_error(&[set]);
+        assert_eq!(e.origin, Origin::Set, "{e}");
+        assert_message(&e, "--set", key, value, &reason);
+        assert_eq!(e.reason, reason, "{e}");
+    }
+    // From the file: the first leaf names the unknown table.
+    let file = Origin::File("shape.toml".into());
+    let e = Scene::from_toml(
+        &format!("{QUICK}\n[particles.foo]\nbar = 1\n"),
+        file.clone(),
+        &[],
+    )
+    .unwrap_err();
+    assert_message(
+        &e,
+        "shape.toml",
+        "particles.foo.bar",
+        "1",
+        &format!("unknown key: particles has no table `foo`; {particles}"),
+    );
+    let e = Scene::from_toml(&format!("{QUICK}\n[x]\ny = 1\n"), file, &[]).unwrap_err();
+    assert_message(
+        &e,
+        "shape.toml",
+        "x.y",
+        "1",
+        &format!("unknown key: no section `x` {sections}"),
+    );
+}
+
+/// A `--set KEY={...}` replaces the whole table: keys of the file it does not repeat are not
+/// silently lost. The message names the `--set`, its key and value, and the keys left missing
+/// (required) or dropped (defaulted), in schema order; a later `--set` of those keys, or a table
+/// value that gives them all, is accepted. A key the file itself lacks stays the file's fault.
+#[test]
+fn a_table_value_that_drops_keys_is_refused_naming_the_set() {
+    let hint = "; to change single keys give their dotted paths, e.g. --set";
+    for (sets, key, value, reason) in [
+        (
+            vec!["particles={count=5}"],
+            "particles",
+            "{count=5}",
+            "replaces the whole table and leaves particles.density, particles.radius.mean, \
+             particles.radius.std, particles.radius.min, particles.radius.max missing"
+                .to_string(),
+        ),
+        (
+            vec!["contact={}"],
+            "contact",
+            "{}",
+            "replaces the whole table and leaves contact.k_n, contact.k_s, contact.gamma_n, \
+             contact.mu missing"
+                .to_string(),
+        ),
+        (
+            vec!["particles.radius={mean=0.1}"],
+            "particles.radius",
+            "{mean=0.1}",
+            "replaces the whole table and leaves particles.radius.std, particles.radius.min, \
+             particles.radius.max missing"
+                .to_string(),
+        ),
+        (
+            vec!["output={path=\"a\"}"],
+            "output",
+            "{path=\"a\"}",
+            "replaces the whole table and drops output.y_bins, output.phase_bins (they would \
+             silently take their defaults)"
+                .to_string(),
+        ),
+        // The last table value is the one that dropped the keys.
+        (
+            vec![
+                "particles={count=5,density=0.1,radius={mean=0.1,std=0.02,min=0.05,max=0.15}}",
+                "particles={count=6}",
+            ],
+            "particles",
+            "{count=6}",
+            "replaces the whole table and leaves particles.density".to_string(),
+        ),
+    ] {
+        let e = set_error(&sets);
+        assert_eq!(e.origin, Origin::Set, "{e}");
+        assert_message(&e, "--set", key, value, &reason);
+        assert!(e.reason.contains(hint) || value == "{}", "{e}");
+    }
+    assert!(set_error(&["particles={count=5}"])
+        .reason
+        .ends_with("--set particles.count=5"));
+    // Accepted: the table given whole, or the dropped keys set again.
+    let ok = |sets: &[&str]| {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        Scene::from_toml(QUICK, Origin::File("quick.toml".into()), &sets)
+            .unwrap_or_else(|e| panic!("{sets:?}: {e}"))
+    };
+    let s = ok(&["particles.radius={mean=0.1,std=0.03,min=0.05,max=0.15}"]);
+    assert_eq!(s.particles.radius.std, 0.03);
+    let s = ok(&[
+        "output={path=\"a.h5\"}",
+        "output.y_bins=20",
+        "output.phase_bins=100",
+    ]);
+    assert_eq!(
+        (s.output.y_bins, s.output.path.to_str()),
+        (20, Some("a.h5"))
+    );
+    assert_eq!(ok(&["theory={t=2}"]).theory.t, 2.0); // quick.toml has no [theory]
+                                                     // A table the file lacks, created by a `--set` table value without a required key.
+    let no_drive: String = QUICK
+        .lines()
+        .filter(|l| {
+            !(l.starts_with("[drive]") || l.starts_with("amplitude") || l.starts_with("frequency"))
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let file = Origin::File("shape.toml".into());
+    let e =
+        Scene::from_toml(&no_drive, file.clone(), &["drive={amplitude=0.01}".into()]).unwrap_err();
+    assert_message(
+        &e,
+        "--set",
+        "drive",
+        "{amplitude=0.01}",
+        "a table value leaves the required key drive.frequency missing",
+    );
+    // Without any `--set`, the file's own gap is the file's.
+    let e = Scene::from_toml(&no_drive, file.clone(), &[]).unwrap_err();
+    assert_message(
+        &e,
+        "shape.toml",
+        "drive.amplitude",
+        "<missing>",
+        "required key is missing",
+    );
+    // An inline table in the file that lacks a key: the file's.
+    let text = quick_without("[particles.radius]")
+        .replace("density = 0.1", "density = 0.1\nradius = { mean = 0.1 }");
+    let e = Scene::from_toml(&text, file, &[]).unwrap_err();
+    assert_message(
+        &e,
+        "shape.toml",
+        "particles.radius.std",
+        "<missing>",
+        "required key is missing",
+    );
+}
+
+/// Through the binary: exit 2 and exactly the one line, `grainbox: ` and the message.
+#[test]
+fn wrongly_shaped_input_exits_2_with_one_line() {
+    let quick = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/quick.toml");
+    let q = quick.display().to_string();
+    for (set, line) in [
+        (
+            "particles={count=5}",
+            "--set: particles = {count=5}: replaces the whole table and leaves particles.density, \
+             particles.radius.mean, particles.radius.std, particles.radius.min, \
+             particles.radius.max missing; to change single keys give their dotted paths, e.g. \
+             --set particles.count=5"
+                .to_string(),
+        ),
+        (
+            "box=3",
+            "--set: box = 3: expected a table (keys width, height, gravity)".to_string(),
+        ),
+        (
+            "particles.radius=3",
+            "--set: particles.radius = 3: expected a table (keys mean, std, min, max)".to_string(),
+        ),
+        (
+            "contact.k_n={}",
+            "--set: contact.k_n = {}: expected a number, not a table".to_string(),
+        ),
+        (
+            "particles.x=1",
+            "--set: particles.x = 1: unknown key; known keys here: particles.count, \
+             particles.density, particles.radius (a table)"
+                .to_string(),
+        ),
+    ] {
+        for cmd in ["check", "run"] {
+            let o = common::bin()
+                .args([cmd, q.as_str(), "--set", set])
+                .current_dir(std::env::temp_dir())
+                .output()
+                .unwrap();
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "{cmd} --set {set}: {err}");
+            assert_eq!(err, format!("grainbox: {line}\n"), "{cmd} --set {set}");
+        }
     }
 }
