@@ -432,3 +432,31 @@ fn two_sweeps_on_one_directory_share_the_points_and_run_each_once() {
         );
     }
 }
+
+/// A checkpoint that cannot be written is found before the insertion, not at the first
+/// checkpoint: the scene asks for 10⁹ relaxation steps, and the error must come at once.
+#[test]
+fn an_unwritable_checkpoint_location_is_reported_before_the_first_step() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("c.h5");
+    for blocker in [".ckpt", ".ckpt.tmp"] {
+        let b = grainbox::publish::with_suffix(&out, blocker);
+        std::fs::create_dir(&b).unwrap();
+        let t = std::time::Instant::now();
+        let o = bin()
+            .args(refs(&run_args(&out)))
+            .args(["--set", "run.relax_steps=1000000000"])
+            .output()
+            .unwrap();
+        assert!(
+            t.elapsed().as_secs() < 30,
+            "{blocker}: took {:?}",
+            t.elapsed()
+        );
+        assert_eq!(o.status.code(), Some(1), "{blocker}: {}", stderr(&o));
+        one_line(&o, blocker);
+        assert!(stderr(&o).contains("checkpoint"), "{}", stderr(&o));
+        assert!(!out.exists() && !grainbox::publish::part_path(&out).exists());
+        std::fs::remove_dir(&b).unwrap();
+    }
+}
