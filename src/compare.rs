@@ -198,6 +198,13 @@ fn jackknife(x: &[f64], batches: usize) -> [(f64, f64); 2] {
 pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
     let open = |p: &Path| -> Result<RunFile, String> {
         let f = RunFile::open(p)?;
+        if f.being_written {
+            return Err(format!(
+                "{}: open for writing by another process (or its writer was killed): the run has \
+                 not finished (complete = false); compare needs finished runs",
+                p.display()
+            ));
+        }
         if !f.complete {
             return Err(format!(
                 "{}: complete = false: the run was killed, failed or is still running",
@@ -207,8 +214,15 @@ pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
         Ok(f)
     };
     let (fa, fb) = (open(a)?, open(b)?);
-    let (sa, sb) = (fa.series()?, fb.series()?);
-    let (qa, qb) = (fa.fields()?, fb.fields()?);
+    // Both complete, so no rows are dropped: unequal series in a complete file are refused.
+    let ((sa, _), (sb, _)) = (fa.series()?, fb.series()?);
+    // Runs asked for no fields (`output.y_bins = 0`) have none to compare.
+    let no_fields = |f: &RunFile| f.config_f64("output.y_bins") == Some(0.0);
+    let (qa, qb) = if no_fields(&fa) && no_fields(&fb) {
+        (Vec::new(), Vec::new())
+    } else {
+        (fa.fields()?, fb.fields()?)
+    };
 
     let mut config_differences = Vec::new();
     let (la, lb) = (flatten(&fa.config), flatten(&fb.config));

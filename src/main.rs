@@ -525,6 +525,9 @@ fn analyse_file(file: &std::path::Path) -> Result<RunAnalysis, ExitCode> {
         eprintln!("grainbox: {e}");
         ExitCode::from(EXIT_INPUT)
     })?;
+    for note in run.notes() {
+        eprintln!("grainbox: {note}");
+    }
     if !run.complete {
         eprintln!(
             "grainbox: {}: complete = false (the run did not finish{}): analysing the {} samples stored",

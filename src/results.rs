@@ -6,12 +6,13 @@
 //! else is refused with a one-line reason.
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use hdf5::types::VarLenUnicode;
 use hdf5::File;
 
 use crate::observe::SERIES;
+use crate::runfile::{equalize_series, open_hdf5, read_f64, read_field_maps, FieldMaps, Opened};
 
 /// The three phase-averaged fields, in the order `/fields` stores them.
 pub const FIELDS: [&str; 3] = ["density", "v_y", "temperature"];
@@ -24,8 +25,13 @@ pub struct RunFile {
     pub config_text: String,
     /// `config_text` parsed.
     pub config: toml::Table,
-    /// The `complete` attribute: true only once everything was written.
+    /// The `complete` attribute: true only once everything was written (false, whatever the
+    /// attribute says, for a file opened in SWMR-read mode).
     pub complete: bool,
+    /// Opened in SWMR-read mode: a process has the file open for writing, or had and was killed.
+    pub being_written: bool,
+    /// Where it was opened from (for the messages).
+    pub path: PathBuf,
 }
 
 /// What is at a point's output path.
@@ -59,7 +65,8 @@ fn read_string_attr(file: &File, name: &str) -> hdf5::Result<String> {
 
 impl RunFile {
     /// Open `path` and check that it is a grainbox run (complete or not). The error is one line
-    /// naming the file and why it is unusable.
+    /// naming the file and why it is unusable. A file another process is writing is opened in
+    /// SWMR-read mode when it can be, and is then incomplete ([`crate::runfile::open_hdf5`]).
     pub fn open(path: &Path) -> Result<RunFile, String> {
         let p = path.display();
         if !path.exists() {
@@ -70,14 +77,14 @@ impl RunFile {
                 "{p}: not an HDF5 file (or truncated before its superblock)"
             ));
         }
-        let file = File::open(path)
-            .map_err(|e| format!("{p}: cannot open as HDF5 (truncated or corrupt?): {e}"))?;
+        let Opened { file, swmr } = open_hdf5(path).map_err(|e| format!("{p}: {e}"))?;
         let config_text = read_string_attr(&file, "config")
             .map_err(|_| format!("{p}: not a grainbox run file (no root attribute `config`)"))?;
         let complete = file
             .attr("complete")
             .and_then(|a| a.read_scalar::<bool>())
-            .map_err(|_| format!("{p}: not a grainbox run file (no root attribute `complete`)"))?;
+            .map_err(|_| format!("{p}: not a grainbox run file (no root attribute `complete`)"))?
+            && !swmr;
         if file.group("series").is_err() {
             return Err(format!("{p}: not a grainbox run file (no /series group)"));
         }
@@ -86,9 +93,11 @@ impl RunFile {
             .map_err(|_| format!("{p}: the `config` attribute is not valid TOML"))?;
         Ok(RunFile {
             file,
+            path: path.to_path_buf(),
             config_text,
             config,
             complete,
+            being_written: swmr,
         })
     }
 
@@ -148,42 +157,46 @@ impl RunFile {
         Ok(out)
     }
 
-    /// The time series `/series/<name>` for every name of [`SERIES`], in that order. Series of
-    /// unequal length mean a truncated file: refused.
-    pub fn series(&self) -> Result<Vec<(&'static str, Vec<f64>)>, String> {
-        let fname = self.file.filename();
+    /// The time series `/series/<name>` for every name of [`SERIES`], in that order, and the
+    /// number of rows dropped to make them the same length: series of unequal length are refused
+    /// in a complete file and cut to the rows every series has in an incomplete one
+    /// ([`crate::runfile::equalize_series`], the policy of every command).
+    #[allow(clippy::type_complexity)]
+    pub fn series(&self) -> Result<(Vec<(&'static str, Vec<f64>)>, usize), String> {
+        let p = self.path.display();
         let mut out = Vec::new();
         for (name, _) in SERIES {
-            let v = self
+            let full = format!("/series/{name}");
+            let ds = self
                 .file
-                .dataset(&format!("series/{name}"))
-                .and_then(|d| d.read_raw::<f64>())
-                .map_err(|e| format!("{fname}: /series/{name} unreadable: {e}"))?;
+                .dataset(&full)
+                .map_err(|_| format!("{p}: not a grainbox run file (no {full})"))?;
+            let (v, _) = read_f64(&self.path, &ds, &full, 1).map_err(|e| format!("{p}: {e}"))?;
             out.push((name, v));
         }
-        let n = out[0].1.len();
-        if let Some((name, v)) = out.iter().find(|(_, v)| v.len() != n) {
-            return Err(format!(
-                "{fname}: /series/{name} has {} samples but /series/t has {n}: truncated file",
-                v.len()
-            ));
-        }
-        Ok(out)
+        let dropped = equalize_series(self.complete, &mut out).map_err(|e| format!("{p}: {e}"))?;
+        Ok((out, dropped))
     }
 
-    /// The phase-averaged fields `/fields/<name>` (flattened `[phase, y]`) of [`FIELDS`].
+    /// The phase-averaged fields `/fields/<name>` (flattened `[phase, y]`) of [`FIELDS`], each
+    /// checked to be [phase bins, height bins] as `/fields/phase_edges` and `/fields/y_edges`
+    /// give.
     pub fn fields(&self) -> Result<Vec<(&'static str, Vec<f64>)>, String> {
-        let fname = self.file.filename();
-        FIELDS
-            .iter()
-            .map(|name| {
-                self.file
-                    .dataset(&format!("fields/{name}"))
-                    .and_then(|d| d.read_raw::<f64>())
-                    .map(|v| (*name, v))
-                    .map_err(|e| format!("{fname}: /fields/{name} unreadable: {e}"))
-            })
-            .collect()
+        let p = self.path.display();
+        let maps = read_field_maps(&self.path, &self.file)
+            .map_err(|e| format!("{p}: {e}"))?
+            .ok_or_else(|| format!("{p}: no phase-averaged fields (no /fields/v_y)"))?;
+        let FieldMaps {
+            v_y,
+            temperature,
+            density,
+        } = maps;
+        // The order of FIELDS.
+        Ok(vec![
+            ("density", density.values),
+            ("v_y", v_y.values),
+            ("temperature", temperature.values),
+        ])
     }
 }
 
@@ -248,14 +261,9 @@ pub fn csv(columns: &[Column]) -> String {
 /// `units` attribute, and a `description` attribute on each group.
 pub fn write_h5_tables(path: &Path, tables: &[(&str, &str, &[Column])]) -> Result<(), String> {
     let e = |e: hdf5::Error| format!("{}: cannot write: {e}", path.display());
-    // Bounded to the HDF5 1.8 format like every other file grainbox writes.
+    // Written as every grainbox file is: failed writes fail their call, the close is checked.
     let file = File::with_options()
-        .with_fapl(|p| {
-            p.libver_bounds(
-                hdf5::file::LibraryVersion::Earliest,
-                hdf5::file::LibraryVersion::V18,
-            )
-        })
+        .with_fapl(crate::output::write_access)
         .create(path)
         .map_err(e)?;
     for (group, description, columns) in tables {
