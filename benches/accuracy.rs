@@ -28,13 +28,13 @@
 use std::fmt::Write as _;
 use std::time::Instant;
 
-use grainbox::accuracy::{
+use grainbox::model::contact::{Collision, CundallStrack};
+use grainbox::model::integrate::Integrator;
+use grainbox::run::protocol::{self, Memory, Phase, Progress};
+use grainbox::scene::config::{Origin, Scene};
+use grainbox::study::accuracy::{
     self, block_estimate, loglog_slope, Disk, Estimate, Onset, Partner, Statistic, DEFAULT_PHASES,
 };
-use grainbox::config::{Origin, Scene};
-use grainbox::contact::{Collision, CundallStrack};
-use grainbox::protocol::{self, Memory, Phase, Progress};
-use grainbox::simulation::Integrator;
 
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -201,7 +201,7 @@ fn run_scene(dt: f64, integrator: Integrator, onset: bool, cycles: u64) -> Scene
     match result {
         Ok(out) => {
             let simulated = relax_time + (WARMUP + cycles) as f64 * period;
-            let col = |f: fn(&grainbox::observe::Sample) -> f64| -> Vec<f64> {
+            let col = |f: fn(&grainbox::run::observe::Sample) -> f64| -> Vec<f64> {
                 out.samples.iter().map(f).collect()
             };
             let y = col(|s| s.y_exp);
@@ -334,7 +334,7 @@ fn main() {
         "ACCURACY_CYCLES must be a multiple of {BLOCKS}"
     );
     let base = scene_for(5e-6, Integrator::Gear5, false, cycles);
-    let law = CundallStrack::from(&base.contact);
+    let law = base.contact;
     let disk = Disk {
         radius: base.particles.radius.mean,
         density: base.particles.density,

@@ -10,10 +10,10 @@
 //! periodic in x, so the copies join seamlessly into a settled bed of any multiple of W.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use grainbox::contact::CundallStrack;
-use grainbox::protocol;
-use grainbox::simulation::Simulation;
-use grainbox::state::Particles;
+use grainbox::engine::step::Simulation;
+use grainbox::model::contact::CundallStrack;
+use grainbox::model::state::Particles;
+use grainbox::run::protocol;
 use std::hint::black_box;
 use std::sync::OnceLock;
 
@@ -107,7 +107,7 @@ fn contact_law(c: &mut Criterion) {
 fn gear(c: &mut Criterion) {
     let mut g = c.benchmark_group("gear5");
     for n in [100usize, 10_000] {
-        let mut q = grainbox::integrate::Gear::zeros(n);
+        let mut q = grainbox::model::integrate::Gear::zeros(n);
         for i in 0..n {
             q.set(i, i as f64, 1.0, -981.0, 5e-6);
         }

@@ -15,8 +15,8 @@
 //! the reads and writes, which the CPU learns for one state's few thousand pairs and cannot for
 //! K × as many — and not from the data's size (the same in (2) and (3)).
 
-use grainbox::protocol;
-use grainbox::simulation::Simulation;
+use grainbox::engine::step::Simulation;
+use grainbox::run::protocol;
 use std::time::Instant;
 
 mod common;

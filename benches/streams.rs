@@ -14,7 +14,7 @@
 //! helper that spins on a counter (a team with a spin barrier), (c) both blocks on the calling
 //! thread. Printed: µs per region, medians over the rounds ("Tenth round").
 
-use grainbox::integrate::{correct_predict_block, predict_block, Gear};
+use grainbox::model::integrate::{correct_predict_block, predict_block, Gear};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 

@@ -13,8 +13,8 @@
 //! time / B time) with its min / median / max, and whether the two copies ended bit-identical
 //! (they must: the parallel step adds the same terms in the same order).
 
-use grainbox::protocol;
-use grainbox::simulation::Simulation;
+use grainbox::engine::step::Simulation;
+use grainbox::run::protocol;
 use std::time::Instant;
 
 mod common;

@@ -2,32 +2,25 @@
 //! after J. Lee, "Time dependent behavior of granular material in a vibrating box" (Physica A
 //! 238, 1997). CGS units throughout: cm, g, s, dyn.
 //!
-//! Data flow: TOML → [`config::Scene`] → [`protocol::build`] → [`simulation::Simulation`] stepped by
-//! [`protocol::run`] → [`observe`] samples and fields → a [`protocol::Sink`] such as
-//! [`output::H5Writer`]. [`sweep`] runs many scenes (resumable, shardable for job arrays);
-//! [`results`] reads finished files back; [`compare`] says whether two runs agree.
+//! The library in layers, each a folder, each using only those below it (CONTRIBUTING.md):
+//!
+//! - [`study`]: analysis, figures, sweeps, comparisons, the paper reproduced, dt studies;
+//! - [`io`]: run files (the HDF5 writer and readers), published whole under a lock;
+//! - [`run`]: the protocol, observers and checkpoints, writing through a `Sink`;
+//! - [`scene`]: TOML → a validated [`scene::config::Scene`], with the pre-flight checks;
+//! - [`engine`]: the step of a built [`engine::step::Simulation`];
+//! - [`model`]: the laws (contact, plates, integrators) and the particle state.
+//!
+//! Data flow: TOML → [`scene::config::Scene`] → [`run::protocol::build`] →
+//! [`engine::step::Simulation`] stepped by [`run::protocol::run`] → [`run::observe`] samples and
+//! fields → a [`run::protocol::Sink`] such as [`io::writer::H5Writer`].
 
-pub mod accuracy;
-pub mod analysis;
-pub mod checkpoint;
-pub mod compare;
-pub mod config;
-pub mod contact;
-pub mod figures;
-pub mod integrate;
-pub mod neighbor;
-pub mod observe;
-pub mod output;
-pub mod protocol;
-pub mod publish;
-pub mod reproduce;
-pub mod results;
-pub mod rng;
-pub mod runfile;
-pub mod simulation;
-pub mod state;
-pub mod sweep;
-pub mod wall;
+pub mod engine;
+pub mod io;
+pub mod model;
+pub mod run;
+pub mod scene;
+pub mod study;
 
 /// Program version, stored in every output file.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -9,16 +9,17 @@ use std::time::Instant;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-use grainbox::analysis::run::RunAnalysis;
-use grainbox::compare;
-use grainbox::config::Scene;
-use grainbox::figures;
-use grainbox::output::H5Writer;
-use grainbox::protocol::{self, Phase, Progress};
-use grainbox::publish::{self, OutputLock};
-use grainbox::runfile::RunFile;
-use grainbox::sweep;
-use grainbox::{accuracy, checkpoint};
+use grainbox::io::publish::{self, OutputLock};
+use grainbox::io::runfile::RunFile;
+use grainbox::io::writer::H5Writer;
+use grainbox::run::checkpoint;
+use grainbox::run::protocol::{self, Phase, Progress};
+use grainbox::scene::config::Scene;
+use grainbox::study::accuracy;
+use grainbox::study::analysis::run::RunAnalysis;
+use grainbox::study::compare;
+use grainbox::study::figures;
+use grainbox::study::sweep;
 use signal_hook::consts::{SIGINT, SIGTERM};
 
 #[derive(Parser)]
@@ -139,7 +140,7 @@ struct SweepArgs {
     jobs: Option<usize>,
     /// Only the points with index ≡ i (mod n); i from 0 (i = n also means 0, for 1-based arrays).
     #[arg(long, value_name = "i/n")]
-    shard: Option<grainbox::sweep::Shard>,
+    shard: Option<grainbox::study::sweep::Shard>,
     /// Rerun points whose file is complete (the old file is replaced only when the new one is).
     #[arg(long)]
     force: bool,
@@ -209,7 +210,7 @@ fn check(scene: &Scene, tolerance: f64) {
         (m / (scene.particles.density * std::f64::consts::PI)).sqrt(),
         m,
     );
-    let law = grainbox::contact::CundallStrack::from(c);
+    let law = *c;
     let [pp, wall] = [
         (accuracy::Partner::Disk, d.pp.contact_time),
         (accuracy::Partner::Plate, d.pw.contact_time),
@@ -348,8 +349,8 @@ fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
     } else {
         if resume {
             if matches!(
-                grainbox::results::RunFile::status(&path),
-                grainbox::results::Status::Complete(_)
+                grainbox::io::results::RunFile::status(&path),
+                grainbox::io::results::Status::Complete(_)
             ) {
                 eprintln!(
                     "grainbox: {} is complete and has no checkpoint: nothing to resume",
@@ -497,7 +498,7 @@ fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
     );
     if let Some(p) = &outcome.sim.profile {
         let steps = outcome.steps.max(1) as f64;
-        let mut parts: Vec<(&str, f64)> = grainbox::simulation::Profile::SECTIONS
+        let mut parts: Vec<(&str, f64)> = grainbox::engine::step::Profile::SECTIONS
             .iter()
             .copied()
             .zip(p.seconds)
@@ -552,11 +553,11 @@ fn analyze(file: &std::path::Path) -> ExitCode {
     };
     println!("{}", file.display());
     print!("{}", a.table());
-    match grainbox::output::write_analysis(file, &a.record()) {
+    match grainbox::io::writer::write_analysis(file, &a.record()) {
         Ok(()) => println!("wrote /analysis into {}", file.display()),
         // A run still writing this file: the analysis above is of the samples so far, and the
         // file is not ours to change.
-        Err(grainbox::output::StoreError::Busy(e)) => {
+        Err(grainbox::io::writer::StoreError::Busy(e)) => {
             eprintln!("grainbox: /analysis not stored: {e}")
         }
         Err(e) => {
@@ -742,7 +743,7 @@ fn main() -> ExitCode {
 
 /// `grainbox reproduce`: both sweeps, analysis, figures, report.
 fn reproduce(path: &Path, out: &Path, jobs: Option<usize>, quiet: bool) -> ExitCode {
-    let paper = match grainbox::reproduce::Paper::load(path, out) {
+    let paper = match grainbox::study::reproduce::Paper::load(path, out) {
         Ok(p) => p,
         Err(e) => {
             eprintln!("grainbox: {e}");
@@ -758,7 +759,7 @@ fn reproduce(path: &Path, out: &Path, jobs: Option<usize>, quiet: bool) -> ExitC
         None => std::thread::available_parallelism().map_or(1, |n| n.get()),
     };
     let bar = SweepBar::new(quiet, format!("reproduce {}", path.display()));
-    let report = match grainbox::reproduce::run(&paper, jobs, &|ev| bar.event(ev)) {
+    let report = match grainbox::study::reproduce::run(&paper, jobs, &|ev| bar.event(ev)) {
         Ok(r) => r,
         Err(e) => {
             bar.bar.abandon();
@@ -767,7 +768,10 @@ fn reproduce(path: &Path, out: &Path, jobs: Option<usize>, quiet: bool) -> ExitC
         }
     };
     bar.bar.finish_and_clear();
-    print!("{}", grainbox::reproduce::checks_table(&report.checks));
+    print!(
+        "{}",
+        grainbox::study::reproduce::checks_table(&report.checks)
+    );
     for f in &report.failed {
         println!("failed: {f}");
     }
@@ -885,10 +889,10 @@ fn sweep(args: SweepArgs) -> ExitCode {
         // writeln! on a locked stdout: `--list | head` must end quietly, not in a panic.
         let mut out = std::io::stdout().lock();
         for p in plan.shard(args.shard) {
-            let status = match grainbox::results::RunFile::status(p.path()) {
-                grainbox::results::Status::Missing => "missing",
-                grainbox::results::Status::Incomplete(_) => "incomplete",
-                grainbox::results::Status::Complete(_) => "complete",
+            let status = match grainbox::io::results::RunFile::status(p.path()) {
+                grainbox::io::results::Status::Missing => "missing",
+                grainbox::io::results::Status::Incomplete(_) => "incomplete",
+                grainbox::io::results::Status::Complete(_) => "complete",
             };
             if writeln!(
                 out,

@@ -315,9 +315,9 @@ fn quick_run_writes_the_whole_layout() {
     // The stored config is the effective one: overrides and --out applied, and it parses back.
     assert!(config_text.as_str().contains("measure_cycles = 4"));
     assert!(config_text.as_str().contains(out.to_str().unwrap()));
-    grainbox::config::Scene::from_toml(
+    grainbox::scene::config::Scene::from_toml(
         config_text.as_str(),
-        grainbox::config::Origin::Default,
+        grainbox::scene::config::Origin::Default,
         &[],
     )
     .unwrap();
@@ -332,7 +332,7 @@ fn quick_run_writes_the_whole_layout() {
         assert!(f.attr(a).is_ok(), "missing root attribute {a}");
     }
     let n = 4 * 100;
-    for (name, _) in grainbox::observe::SERIES {
+    for (name, _) in grainbox::run::observe::SERIES {
         let ds = f.dataset(&format!("series/{name}")).unwrap();
         assert_eq!(ds.shape(), vec![n], "series/{name}");
         assert!(ds.attr("units").is_ok(), "series/{name} has no units");
@@ -410,7 +410,7 @@ fn same_seed_same_series_other_seed_differs() {
         let o = run(&args);
         assert!(o.status.success(), "{}", stderr(&o));
         let f = hdf5::File::open(&out).unwrap();
-        grainbox::observe::SERIES
+        grainbox::run::observe::SERIES
             .iter()
             .map(|(n, _)| read_series(&f, n))
             .collect::<Vec<_>>()
@@ -423,7 +423,7 @@ fn same_seed_same_series_other_seed_differs() {
         assert!(
             same,
             "series {} differs between identical runs",
-            grainbox::observe::SERIES[k].0
+            grainbox::run::observe::SERIES[k].0
         );
     }
     assert_ne!(a[2], c[2], "a different seed gave the same y_exp");

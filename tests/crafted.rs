@@ -361,11 +361,11 @@ fn complete_file_with_unequal_series_is_refused_by_every_command() {
         )],
     );
     // The library says the same through both readers.
-    let e = grainbox::runfile::RunFile::open(&bad)
+    let e = grainbox::io::runfile::RunFile::open(&bad)
         .unwrap_err()
         .to_string();
     assert!(e.contains("/series/p_o has"), "{e}");
-    let f = grainbox::results::RunFile::open(&bad).unwrap();
+    let f = grainbox::io::results::RunFile::open(&bad).unwrap();
     let e = f.series().unwrap_err();
     assert!(e.contains("/series/p_o has"), "{e}");
 }
@@ -388,13 +388,13 @@ fn incomplete_file_with_unequal_series_keeps_the_common_rows_and_says_so() {
     });
 
     // Both readers keep the n − 37 rows every series has and count the 37 dropped.
-    let r = grainbox::runfile::RunFile::open(&killed).unwrap();
+    let r = grainbox::io::runfile::RunFile::open(&killed).unwrap();
     assert!(!r.complete);
     assert_eq!(r.dropped_rows, 37);
     assert_eq!(r.series.t.len(), n - 37);
     assert_eq!(r.series.p_o.len(), n - 37);
     assert_eq!(r.notes().len(), 1, "{:?}", r.notes());
-    let f = grainbox::results::RunFile::open(&killed).unwrap();
+    let f = grainbox::io::results::RunFile::open(&killed).unwrap();
     let (cols, dropped) = f.series().unwrap();
     assert_eq!(dropped, 37);
     assert!(cols.iter().all(|(_, v)| v.len() == n - 37));
@@ -473,7 +473,7 @@ impl Running {
             .unwrap();
         Running {
             child,
-            part: grainbox::publish::part_path(&out),
+            part: grainbox::io::publish::part_path(&out),
         }
     }
 
@@ -498,7 +498,7 @@ impl Running {
     fn wait_for_swmr_rows(&mut self, rows: usize) {
         self.wait_until("SWMR writing", |p| {
             plain_open_error(p).is_some_and(|e| e.contains("already open for write"))
-                && grainbox::runfile::RunFile::open(p).is_ok_and(|r| r.series.t.len() >= rows)
+                && grainbox::io::runfile::RunFile::open(p).is_ok_and(|r| r.series.t.len() >= rows)
         });
     }
 }
@@ -580,7 +580,7 @@ fn file_of_a_live_swmr_writer_is_read_as_incomplete() {
     run.wait_for_swmr_rows(200);
     let part = run.part.clone();
     // Both library readers open it in SWMR mode, as incomplete.
-    let r = grainbox::runfile::RunFile::open(&part).unwrap();
+    let r = grainbox::io::runfile::RunFile::open(&part).unwrap();
     assert!(!r.complete && r.being_written, "{:?}", r.notes());
     assert!(
         r.notes()[0].contains("read in SWMR mode"),
@@ -588,7 +588,7 @@ fn file_of_a_live_swmr_writer_is_read_as_incomplete() {
         r.notes()
     );
     drop(r);
-    let f = grainbox::results::RunFile::open(&part).unwrap();
+    let f = grainbox::io::results::RunFile::open(&part).unwrap();
     assert!(!f.complete && f.being_written);
     drop(f);
 
@@ -666,7 +666,7 @@ fn file_of_a_killed_swmr_writer_is_read_as_incomplete() {
     let e = plain_open_error(&part).expect("the flags are left set");
     assert!(e.contains("already open for write"), "{e}");
 
-    let r = grainbox::runfile::RunFile::open(&part).unwrap();
+    let r = grainbox::io::runfile::RunFile::open(&part).unwrap();
     assert!(!r.complete && r.being_written && r.series.t.len() >= 200);
     let rows = r.series.t.len();
     drop(r);

@@ -146,7 +146,7 @@ fn every_failed_write_of_a_run_is_reported_and_nothing_incomplete_is_published()
     for n in 1..=total + 2 {
         let out = dir.path().join(format!("i{n}.h5"));
         let o = traced(&refs(&run_args(&out)), Some((n, "error=ENOSPC")), &log);
-        let part = grainbox::publish::part_path(&out);
+        let part = grainbox::io::publish::part_path(&out);
         if o.status.success() {
             passed += 1;
             assert_eq!(
@@ -226,7 +226,7 @@ fn every_failed_or_killed_write_of_analyze_leaves_the_file_as_it_was() {
                 let o = bin().arg("analyze").arg(&f).output().unwrap();
                 assert!(o.status.success(), "after {what} at {n}: {}", stderr(&o));
             }
-            let _ = std::fs::remove_file(grainbox::publish::with_suffix(&f, ".analyze.part"));
+            let _ = std::fs::remove_file(grainbox::io::publish::with_suffix(&f, ".analyze.part"));
         }
     }
 }
@@ -287,7 +287,7 @@ fn every_failed_write_of_a_sweep_leaves_the_point_not_done_and_a_rerun_finishes_
                 assert!(!o.status.success(), "write {n}: exit 0 without {name}");
             }
             assert_ne!(
-                complete(&grainbox::publish::part_path(&f)),
+                complete(&grainbox::io::publish::part_path(&f)),
                 Some(true),
                 "write {n}: {name}.part says complete"
             );
@@ -345,7 +345,7 @@ fn a_second_writer_or_a_resume_of_a_live_run_is_refused_and_the_first_finishes()
         .args(["--set", "run.seed=7"])
         .spawn()
         .unwrap();
-    let part = grainbox::publish::part_path(&out);
+    let part = grainbox::io::publish::part_path(&out);
     wait_for(&part);
     for extra in [&[][..], &["--resume"][..]] {
         let o = bin()
@@ -382,7 +382,7 @@ fn a_second_writer_or_a_resume_of_a_live_run_is_refused_and_the_first_finishes()
         old.iter().find(|(n, _)| n == "series/t").unwrap().1.len()
     );
     assert!(
-        !grainbox::publish::lock_path(&out).exists(),
+        !grainbox::io::publish::lock_path(&out).exists(),
         "the lock goes with its run"
     );
 }
@@ -440,7 +440,7 @@ fn an_unwritable_checkpoint_location_is_reported_before_the_first_step() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("c.h5");
     for blocker in [".ckpt", ".ckpt.tmp"] {
-        let b = grainbox::publish::with_suffix(&out, blocker);
+        let b = grainbox::io::publish::with_suffix(&out, blocker);
         std::fs::create_dir(&b).unwrap();
         let t = std::time::Instant::now();
         let o = bin()
@@ -456,7 +456,7 @@ fn an_unwritable_checkpoint_location_is_reported_before_the_first_step() {
         assert_eq!(o.status.code(), Some(1), "{blocker}: {}", stderr(&o));
         one_line(&o, blocker);
         assert!(stderr(&o).contains("checkpoint"), "{}", stderr(&o));
-        assert!(!out.exists() && !grainbox::publish::part_path(&out).exists());
+        assert!(!out.exists() && !grainbox::io::publish::part_path(&out).exists());
         std::fs::remove_dir(&b).unwrap();
     }
 }

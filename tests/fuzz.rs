@@ -22,10 +22,8 @@ use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use grainbox::config::{
-    machine_memory, schema_keys, ConfigError, DtLimit, MemoryEstimate, Origin, Scene,
-    MIN_RADIUS_MASS,
-};
+use grainbox::scene::config::{schema_keys, ConfigError, Origin, Scene};
+use grainbox::scene::preflight::{machine_memory, DtLimit, MemoryEstimate, MIN_RADIUS_MASS};
 use proptest::prelude::*;
 use proptest::sample::{select, Index};
 use proptest::test_runner::{RngAlgorithm, TestCaseError, TestRng, TestRunner};

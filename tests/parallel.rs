@@ -1,8 +1,8 @@
 //! Reproducibility of the fast paths: the parallel step and the spatial renumbering.
 
-use grainbox::config::{Origin, Scene};
-use grainbox::protocol;
-use grainbox::simulation::Simulation;
+use grainbox::engine::step::Simulation;
+use grainbox::run::protocol;
+use grainbox::scene::config::{Origin, Scene};
 
 fn bed(n: usize) -> Simulation {
     let w = (n / 100).to_string();
@@ -16,7 +16,7 @@ fn bed(n: usize) -> Simulation {
     // Inserted and assembled without `build`'s spatial renumbering: the insertion's random
     // order makes hundreds of pairs cross the blocks' boundaries (the crossing pass then runs on
     // the threads too) and gives the renumbering test something to reorder.
-    let mut rng = grainbox::rng::Rng::new(scene.run.seed);
+    let mut rng = grainbox::model::rng::Rng::new(scene.run.seed);
     let p = protocol::insert(&scene, &mut rng).expect("insertion");
     let mut sim = protocol::assemble(&scene, p);
     sim.sort_every = 0;

@@ -9,11 +9,11 @@
 
 use std::f64::consts::PI;
 
-use grainbox::config::{Origin, Scene};
-use grainbox::contact::{Collision, CundallStrack};
-use grainbox::simulation::Simulation;
-use grainbox::state::Particles;
-use grainbox::wall::Plates;
+use grainbox::engine::step::Simulation;
+use grainbox::model::contact::{Collision, CundallStrack};
+use grainbox::model::state::Particles;
+use grainbox::model::wall::Plates;
+use grainbox::scene::config::{Origin, Scene};
 
 const K_N: f64 = 1e5;
 const K_S: f64 = 1e5;
@@ -978,7 +978,7 @@ fn static_bed_pressure_equals_weight() {
     let scene = Scene::from_toml(include_str!("../configs/quick.toml"), Origin::Default, &[])
         .expect("quick.toml");
     assert!(scene.drive.amplitude > 0.0 && scene.geometry.gravity == G);
-    let mut sim = grainbox::protocol::build(&scene).expect("insertion");
+    let mut sim = grainbox::run::protocol::build(&scene).expect("insertion");
     let speed = |sim: &Simulation| {
         (0..sim.p.len())
             .map(|i| sim.velocity(i).0.hypot(sim.velocity(i).1))
@@ -1039,8 +1039,8 @@ fn static_bed_pressure_equals_weight() {
 /// with friction and without (μ = 0 takes the engine's frictionless pair path).
 #[test]
 fn onset_correction_removes_the_first_order_error() {
-    use grainbox::accuracy::{restitution, Disk, Partner};
-    use grainbox::simulation::Integrator;
+    use grainbox::model::integrate::Integrator;
+    use grainbox::study::accuracy::{restitution, Disk, Partner};
     let disk = Disk {
         radius: A,
         density: RHO,

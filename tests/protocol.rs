@@ -1,8 +1,8 @@
 //! The protocol through the library: insertion, the top plate, zero-length phases.
 
-use grainbox::config::{Origin, Scene};
-use grainbox::neighbor::min_image;
-use grainbox::protocol::{self, Memory, Silent};
+use grainbox::engine::neighbor::min_image;
+use grainbox::run::protocol::{self, Memory, Silent};
+use grainbox::scene::config::{Origin, Scene};
 
 fn quick(sets: &[&str]) -> Scene {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
@@ -24,7 +24,7 @@ fn a_large_bed_starts_in_spatial_order() {
         let sim = protocol::build(&scene).unwrap();
         let p = &sim.p;
         let a_max = p.radius.iter().cloned().fold(0.0, f64::max);
-        let order = grainbox::neighbor::spatial_order(
+        let order = grainbox::engine::neighbor::spatial_order(
             &p.x.r[0],
             &p.y.r[0],
             sim.width,
@@ -74,8 +74,11 @@ fn insertion_scales_with_n_over_w_and_never_overlaps() {
         }
         // The band height is the same for the same N/W: compare the bed tops.
         let top = (0..p.len()).map(|i| p.y.value(i)).fold(0.0f64, f64::max);
-        let band =
-            protocol::insertion_band_height(scene.particles.count, &scene.particles.radius, w);
+        let band = grainbox::scene::preflight::insertion_band_height(
+            scene.particles.count,
+            &scene.particles.radius,
+            w,
+        );
         assert!(
             top <= band + 3.0 * scene.particles.radius.max,
             "{top} vs band {band}"
@@ -88,7 +91,7 @@ fn insertion_scales_with_n_over_w_and_never_overlaps() {
 #[test]
 fn radii_follow_the_truncated_gaussian() {
     let scene = quick(&[]);
-    let mut rng = grainbox::rng::Rng::new(11);
+    let mut rng = grainbox::model::rng::Rng::new(11);
     let r = protocol::draw_radii(&mut rng, &scene.particles.radius, 100_000);
     let mean = r.iter().sum::<f64>() / r.len() as f64;
     let sd = (r.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / r.len() as f64).sqrt();

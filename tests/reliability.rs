@@ -7,12 +7,12 @@ use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use grainbox::checkpoint;
-use grainbox::config::{Origin, Scene};
-use grainbox::observe::Sample;
-use grainbox::protocol::{
+use grainbox::run::checkpoint;
+use grainbox::run::observe::Sample;
+use grainbox::run::protocol::{
     self, Control, Memory, Outcome, Phase, Progress, RunError, RunState, Silent,
 };
+use grainbox::scene::config::{Origin, Scene};
 
 mod common;
 use common::bin;
@@ -130,7 +130,7 @@ fn resume_is_bit_identical_in_the_plan_order() {
         "run.warmup_cycles=2",
         "run.measure_cycles=4",
     ]);
-    assert!(scene.particles.count >= grainbox::simulation::TOUCHING_FIRST_FROM);
+    assert!(scene.particles.count >= grainbox::engine::step::TOUCHING_FIRST_FROM);
     resume_is_bit_identical(&scene);
 }
 
@@ -243,7 +243,7 @@ struct FullDisk {
 }
 
 impl protocol::Sink for FullDisk {
-    fn start(&mut self, _: f64, _: &grainbox::observe::Bins, _: usize) -> Result<(), String> {
+    fn start(&mut self, _: f64, _: &grainbox::run::observe::Bins, _: usize) -> Result<(), String> {
         Ok(())
     }
     fn samples(&mut self, _: &[Sample]) -> Result<(), String> {
@@ -338,7 +338,7 @@ fn open_any(path: &Path) -> hdf5::File {
 
 /// The in-progress file of a run whose output is `out`.
 fn part(out: &Path) -> PathBuf {
-    grainbox::publish::part_path(out)
+    grainbox::io::publish::part_path(out)
 }
 
 fn rows(path: &Path) -> usize {
@@ -372,7 +372,7 @@ const CLI_STEPS: u64 = 84_000;
 /// the first moment a hit can be placed, come every 2000 steps: the end of relaxation), before its
 /// last tenth. Stops during relaxation are tested through the library above.
 fn moments(n: usize, seed: u64) -> Vec<u64> {
-    let mut rng = grainbox::rng::Rng::new(seed);
+    let mut rng = grainbox::model::rng::Rng::new(seed);
     let mut m: Vec<u64> = (0..n)
         .map(|_| (1000.0 + rng.uniform() * 0.9 * CLI_STEPS as f64) as u64)
         .collect();
@@ -467,7 +467,7 @@ fn signals_stop_cleanly_and_resume_is_bit_identical() {
 fn sigkill_leaves_a_readable_file_and_resume_finishes_it() {
     let dir = tempfile::tempdir().unwrap();
     let want = reference(dir.path());
-    let mut jitter = grainbox::rng::Rng::new(5);
+    let mut jitter = grainbox::model::rng::Rng::new(5);
     let mut finished = 0;
     for (k, step) in moments(5, 23).into_iter().enumerate() {
         let out = dir.path().join(format!("kill{k}.h5"));
@@ -655,7 +655,7 @@ fn fused_batches_equal_plain_steps() {
         for _ in 0..5000 {
             a.step();
         }
-        let batches = |b: &mut grainbox::simulation::Simulation| {
+        let batches = |b: &mut grainbox::engine::step::Simulation| {
             for k in [1, 7, 300, 1024, 2000, 1668] {
                 b.advance(k);
             }

@@ -2,15 +2,15 @@
 //! spelled another way or from another working directory, the checkpoint cadence and the
 //! `theory.*` constants are accepted and the resumed file is bit-identical, in every series and
 //! field, to an uninterrupted run; a key that shapes the trajectory is refused with exit 2.
-//! What is hashed and why: `grainbox::checkpoint::scene_fingerprint`.
+//! What is hashed and why: `grainbox::run::checkpoint::scene_fingerprint`.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use grainbox::checkpoint;
-use grainbox::config::Scene;
+use grainbox::run::checkpoint;
+use grainbox::scene::config::Scene;
 
 mod common;
 use common::bin;

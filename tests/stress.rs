@@ -24,10 +24,11 @@
 
 use std::f64::consts::{PI, TAU};
 
-use grainbox::config::{Origin, Scene};
-use grainbox::contact::Collision;
-use grainbox::protocol::{self, Memory, RunError, Silent};
-use grainbox::simulation::{Integrator, Ledger, Simulation, TroubleKind};
+use grainbox::engine::step::{Ledger, Simulation, TroubleKind};
+use grainbox::model::contact::Collision;
+use grainbox::model::integrate::Integrator;
+use grainbox::run::protocol::{self, Memory, RunError, Silent};
+use grainbox::scene::config::{Origin, Scene};
 
 const QUICK: &str = include_str!("../configs/quick.toml");
 const G: f64 = 981.0;
@@ -595,7 +596,7 @@ fn stiffness_1e3_to_1e7_at_fixed_contact_resolution_full() {
 fn low_lid(s: Schedule) {
     let s = Schedule { n: 30, ..s };
     let probe = Case::new("", s).scene();
-    let band = protocol::insertion_band_height(s.n, &probe.particles.radius, 1.0);
+    let band = grainbox::scene::preflight::insertion_band_height(s.n, &probe.particles.radius, 1.0);
     let a = amplitude(30.0, 100.0);
     let h = band + 4.0 * probe.particles.radius.max + a + 0.01;
     let r = Case::new(format!("lid at H = {h:.3} cm, Γ = 30"), s)
@@ -686,7 +687,7 @@ fn many_particles_1e4_and_1e5() {
 // Trouble detection.
 
 /// The first trouble of a scene when stepped as `protocol::run` steps it (relax, then drive).
-fn first_trouble(scene: &Scene, max_steps: u64) -> Option<grainbox::simulation::Trouble> {
+fn first_trouble(scene: &Scene, max_steps: u64) -> Option<grainbox::engine::step::Trouble> {
     let mut sim = protocol::build(scene).unwrap();
     while sim.trouble.is_none() && sim.steps < max_steps {
         if sim.steps == scene.run.relax_steps {
@@ -722,8 +723,11 @@ fn dt_far_too_large_is_caught_at_once() {
         // Config validation refuses a step this far above the stability limit (1.6x Gear-5's
         // documented 0.312 t_c): set it behind the validation to exercise the runtime check.
         sc.run.dt = 1e-4;
-        let band =
-            protocol::insertion_band_height(100, &sc.particles.radius, sc.geometry.width) + 0.4;
+        let band = grainbox::scene::preflight::insertion_band_height(
+            100,
+            &sc.particles.radius,
+            sc.geometry.width,
+        ) + 0.4;
         let landing = (2.0 * band / G).sqrt();
         let t = first_trouble(&sc, 100_000).expect("dt = 1e-4 ran 1e5 steps without trouble");
         let mut sink = Memory::default();

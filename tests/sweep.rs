@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant, SystemTime};
 
-use grainbox::results::{RunFile, Status};
+use grainbox::io::results::{RunFile, Status};
 
 mod common;
 use common::bin;

@@ -1,6 +1,6 @@
 //! Set-up shared by the bench binaries.
 
-use grainbox::config::{Origin, Scene};
+use grainbox::scene::config::{Origin, Scene};
 
 /// The paper's scene (configs/lee_A0.01_f100.toml) with `n` disks in a box of width W = N/100
 /// cm (at least 1): a bed about 20 layers deep for every N.

@@ -15,7 +15,7 @@
 //!
 //! The constants t, q, r, γ, e_w, a are undetermined O(1) numbers of the theory (their L95
 //! values could not be read); they come from the scene's `[theory]` table
-//! ([`crate::config::TheoryParams`]).
+//! ([`crate::scene::config::TheoryParams`]).
 
 use std::f64::consts::{PI, SQRT_2, TAU};
 

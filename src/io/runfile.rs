@@ -1,14 +1,14 @@
-//! Reading a grainbox run file (the layout written by [`crate::output`]) and writing its
+//! Reading a grainbox run file (the layout written by [`crate::io::writer`]) and writing its
 //! `/analysis` group. The read side of the HDF5 layout: a file that is not HDF5, not a grainbox
 //! file, truncated or of an older layout is refused with a one-line [`ReadError`].
 //!
-//! The checks every reader of a run file needs live here once, and [`crate::results::RunFile`]
+//! The checks every reader of a run file needs live here once, and [`crate::io::results::RunFile`]
 //! (sweep, compare) uses them as well as [`RunFile`] (analyze, plot, reproduce):
 //!
-//! * [`open_hdf5`]: open read-only; a file another process is writing is opened in SWMR-read
+//! * `open_hdf5`: open read-only; a file another process is writing is opened in SWMR-read
 //!   mode when it can be (then read as incomplete), and said to be locked when it cannot —
 //!   never called truncated or damaged;
-//! * [`read_f64`]: read a dataset only after its rank, type and size are checked against the
+//! * `read_f64`: read a dataset only after its rank, type and size are checked against the
 //!   file's size on disk and the machine's memory, so a tiny crafted file whose datasets claim
 //!   10¹¹ values is refused in one line instead of aborting the process;
 //! * [`equalize_series`]: the one policy for `/series` of unequal length.
@@ -20,8 +20,8 @@ use hdf5::file::OpenMode;
 use hdf5::types::{TypeDescriptor, VarLenUnicode};
 use hdf5::{Dataset, File, Group, Location};
 
-use crate::analysis::Map;
-use crate::config::{Origin, Scene};
+use crate::io::map::Map;
+use crate::scene::config::{Origin, Scene};
 
 /// Why a file cannot be analysed: one line naming the file.
 #[derive(Debug, Clone, thiserror::Error)]
@@ -84,7 +84,7 @@ pub struct RunFile {
     /// series has the same length ([`equalize_series`]); 0 when they had.
     pub dropped_rows: usize,
     /// The file was opened in SWMR-read mode: a process has it open for writing, or one that had
-    /// was killed ([`open_hdf5`]).
+    /// was killed (`open_hdf5`).
     pub being_written: bool,
     /// The fields (written only when the run completed).
     pub fields: Option<FieldMaps>,
@@ -110,7 +110,7 @@ fn one_line(e: &impl std::fmt::Display) -> String {
 /// What a reader says about a file whose HDF5 lock another process holds.
 pub const BEING_WRITTEN: &str = "being written by another process (HDF5 file lock held); wait for it to finish, or read it with SWMR";
 
-/// An HDF5 file opened for reading by [`open_hdf5`].
+/// An HDF5 file opened for reading by `open_hdf5`.
 pub(crate) struct Opened {
     /// The file, read-only.
     pub file: File,
@@ -284,7 +284,7 @@ pub(crate) fn read_f64(
 /// The writer appends every series by the same rows, one series after the other, so series of
 /// unequal length are a kill between two series' appends — or damage. One policy, the same in
 /// every command that reads a run file (analyze, plot, reproduce through [`RunFile`]; sweep and
-/// compare through [`crate::results::RunFile`]):
+/// compare through [`crate::io::results::RunFile`]):
 ///
 /// * a **complete** file (`complete = true`) with series of unequal length is damaged: refused,
 ///   naming the longest and the shortest series and their lengths;

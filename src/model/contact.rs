@@ -5,37 +5,22 @@
 //! and the shear displacement carried from the previous step. CGS units: forces in dyn, lengths
 //! in cm, times in s.
 
-use crate::config::ContactParams;
-
-/// The law's constants, copied from the validated [`ContactParams`].
+/// The law's constants (the scene's `[contact]` section, paper eqs. fn, fs).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CundallStrack {
     /// Normal spring k_n, dyn/cm.
     pub k_n: f64,
     /// Tangential spring k_s, dyn/cm.
     pub k_s: f64,
-    /// Normal damping γ_n, 1/s.
+    /// Normal damping γ_n, 1/s (multiplied by the effective mass).
     pub gamma_n: f64,
-    /// Coulomb coefficient μ.
+    /// Coulomb friction coefficient μ (dimensionless).
     pub mu: f64,
     /// Cap the stored δs at μ|F_n|/k_s while sliding (Cundall & Strack 1979).
     pub shear_truncation: bool,
     /// Correct the normal force on the one step at each end of a contact for the part of the
     /// step the contact occupies (not in the paper; off by default; see [`CundallStrack::force`]).
     pub onset_correction: bool,
-}
-
-impl From<&ContactParams> for CundallStrack {
-    fn from(c: &ContactParams) -> Self {
-        CundallStrack {
-            k_n: c.k_n,
-            k_s: c.k_s,
-            gamma_n: c.gamma_n,
-            mu: c.mu,
-            shear_truncation: c.shear_truncation,
-            onset_correction: c.onset_correction,
-        }
-    }
 }
 
 /// What the law returns for one contact.

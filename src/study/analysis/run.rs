@@ -9,7 +9,7 @@ use super::{
     bed_range, decay_length, mean_std, phase_average, power_spectrum, wave_front, wave_speed,
     LineFit, PeakRatio, PhaseAverage, Spectrum, WaveFront,
 };
-use crate::runfile::{AnalysisRecord, FieldMaps, RunFile};
+use crate::io::runfile::{AnalysisRecord, FieldMaps, RunFile};
 
 /// Phase bins of the phase averages of V_y and p_o (paper: 100).
 pub const PHASE_BINS: usize = 100;
@@ -78,7 +78,7 @@ pub struct RunAnalysis {
     pub theory_note: String,
 }
 
-fn front_fit(map: &crate::analysis::Map, f: f64, range: Option<(f64, f64)>) -> FrontFit {
+fn front_fit(map: &crate::study::analysis::Map, f: f64, range: Option<(f64, f64)>) -> FrontFit {
     let front = wave_front(map);
     let (speed, decay) = match range {
         Some((lo, hi)) => (
@@ -202,7 +202,7 @@ impl RunAnalysis {
             }
         });
 
-        let derived = crate::protocol::derive(scene);
+        let derived = crate::run::protocol::derive(scene);
         let total_mass = run
             .summary
             .get("total_mass")

@@ -1,6 +1,6 @@
 //! The two rigid plates and the particle–plate contact (paper: eqs. fn–tq with a_j = 0, m_e = m_i).
 
-use crate::contact::{ContactForce, CundallStrack};
+use crate::model::contact::{ContactForce, CundallStrack};
 
 /// Bottom plate at y_b(t) = A sin(ω (t − t_0)) once the drive has started (y_b = 0 before);
 /// top plate at H + y_b(t). Rigid: collisions do not move them.

@@ -13,12 +13,12 @@ use plotters::prelude::*;
 use plotters::style::colors::colormaps::ViridisRGB;
 use plotters::style::FontStyle;
 
-use crate::analysis::run::RunAnalysis;
-use crate::analysis::Map;
-use crate::runfile::RunFile;
+use crate::io::runfile::RunFile;
+use crate::study::analysis::run::RunAnalysis;
+use crate::study::analysis::Map;
 
 /// The embedded font (DejaVu Sans, see assets/DejaVuSans-LICENSE.txt).
-pub const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+pub const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 
 /// Figure size, pixels.
 pub const SIZE: (u32, u32) = (900, 600);
@@ -745,7 +745,7 @@ pub fn plot_run(a: &RunAnalysis, title: &str, out: &Path) -> Result<Vec<Figure>,
                 }
                 root.present().map_err(|e| gerr(e, &p))?;
             }
-            let d = |ff: &crate::analysis::run::FrontFit| {
+            let d = |ff: &crate::study::analysis::run::FrontFit| {
                 ff.decay
                     .map_or("no fit".into(), |(l, e, _)| format!("{l:.2} ± {e:.2} cm"))
             };

@@ -1,6 +1,6 @@
 //! Particle state: radii, masses, inertia and the Gear derivative arrays of x, y and θ.
 
-use crate::integrate::Gear;
+use crate::model::integrate::Gear;
 
 /// All particles, as a structure of arrays (the force loop reads radius, mass, position and
 /// velocity of both partners; separate flat arrays keep each stream contiguous).

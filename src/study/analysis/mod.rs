@@ -209,74 +209,7 @@ impl PhaseAverage {
     }
 }
 
-/// A phase-averaged field on a `[phase, y]` grid (paper Fig. 4).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Map {
-    /// Phase bin edges, rad.
-    pub phase_edges: Vec<f64>,
-    /// Height bin edges, cm.
-    pub y_edges: Vec<f64>,
-    /// Values, row-major `[phase][y]` (NaN where no particle was seen), units of the field.
-    pub values: Vec<f64>,
-}
-
-impl Map {
-    /// Number of phase bins.
-    pub fn phase_bins(&self) -> usize {
-        self.phase_edges.len() - 1
-    }
-
-    /// Number of height bins.
-    pub fn y_bins(&self) -> usize {
-        self.y_edges.len() - 1
-    }
-
-    /// Value at phase bin `p`, height bin `y`.
-    pub fn get(&self, p: usize, y: usize) -> f64 {
-        self.values[p * self.y_bins() + y]
-    }
-
-    /// Height bin centres, cm.
-    pub fn y_centers(&self) -> Vec<f64> {
-        centers(&self.y_edges)
-    }
-
-    /// Phase bin centres, rad.
-    pub fn phase_centers(&self) -> Vec<f64> {
-        centers(&self.phase_edges)
-    }
-
-    /// Mean over the phase bins of each height bin (NaN cells skipped; NaN if all are).
-    pub fn time_mean(&self) -> Vec<f64> {
-        (0..self.y_bins())
-            .map(|y| {
-                let v: Vec<f64> = (0..self.phase_bins())
-                    .map(|p| self.get(p, y))
-                    .filter(|v| v.is_finite())
-                    .collect();
-                if v.is_empty() {
-                    f64::NAN
-                } else {
-                    v.iter().sum::<f64>() / v.len() as f64
-                }
-            })
-            .collect()
-    }
-
-    /// Smallest and largest finite value, (NaN, NaN) if none.
-    pub fn range(&self) -> (f64, f64) {
-        self.values
-            .iter()
-            .filter(|v| v.is_finite())
-            .fold((f64::NAN, f64::NAN), |(lo, hi), &v| {
-                (if lo <= v { lo } else { v }, if hi >= v { hi } else { v })
-            })
-    }
-}
-
-fn centers(edges: &[f64]) -> Vec<f64> {
-    edges.windows(2).map(|w| 0.5 * (w[0] + w[1])).collect()
-}
+pub use crate::io::map::Map;
 
 /// The phase of the maximum of a field at each height (paper Fig. 5) and the maximum itself
 /// (Fig. 6).
@@ -429,9 +362,9 @@ pub fn bed_range(y: &[f64], density: &[f64]) -> Option<(f64, f64)> {
     Some((*inside.first()?, *inside.last()?))
 }
 
-/// Mean and fluctuation δX = √(⟨X²⟩ − ⟨X⟩²) of a series (see [`crate::observe::mean_std`]).
+/// Mean and fluctuation δX = √(⟨X²⟩ − ⟨X⟩²) of a series (see [`crate::run::observe::mean_std`]).
 pub fn mean_std(x: &[f64]) -> (f64, f64) {
-    crate::observe::mean_std(x)
+    crate::run::observe::mean_std(x)
 }
 
 #[cfg(test)]

@@ -1,15 +1,16 @@
 //! The paper's protocol (L97 §2): random insertion, relaxation with fixed plates, `y_rest`,
 //! warm-up cycles, measured cycles; and the derived numbers `grainbox check` prints.
 
-use crate::config::{RadiusDist, Scene};
-use crate::contact::{Collision, CundallStrack};
-use crate::observe::{
+use crate::engine::step::{Simulation, Trouble, TroubleKind};
+use crate::model::contact::Collision;
+use crate::model::rng::Rng;
+use crate::model::state::Particles;
+use crate::model::wall::Plates;
+use crate::run::observe::{
     bed_top, center_of_mass_y, mean_std, Bins, FieldValues, Fields, Observer, Sample,
 };
-use crate::rng::Rng;
-use crate::simulation::{Simulation, Trouble, TroubleKind};
-use crate::state::Particles;
-use crate::wall::Plates;
+use crate::scene::config::{RadiusDist, Scene};
+use crate::scene::preflight::insertion_band_height;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -17,18 +18,8 @@ use std::time::Instant;
 /// and then every 16 Verlet builds.
 pub const SORT_MIN_PARTICLES: usize = 1000;
 
-/// Area fraction of the loose insertion band (random sequential insertion jams near 0.55).
-pub const INSERTION_PACKING: f64 = 0.3;
-
 /// Lowest centre height of an inserted disk above the plate, in units of its radius.
 const INSERTION_FLOOR: f64 = 1.5;
-
-/// Height (cm) of the insertion band for `count` disks in width `width`: the band holds the disks
-/// at area fraction [`INSERTION_PACKING`], so it scales with N/W.
-pub fn insertion_band_height(count: usize, r: &RadiusDist, width: f64) -> f64 {
-    let mean_a2 = r.mean * r.mean + r.std * r.std; // ⟨a²⟩ of the untruncated Gaussian
-    count as f64 * std::f64::consts::PI * mean_a2 / (width * INSERTION_PACKING) + 2.0 * r.max
-}
 
 /// Draw `n` radii from the truncated Gaussian (draws outside [min, max] are redrawn).
 pub fn draw_radii(rng: &mut Rng, r: &RadiusDist, n: usize) -> Vec<f64> {
@@ -161,7 +152,7 @@ pub fn insert(scene: &Scene, rng: &mut Rng) -> Result<Particles, RunError> {
                 for ox in [cx + nx - 1, cx, cx + 1] {
                     for &j in &grid[oy * nx + ox % nx] {
                         let j = j as usize;
-                        let dx = crate::neighbor::min_image(x - xs[j], w);
+                        let dx = crate::engine::neighbor::min_image(x - xs[j], w);
                         let dy = y - ys[j];
                         let s = a + radii[j];
                         if dx * dx + dy * dy < s * s {
@@ -219,7 +210,7 @@ pub fn assemble(scene: &Scene, p: Particles) -> Simulation {
     let mut sim = Simulation::new(
         p,
         plates(scene),
-        CundallStrack::from(&scene.contact),
+        scene.contact,
         scene.geometry.width,
         scene.geometry.gravity,
         scene.run.dt,
@@ -752,7 +743,7 @@ pub fn derive(scene: &Scene) -> Derived {
     let radii = draw_radii(&mut rng, r, scene.particles.count);
     let seeded_mass: f64 = radii.iter().map(|a| rho * pi * a * a).sum();
     let mean_mass = seeded_mass / scene.particles.count as f64;
-    let law = CundallStrack::from(&scene.contact);
+    let law = scene.contact;
     let pp = Collision::of(&law, mean_mass / 2.0);
     let pw = Collision::of(&law, mean_mass);
     let steps_per_contact = pp.contact_time.min(pw.contact_time) / scene.run.dt;

@@ -5,6 +5,16 @@
 //! `c_k Δ` with `Δ = a dt²/2 − r_2,predicted`. The coefficients are those for velocity-dependent
 //! forces (Gear 1971; Allen & Tildesley App. E): c₀ = 3/16 instead of 3/20 for position-only forces.
 
+/// The time integrators on offer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Integrator {
+    /// Fifth-order Gear predictor–corrector (the paper's).
+    #[default]
+    Gear5,
+    /// Velocity Verlet with half-step velocities in the force (LAMMPS' scheme), for comparison.
+    VelocityVerlet,
+}
+
 /// Corrector coefficients for second-order equations with velocity-dependent forces.
 pub const GEAR5_CORRECTOR: [f64; 6] = [
     3.0 / 16.0,

@@ -20,7 +20,7 @@
 
 use std::path::Path;
 
-use crate::results::RunFile;
+use crate::io::results::RunFile;
 
 /// Comparison settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -160,7 +160,7 @@ fn compare_samples(what: String, units: &'static str, a: &[f64], b: &[f64], tol:
 
 /// Mean and fluctuation of a slice.
 fn mean_fluct(x: &[f64]) -> (f64, f64) {
-    crate::observe::mean_std(x)
+    crate::run::observe::mean_std(x)
 }
 
 /// Fewest measured cycles (= batches) for a statistical comparison.
@@ -245,7 +245,7 @@ pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
     }
 
     let units = |name: &str| {
-        crate::observe::SERIES
+        crate::run::observe::SERIES
             .iter()
             .find(|(n, _)| *n == name)
             .map_or("", |(_, u)| *u)
@@ -358,7 +358,7 @@ pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
 /// (dotted key, value as TOML text) of every leaf of a config.
 fn flatten(t: &toml::Table) -> Vec<(String, String)> {
     let mut leaves = Vec::new();
-    crate::config::leaf_paths("", t, &mut leaves);
+    crate::scene::config::leaf_paths("", t, &mut leaves);
     leaves
         .into_iter()
         .map(|(k, v)| (k, v.to_string()))
@@ -386,7 +386,7 @@ mod tests {
     fn batch_errors_of_white_noise_scale_as_one_over_root_n() {
         // Independent uniform values on [0, 1): mean 1/2, std 1/√12; the standard error of the
         // mean of 20 000 values is 1/√(12 · 20 000) = 2.04e-3.
-        let mut rng = crate::rng::Rng::new(3);
+        let mut rng = crate::model::rng::Rng::new(3);
         let x: Vec<f64> = (0..20_000).map(|_| rng.uniform()).collect();
         let [(m, se), (s, _)] = jackknife(&x, 20);
         assert!((m - 0.5).abs() < 4.0 * se);

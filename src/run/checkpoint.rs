@@ -17,11 +17,11 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use crate::config::Scene;
-use crate::integrate::Gear;
-use crate::observe::{Bins, Fields, Observer, Sample};
-use crate::protocol::{self, RunState};
-use crate::simulation::Ledger;
+use crate::engine::step::Ledger;
+use crate::model::integrate::Gear;
+use crate::run::observe::{Bins, Fields, Observer, Sample};
+use crate::run::protocol::{self, RunState};
+use crate::scene::config::Scene;
 
 /// First bytes of every checkpoint file.
 const MAGIC: &[u8; 16] = b"grainbox-ckpt\0\0\0";
@@ -66,8 +66,8 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 ///   (`./dir/a.h5`, `dir/a.h5`, an absolute path), another working directory, a moved run
 ///   directory. The checkpoint is looked for at `<output>.ckpt` of the path given.
 /// * `run.checkpoint_every`, `run.checkpoint_minutes`: how often to checkpoint. The cadence
-///   only moves batch boundaries ([`crate::protocol`]'s `Gate::batch` ends a batch at every
-///   checkpoint), and [`crate::simulation::Simulation::advance`] gives the same bits for any
+///   only moves batch boundaries ([`crate::run::protocol`]'s `Gate::batch` ends a batch at every
+///   checkpoint), and [`crate::engine::step::Simulation::advance`] gives the same bits for any
 ///   split into batches (`tests/reliability.rs::fused_batches_equal_plain_steps`); a
 ///   checkpoint only reads the state.
 /// * every `theory.*` (`t`, `q`, `r`, `gamma`, `e_w`, `a`): read by the analysis only, never by
@@ -79,10 +79,10 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 /// Tested end to end in `tests/resume_keys.rs`. The structs are destructured without `..`, so
 /// a field added to [`Scene`] does not compile until it is hashed here or left out on purpose.
 pub fn scene_fingerprint(scene: &Scene) -> u64 {
-    use crate::config::{
-        BoxGeom, ContactParams, Drive, OutputParams, Particles, RadiusDist, RunParams, TheoryParams,
+    use crate::model::integrate::Integrator;
+    use crate::scene::config::{
+        BoxGeom, Drive, OutputParams, Particles, RadiusDist, RunParams, TheoryParams,
     };
-    use crate::simulation::Integrator;
     let Scene {
         particles,
         contact,
@@ -104,7 +104,7 @@ pub fn scene_fingerprint(scene: &Scene) -> u64 {
         min,
         max,
     } = radius;
-    let ContactParams {
+    let crate::model::contact::CundallStrack {
         k_n,
         k_s,
         gamma_n,
@@ -515,7 +515,7 @@ fn read_state(scene: &Scene, d: &mut Dec) -> DecResult<RunState> {
     let (inv_mass, inv_inertia) = (d.sized(n)?, d.sized(n)?);
     let (x, y, theta) = (d.gear(n)?, d.gear(n)?, d.gear(n)?);
     let (fx, fy, torque) = (d.sized(n)?, d.sized(n)?, d.sized(n)?);
-    let particles = crate::state::Particles {
+    let particles = crate::model::state::Particles {
         radius,
         mass,
         inv_mass,
@@ -542,7 +542,7 @@ fn read_state(scene: &Scene, d: &mut Dec) -> DecResult<RunState> {
     nb.bottom_shear = d.f64s()?;
     nb.top_shear = d.f64s()?;
     nb.builds = d.u64()?;
-    nb.verified = crate::neighbor::Verified(None);
+    nb.verified = crate::engine::neighbor::Verified(None);
     sim.pair_me = d.f64s()?;
     let pairs = nb.nbr.len();
     let rows_ok = nb.start.len() == n + 1
@@ -688,7 +688,7 @@ pub fn load(scene: &Scene, path: &Path) -> Result<(RunState, f64), CheckpointErr
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::Origin;
+    use crate::scene::config::Origin;
 
     /// Each schema key, changed to another valid value, changes the fingerprint exactly when it
     /// shapes the trajectory or the stored grid ([`scene_fingerprint`]'s list): the output
@@ -696,7 +696,7 @@ mod tests {
     /// must be listed here, so a new key forces the same decision in this test.
     #[test]
     fn fingerprint_covers_exactly_the_trajectory_keys() {
-        let base = include_str!("../configs/quick.toml");
+        let base = include_str!("../../configs/quick.toml");
         let scene = |sets: &[&str]| {
             let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
             Scene::from_toml(base, Origin::File("quick.toml".into()), &sets)
@@ -744,7 +744,7 @@ mod tests {
             ("theory.e_w", "0.8", false),
             ("theory.a", "2", false),
         ];
-        let keys: Vec<&str> = crate::config::schema_keys().collect();
+        let keys: Vec<&str> = crate::scene::config::schema_keys().collect();
         let listed: Vec<&str> = cases.iter().map(|c| c.0).collect();
         assert_eq!(listed, keys, "every schema key, in schema order");
         for (key, value, changes) in cases {
@@ -763,7 +763,7 @@ mod tests {
     #[test]
     fn another_program_version_is_refused() {
         let scene = Scene::from_toml(
-            include_str!("../configs/quick.toml"),
+            include_str!("../../configs/quick.toml"),
             Origin::File("quick.toml".into()),
             &[],
         )

@@ -594,7 +594,7 @@ impl Neighbors {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rng::Rng;
+    use crate::model::rng::Rng;
 
     /// Truth: the spatial order is the order by (column of cells, row of cells, particle
     /// number) by definition; a plain sort of those keys, written out here, must agree — for a

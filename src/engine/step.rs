@@ -1,10 +1,10 @@
 //! The time step: predict → neighbours if needed → forces → correct.
 
-use crate::contact::{ContactForce, CundallStrack};
-use crate::integrate::{correct_block, correct_predict_block, predict_block};
-use crate::neighbor::{min_image, Domain, Neighbors};
-use crate::state::Particles;
-use crate::wall::{plate_contact, Plates};
+use crate::engine::neighbor::{min_image, Domain, Neighbors};
+use crate::model::contact::{ContactForce, CundallStrack};
+use crate::model::integrate::{correct_block, correct_predict_block, predict_block, Integrator};
+use crate::model::state::Particles;
+use crate::model::wall::{plate_contact, Plates};
 use std::time::Instant;
 
 /// A running simulation: particles, plates, the law, the neighbour tables and the clock.
@@ -96,16 +96,6 @@ pub const PARALLEL_MIN: usize = 2_000;
 /// measure phases of the row loop against the plan's visits (with the four lanes), one thread
 /// (BENCHMARKS.md, "Seventh round"): N = 100 0.81×, 1,000 0.91×, 3,000 1.21×, 10⁴ ≈ 1.3×.
 pub const TOUCHING_FIRST_FROM: usize = 2_000;
-
-/// The time integrators on offer.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Integrator {
-    /// Fifth-order Gear predictor–corrector (the paper's).
-    #[default]
-    Gear5,
-    /// Velocity Verlet with half-step velocities in the force (LAMMPS' scheme), for comparison.
-    VelocityVerlet,
-}
 
 /// Energy exchanged with the outside since the ledger was switched on, erg.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -256,7 +246,7 @@ impl Simulation {
     /// slip rate (V_i − V_j)·ŝ + a_i ω_i + a_j ω_j is the same.
     pub fn sort_spatially(&mut self) {
         let a_max = self.p.radius.iter().cloned().fold(0.0, f64::max);
-        let order = crate::neighbor::spatial_order(
+        let order = crate::engine::neighbor::spatial_order(
             &self.p.x.r[0],
             &self.p.y.r[0],
             self.width,
@@ -266,13 +256,13 @@ impl Simulation {
         for (k, &i) in order.iter().enumerate() {
             new_of[i as usize] = k as u32;
         }
-        let mut history: Vec<crate::neighbor::Contact> = self
+        let mut history: Vec<crate::engine::neighbor::Contact> = self
             .nb
             .contacts()
             .into_iter()
             .map(|c| {
                 let (a, b) = (new_of[c.i as usize], new_of[c.j as usize]);
-                crate::neighbor::Contact {
+                crate::engine::neighbor::Contact {
                     i: a.min(b),
                     j: a.max(b),
                     shear: c.shear,
@@ -312,7 +302,7 @@ impl Simulation {
         self.pair_me.clear();
         self.pair_me.resize(nbr.len(), 0.0);
         let parallel = self.parallel();
-        crate::neighbor::each_row_piece(&mut self.pair_me, start, parallel, masses);
+        crate::engine::neighbor::each_row_piece(&mut self.pair_me, start, parallel, masses);
         self.update_pair_shifts();
     }
 
@@ -338,7 +328,7 @@ impl Simulation {
         self.pair_shift.clear();
         self.pair_shift.resize(nbr.len(), 0.0);
         let parallel = self.parallel();
-        crate::neighbor::each_row_piece(&mut self.pair_shift, start, parallel, shifts);
+        crate::engine::neighbor::each_row_piece(&mut self.pair_shift, start, parallel, shifts);
     }
 
     fn wrap_x(&mut self) {
@@ -396,7 +386,7 @@ impl Simulation {
     /// Advance `k` steps: the same result, bit for bit, as `k` calls of [`Simulation::step`]
     /// (stopping early when `trouble` is set), faster. Within the batch the corrector of each
     /// step and the predictor of the next run as one pass over the Gear orders
-    /// ([`crate::integrate::correct_predict_block`]), so between those steps the state holds the
+    /// ([`crate::model::integrate::correct_predict_block`]), so between those steps the state holds the
     /// next step's prediction; it is corrected again after the last step, before every
     /// 1,024th step's energy check and before an overlap the health check will report. Callers
     /// look at the state only between batches. On several threads the parallel step is fused
@@ -622,7 +612,7 @@ impl Simulation {
         let dt = self.dt;
         let rotates = self.rotates();
         let mut clock = self.profile.as_ref().map(|_| Instant::now());
-        let coords: &mut [&mut crate::integrate::Gear] = if rotates {
+        let coords: &mut [&mut crate::model::integrate::Gear] = if rotates {
             &mut [&mut self.p.x, &mut self.p.y, &mut self.p.theta]
         } else {
             &mut [&mut self.p.x, &mut self.p.y]
@@ -642,7 +632,7 @@ impl Simulation {
         self.lap(&mut clock, 2);
         let h = 0.5 * dt * dt;
         let p = &mut self.p;
-        let kick = |q: &mut crate::integrate::Gear, f: &[f64], inv_m: &[f64]| {
+        let kick = |q: &mut crate::model::integrate::Gear, f: &[f64], inv_m: &[f64]| {
             let [_, r1, r2, ..] = &mut q.r;
             for i in 0..r1.len() {
                 r2[i] = f[i] * inv_m[i] * h;
@@ -1249,9 +1239,9 @@ struct PairK {
 
 impl<'a> PairView<'a> {
     fn new(
-        x: &'a crate::integrate::Gear,
-        y: &'a crate::integrate::Gear,
-        th: &'a crate::integrate::Gear,
+        x: &'a crate::model::integrate::Gear,
+        y: &'a crate::model::integrate::Gear,
+        th: &'a crate::model::integrate::Gear,
         rad: &'a [f64],
         law: &CundallStrack,
         dt: f64,
@@ -2260,9 +2250,9 @@ type Block<'a> = [&'a mut [f64]; 6];
 /// The x, y and (when the rotation is integrated) θ orders in consecutive blocks of `size`
 /// particles, one item per block, for the elementwise loops that hand blocks to threads.
 fn coordinate_blocks<'a>(
-    x: &'a mut crate::integrate::Gear,
-    y: &'a mut crate::integrate::Gear,
-    theta: &'a mut crate::integrate::Gear,
+    x: &'a mut crate::model::integrate::Gear,
+    y: &'a mut crate::model::integrate::Gear,
+    theta: &'a mut crate::model::integrate::Gear,
     size: usize,
     rotates: bool,
 ) -> Vec<(Block<'a>, Block<'a>, Option<Block<'a>>)> {
@@ -2444,20 +2434,20 @@ mod tests {
         block_pairs_kernel, checked_table, BlockJob, Forces, PairView, Plan, Tables, Touching,
         CROSSING,
     };
-    use crate::rng::Rng;
+    use crate::model::rng::Rng;
 
     /// The touching visits four at a time (`touching_lanes`) give the same forces, torques, δs
     /// and largest overlap, bit for bit, as the visits one by one, on a vibrating polydisperse
     /// bed (pairs touching and apart, contacts sticking and sliding).
     #[test]
     fn laned_visits_equal_the_visits_one_by_one() {
-        let scene = crate::config::Scene::from_toml(
-            include_str!("../configs/lee_A0.01_f100.toml"),
-            crate::config::Origin::Default,
+        let scene = crate::scene::config::Scene::from_toml(
+            include_str!("../../configs/lee_A0.01_f100.toml"),
+            crate::scene::config::Origin::Default,
             &["particles.count=200".into(), "box.width=2".into()],
         )
         .unwrap();
-        let mut sim = crate::protocol::build(&scene).unwrap();
+        let mut sim = crate::run::protocol::build(&scene).unwrap();
         // Long enough for the inserted disks to land (a fall of ≈ 0.15 s).
         for _ in 0..30_000 {
             sim.step();
@@ -2541,14 +2531,14 @@ mod tests {
     /// is named.
     #[test]
     fn the_deepest_overlap_is_found_with_its_particle() {
-        let scene = crate::config::Scene::from_toml(
-            include_str!("../configs/lee_A0.01_f100.toml"),
-            crate::config::Origin::Default,
+        let scene = crate::scene::config::Scene::from_toml(
+            include_str!("../../configs/lee_A0.01_f100.toml"),
+            crate::scene::config::Origin::Default,
             &["particles.count=300".into(), "box.width=3".into()],
         )
         .unwrap();
         for (first_from, threads) in [(usize::MAX, 1), (0, 1), (0, 2)] {
-            let mut sim = crate::protocol::build(&scene).unwrap();
+            let mut sim = crate::run::protocol::build(&scene).unwrap();
             sim.touching_first_from = first_from;
             sim.parallel_min = 0;
             let (a, b) = (17, 230);

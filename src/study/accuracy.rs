@@ -19,11 +19,12 @@
 //! All collision functions step the engine itself ([`Simulation`]) on tiny scenes, except
 //! [`restitution_1d`]. CGS units throughout: cm, g, s, dyn, erg.
 
-use crate::contact::{Collision, CundallStrack};
-use crate::integrate::Gear;
-use crate::simulation::{Integrator, Simulation};
-use crate::state::Particles;
-use crate::wall::Plates;
+use crate::engine::step::Simulation;
+use crate::model::contact::{Collision, CundallStrack};
+use crate::model::integrate::Gear;
+use crate::model::integrate::Integrator;
+use crate::model::state::Particles;
+use crate::model::wall::Plates;
 
 /// Normal impact speed of the test collisions, cm/s. The law is linear, so the restitution does
 /// not depend on it (up to round-off); 5 cm/s is typical of the vibrated bed.
@@ -532,7 +533,7 @@ fn overlaps(sim: &Simulation, out: &mut Vec<f64>) {
     out.clear();
     for i in 0..n {
         for j in i + 1..n {
-            let dx = crate::neighbor::min_image(p.x.value(i) - p.x.value(j), sim.width);
+            let dx = crate::engine::neighbor::min_image(p.x.value(i) - p.x.value(j), sim.width);
             let dy = p.y.value(i) - p.y.value(j);
             out.push(p.radius[i] + p.radius[j] - (dx * dx + dy * dy).sqrt());
         }
@@ -628,7 +629,7 @@ fn repeated_run(
                 sim,
                 |s| (s.velocity(1).0 - s.velocity(0).0).abs(),
                 Box::new(move |s: &Simulation| {
-                    let dx = crate::neighbor::min_image(s.p.x.value(1) - s.p.x.value(0), w);
+                    let dx = crate::engine::neighbor::min_image(s.p.x.value(1) - s.p.x.value(0), w);
                     2.0 * a - dx.abs()
                 }),
                 (w - 4.0 * a) / (2.0 * v0 * dt),
@@ -925,6 +926,36 @@ pub fn loglog_slope(x: &[f64], y: &[f64]) -> f64 {
 mod tests {
     use super::*;
 
+    /// Independent check of the limits against the engine: a lasting contact of two smallest
+    /// disks of quick.toml (`accuracy::resting_contact_bounded`, the test behind BENCHMARKS.md's
+    /// table) stays bounded at 0.9 of the accepted step and grows at 1.1 of it, for both
+    /// integrators.
+    #[test]
+    fn dt_limit_matches_the_engine() {
+        use crate::scene::config::{Origin, Scene};
+        use crate::scene::preflight::DtLimit;
+        let s = Scene::from_toml(
+            include_str!("../../configs/quick.toml"),
+            Origin::File("quick.toml".into()),
+            &[],
+        )
+        .unwrap();
+        let law = s.contact;
+        let a = s.particles.radius.smallest();
+        let m = s.particles.density * std::f64::consts::PI * a * a;
+        for integ in [Integrator::Gear5, Integrator::VelocityVerlet] {
+            let lim = DtLimit::of(s.particles.density, &s.particles.radius, &s.contact, integ);
+            assert!(
+                resting_contact_bounded(&law, m, Partner::Disk, 0.9 * lim.dt_max, integ),
+                "{integ:?} unstable below the limit"
+            );
+            assert!(
+                !resting_contact_bounded(&law, m, Partner::Disk, 1.1 * lim.dt_max, integ),
+                "{integ:?} still stable above the limit: the refusal would be too strict"
+            );
+        }
+    }
+
     fn paper_law() -> CundallStrack {
         CundallStrack {
             k_n: 1e5,
@@ -1158,10 +1189,10 @@ mod tests {
     /// standard error ≈ 1/√(2N).
     #[test]
     fn block_estimate_of_the_fluctuation() {
-        let mut rng = crate::rng::Rng::new(3);
+        let mut rng = crate::model::rng::Rng::new(3);
         let x: Vec<f64> = (0..20_000).map(|_| 5.0 + rng.normal()).collect();
         let est = block_estimate(&x, 20, Statistic::Fluctuation);
-        let (_, sd) = crate::observe::mean_std(&x);
+        let (_, sd) = crate::run::observe::mean_std(&x);
         assert!((est.value - sd).abs() < 1e-12);
         let expected = 1.0 / (2.0 * 20_000f64).sqrt();
         assert!((est.value - 1.0).abs() < 4.0 * expected, "{est:?}");

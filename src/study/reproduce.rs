@@ -11,10 +11,10 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use crate::analysis::run::RunAnalysis;
-use crate::figures::{self, Figure, SweepPoint};
-use crate::runfile::RunFile;
-use crate::sweep::{self, Plan, SweepError};
+use crate::io::runfile::RunFile;
+use crate::study::analysis::run::RunAnalysis;
+use crate::study::figures::{self, Figure, SweepPoint};
+use crate::study::sweep::{self, Plan, SweepError};
 
 /// A loaded paper file: both sweeps, validated, with their output directories under `out`.
 #[derive(Debug, Clone)]
@@ -418,7 +418,7 @@ pub fn run(
     let t0 = std::time::Instant::now();
     // The report directory is written last, after every run: find out now that it can be.
     let probe = paper.out.join(".grainbox-write-test");
-    crate::publish::ensure_parent(&probe)
+    crate::io::publish::ensure_parent(&probe)
         .and_then(|_| {
             std::fs::write(&probe, b"")
                 .and_then(|_| std::fs::remove_file(&probe))
@@ -455,7 +455,7 @@ pub fn run(
             continue;
         }
         let analysis = RunAnalysis::compute(&file).map_err(err)?;
-        crate::output::write_analysis(p.path(), &analysis.record())
+        crate::io::writer::write_analysis(p.path(), &analysis.record())
             .map_err(|e| err(e.to_string()))?;
         let dir = paper.out.join(&p.name);
         let figs =
@@ -488,7 +488,7 @@ pub fn run(
         seconds,
         index,
     };
-    crate::publish::write_whole(&report.index, html(paper, &report).as_bytes())
+    crate::io::publish::write_whole(&report.index, html(paper, &report).as_bytes())
         .map_err(SweepError)?;
     Ok(report)
 }

@@ -7,7 +7,7 @@
 //! one above it. With `output.y_bins = 0` there is no grid: nothing is binned and the whole bed is
 //! one slab (u = the mean velocity of all particles).
 
-use crate::simulation::Simulation;
+use crate::engine::step::Simulation;
 
 /// One sample of the time series.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -312,6 +312,14 @@ pub fn mean_std(x: &[f64]) -> (f64, f64) {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_memory_estimate_counts_a_sample_at_its_size() {
+        assert_eq!(
+            std::mem::size_of::<super::Sample>() as f64,
+            crate::scene::preflight::BYTES_PER_SAMPLE
+        );
+    }
+
     use super::*;
 
     #[test]

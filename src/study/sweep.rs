@@ -20,7 +20,7 @@
 //! ```
 //!
 //! Values are TOML values, applied exactly as `--set KEY=VALUE` would apply them (same keys,
-//! same validation, see [`crate::config`]). `output.path` cannot be swept: the sweep names files.
+//! same validation, see [`crate::scene::config`]). `output.path` cannot be swept: the sweep names files.
 //!
 //! # Expansion order (stable, documented)
 //!
@@ -58,10 +58,10 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
 
-use crate::config::{leaf_paths as leaves, Scene};
-use crate::output::H5Writer;
-use crate::protocol::{self, Silent};
-use crate::results::{self, Column, ColumnData, RunFile, Status};
+use crate::io::results::{self, Column, ColumnData, RunFile, Status};
+use crate::io::writer::H5Writer;
+use crate::run::protocol::{self, Silent};
+use crate::scene::config::{leaf_paths as leaves, Scene};
 
 /// A sweep that cannot be used: one line naming the file, and where possible the point and key.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -93,7 +93,7 @@ impl Point {
 
     /// The temporary file a run writes before renaming, `<out>/<name>.h5.part`.
     pub fn part_path(&self) -> PathBuf {
-        crate::publish::part_path(self.path())
+        crate::io::publish::part_path(self.path())
     }
 
     /// Cost estimate used to start long runs first: particle-steps of the protocol.
@@ -408,7 +408,7 @@ impl Plan {
                 toml::Value::String(file.display().to_string())
             ));
             let scene = Scene::load(&base, &sets).map_err(|e| {
-                let what = if matches!(e.origin, crate::config::Origin::Set) {
+                let what = if matches!(e.origin, crate::scene::config::Origin::Set) {
                     format!("{} = {}: {}", e.key, e.value, e.reason)
                 } else {
                     e.to_string()
@@ -580,10 +580,10 @@ fn same_config(file: &RunFile, point: &Point) -> bool {
 /// point twice at once.
 pub fn run_point(point: &Point, force: bool) -> Result<Outcome, String> {
     let scene = &point.scene;
-    crate::publish::ensure_parent(point.path())?;
-    let _lock = match crate::publish::OutputLock::acquire(point.path()) {
+    crate::io::publish::ensure_parent(point.path())?;
+    let _lock = match crate::io::publish::OutputLock::acquire(point.path()) {
         Ok(l) => l,
-        Err(e @ crate::publish::LockError::Held { .. }) => {
+        Err(e @ crate::io::publish::LockError::Held { .. }) => {
             return Ok(Outcome::Elsewhere(e.to_string()))
         }
         Err(e) => return Err(e.to_string()),
@@ -986,13 +986,14 @@ pub fn write_summary(plan: &Plan, s: &Summary) -> Result<Vec<PathBuf>, SweepErro
     let h5 = plan.out_dir.join("summary.h5");
     // One writer of the tables at a time (two `--summary` at once would share the temporary
     // names); each table written to a temporary name and renamed, like runs.
-    let _lock = crate::publish::OutputLock::acquire(&h5).map_err(|e| SweepError(e.to_string()))?;
+    let _lock =
+        crate::io::publish::OutputLock::acquire(&h5).map_err(|e| SweepError(e.to_string()))?;
     let write = |path: &Path, text: String| {
-        crate::publish::write_whole(path, text.as_bytes()).map_err(SweepError)
+        crate::io::publish::write_whole(path, text.as_bytes()).map_err(SweepError)
     };
     write(&csv_runs, results::csv(&s.runs))?;
     write(&csv_mean, results::csv(&s.means))?;
-    let tmp = crate::publish::part_path(&h5);
+    let tmp = crate::io::publish::part_path(&h5);
     results::write_h5_tables(
         &tmp,
         &[
@@ -1012,7 +1013,7 @@ pub fn write_summary(plan: &Plan, s: &Summary) -> Result<Vec<PathBuf>, SweepErro
         let _ = std::fs::remove_file(&tmp);
         SweepError(e)
     })?;
-    crate::publish::publish(&tmp, &h5).map_err(SweepError)?;
+    crate::io::publish::publish(&tmp, &h5).map_err(SweepError)?;
     Ok(vec![csv_runs, csv_mean, h5])
 }
 

@@ -8,7 +8,7 @@
 //! attributes; root attributes with the provenance and `complete`, written true last. Every
 //! dataset has a `units` attribute. The file format is HDF5 1.10's (SWMR needs it), which any
 //! HDF5 ≥ 1.10 tool (h5dump, h5py, MATLAB, ...) reads. Files are written under a temporary name
-//! and renamed into place when whole ([`crate::publish`]).
+//! and renamed into place when whole ([`crate::io::publish`]).
 
 use std::path::{Path, PathBuf};
 
@@ -16,14 +16,14 @@ use hdf5::file::{FileAccessBuilder, FileCloseDegree, LibraryVersion};
 use hdf5::types::VarLenUnicode;
 use hdf5::{Dataset, File, Group, H5Type, Location};
 
-use crate::config::Scene;
-use crate::observe::{Bins, FieldValues, Sample, SERIES};
-use crate::protocol::{Sink, Summary};
+use crate::run::observe::{Bins, FieldValues, Sample, SERIES};
+use crate::run::protocol::{Sink, Summary};
+use crate::scene::config::Scene;
 
-/// Writes one run's HDF5 file as the run goes: `<output>.part` (see [`crate::publish`]), in
+/// Writes one run's HDF5 file as the run goes: `<output>.part` (see [`crate::io::publish`]), in
 /// HDF5's single-writer/multiple-reader mode once the samples start, renamed to `<output>` by
 /// [`H5Writer::finish`] after its last write and close succeeded. The caller holds the output's
-/// [`crate::publish::OutputLock`].
+/// [`crate::io::publish::OutputLock`].
 pub struct H5Writer {
     /// Open until finished or aborted; `None` after a close.
     file: Option<File>,
@@ -100,11 +100,11 @@ impl H5Writer {
     /// Create (or truncate) the in-progress file `<dest>.part` and write the provenance;
     /// `complete` starts false. `dest` itself is not touched until [`H5Writer::finish`].
     pub fn create(dest: &Path, scene: &Scene) -> Result<H5Writer, String> {
-        let path = crate::publish::part_path(dest);
+        let path = crate::io::publish::part_path(dest);
         // Under the output's lock the temporary file is ours: one that could not be set up
         // holds nothing and goes.
         let gone = |e: String| {
-            let _ = std::fs::remove_file(crate::publish::part_path(dest));
+            let _ = std::fs::remove_file(crate::io::publish::part_path(dest));
             e
         };
         let file = File::with_options()
@@ -202,7 +202,7 @@ impl H5Writer {
         let r = self
             .finish_inner(fields, bins, phase_edges, summary, steps, wall_seconds)
             .map_err(|e| err(e, "cannot write", &self.path))
-            .and_then(|_| crate::publish::publish(&self.path, &self.dest));
+            .and_then(|_| crate::io::publish::publish(&self.path, &self.dest));
         if let Err(e) = r {
             return Err(self.mark_failed(&e));
         }
@@ -371,7 +371,7 @@ impl Sink for H5Writer {
 #[derive(Debug)]
 pub enum StoreError {
     /// A live process is writing this run (its lock is held): the file is not ours to change.
-    Busy(crate::publish::LockError),
+    Busy(crate::io::publish::LockError),
     /// Reading, writing or renaming failed; the file is unchanged.
     Failed(String),
 }
@@ -439,14 +439,14 @@ fn open_rw_clearing(path: &Path) -> hdf5::Result<File> {
 /// `path`. A kill or a failed write at any point leaves `path` as it was.
 pub fn write_analysis(
     path: &Path,
-    record: &crate::runfile::AnalysisRecord,
+    record: &crate::io::runfile::AnalysisRecord,
 ) -> Result<(), StoreError> {
     let _lock =
-        crate::publish::OutputLock::acquire(&guarded_output(path)).map_err(|e| match e {
-            crate::publish::LockError::Held { .. } => StoreError::Busy(e),
+        crate::io::publish::OutputLock::acquire(&guarded_output(path)).map_err(|e| match e {
+            crate::io::publish::LockError::Held { .. } => StoreError::Busy(e),
             e => StoreError::Failed(e.to_string()),
         })?;
-    let tmp = crate::publish::with_suffix(path, ".analyze.part");
+    let tmp = crate::io::publish::with_suffix(path, ".analyze.part");
     let fail = |e: String| {
         let _ = std::fs::remove_file(&tmp);
         StoreError::Failed(e)
@@ -485,5 +485,5 @@ pub fn write_analysis(
         file.close()
     };
     write().map_err(|e| fail(err(e, "cannot write /analysis", path)))?;
-    crate::publish::publish(&tmp, path).map_err(fail)
+    crate::io::publish::publish(&tmp, path).map_err(fail)
 }

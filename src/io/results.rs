@@ -1,6 +1,6 @@
 //! Reading finished runs back from their HDF5 files, and writing result tables (CSV and HDF5).
 //!
-//! [`crate::output`] writes a run; this module is the reader used by sweeps (is a point done?
+//! [`crate::io::writer`] writes a run; this module is the reader used by sweeps (is a point done?
 //! what are its summary statistics?) and by `grainbox compare`. A file is a *grainbox run* when
 //! it is HDF5 with the root attributes `config` and `complete` and a `/series` group; anything
 //! else is refused with a one-line reason.
@@ -11,8 +11,10 @@ use std::path::{Path, PathBuf};
 use hdf5::types::VarLenUnicode;
 use hdf5::File;
 
-use crate::observe::SERIES;
-use crate::runfile::{equalize_series, open_hdf5, read_f64, read_field_maps, FieldMaps, Opened};
+use crate::io::runfile::{
+    equalize_series, open_hdf5, read_f64, read_field_maps, FieldMaps, Opened,
+};
+use crate::run::observe::SERIES;
 
 /// The three phase-averaged fields, in the order `/fields` stores them.
 pub const FIELDS: [&str; 3] = ["density", "v_y", "temperature"];
@@ -66,7 +68,7 @@ fn read_string_attr(file: &File, name: &str) -> hdf5::Result<String> {
 impl RunFile {
     /// Open `path` and check that it is a grainbox run (complete or not). The error is one line
     /// naming the file and why it is unusable. A file another process is writing is opened in
-    /// SWMR-read mode when it can be, and is then incomplete ([`crate::runfile::open_hdf5`]).
+    /// SWMR-read mode when it can be, and is then incomplete (`crate::io::runfile::open_hdf5`).
     pub fn open(path: &Path) -> Result<RunFile, String> {
         let p = path.display();
         if !path.exists() {
@@ -160,7 +162,7 @@ impl RunFile {
     /// The time series `/series/<name>` for every name of [`SERIES`], in that order, and the
     /// number of rows dropped to make them the same length: series of unequal length are refused
     /// in a complete file and cut to the rows every series has in an incomplete one
-    /// ([`crate::runfile::equalize_series`], the policy of every command).
+    /// ([`crate::io::runfile::equalize_series`], the policy of every command).
     #[allow(clippy::type_complexity)]
     pub fn series(&self) -> Result<(Vec<(&'static str, Vec<f64>)>, usize), String> {
         let p = self.path.display();
@@ -263,12 +265,12 @@ pub fn write_h5_tables(path: &Path, tables: &[(&str, &str, &[Column])]) -> Resul
     let e = |e: hdf5::Error| format!("{}: cannot write: {e}", path.display());
     // Written as every grainbox file is: failed writes fail their call, the close is checked.
     let file = File::with_options()
-        .with_fapl(crate::output::write_access)
+        .with_fapl(crate::io::writer::write_access)
         .create(path)
         .map_err(e)?;
     for (group, description, columns) in tables {
         let g = file.create_group(group).map_err(e)?;
-        crate::output::str_attr(&g, "description", description).map_err(e)?;
+        crate::io::writer::str_attr(&g, "description", description).map_err(e)?;
         for c in columns.iter() {
             let ds = match &c.data {
                 ColumnData::Num(v) => {
@@ -292,7 +294,7 @@ pub fn write_h5_tables(path: &Path, tables: &[(&str, &str, &[Column])]) -> Resul
                     ds
                 }
             };
-            crate::output::str_attr(&ds, "units", &c.units).map_err(e)?;
+            crate::io::writer::str_attr(&ds, "units", &c.units).map_err(e)?;
         }
     }
     file.close().map_err(e)

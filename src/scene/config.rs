@@ -11,6 +11,12 @@ use std::collections::BTreeMap;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
+use super::preflight::{insertion_band_height, machine_memory, DtLimit, MemoryEstimate, MAX_STEPS};
+pub use super::sections::{
+    BoxGeom, Drive, OutputParams, Particles, RadiusDist, RunParams, Scene, TheoryParams,
+};
+use crate::model::contact::CundallStrack;
+
 /// Where a key's value came from, for error messages.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Origin {
@@ -96,155 +102,6 @@ impl ConfigError {
             )
         }
     }
-}
-
-/// Truncated Gaussian radius distribution, cm.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RadiusDist {
-    /// Mean of the Gaussian, cm.
-    pub mean: f64,
-    /// Standard deviation of the Gaussian, cm (0 = monodisperse).
-    pub std: f64,
-    /// Smallest radius kept, cm (draws below are redrawn).
-    pub min: f64,
-    /// Largest radius kept, cm (draws above are redrawn).
-    pub max: f64,
-}
-
-/// `[particles]`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Particles {
-    /// Number of disks N.
-    pub count: usize,
-    /// Areal density, g/cm² (disk mass m = density·π·a²).
-    pub density: f64,
-    /// Radius distribution.
-    pub radius: RadiusDist,
-}
-
-/// `[contact]`: the Cundall–Strack law's constants (paper eqs. fn, fs).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ContactParams {
-    /// Normal spring constant k_n, dyn/cm.
-    pub k_n: f64,
-    /// Tangential spring constant k_s, dyn/cm.
-    pub k_s: f64,
-    /// Normal damping γ_n, 1/s (multiplied by the effective mass).
-    pub gamma_n: f64,
-    /// Coulomb friction coefficient μ (dimensionless).
-    pub mu: f64,
-    /// Truncate the shear spring at μ|F_n|/k_s while sliding (Cundall–Strack; default true).
-    pub shear_truncation: bool,
-    /// Correct the normal force for the partial step at each end of a contact (default false:
-    /// the paper's law as written).
-    pub onset_correction: bool,
-}
-
-/// `[box]`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BoxGeom {
-    /// Periodic width W, cm.
-    pub width: f64,
-    /// Plate separation H, cm (top plate at H + y_b(t)).
-    pub height: f64,
-    /// Gravitational acceleration g, cm/s² (acts in −y).
-    pub gravity: f64,
-}
-
-/// `[drive]`: bottom plate y_b(t) = A sin(2π f t).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Drive {
-    /// Amplitude A, cm.
-    pub amplitude: f64,
-    /// Frequency f, Hz.
-    pub frequency: f64,
-}
-
-/// `[run]`: time step and protocol.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RunParams {
-    /// Time step, s.
-    pub dt: f64,
-    /// RNG seed (insertion); same seed → same run.
-    pub seed: u64,
-    /// Relaxation steps with the plates fixed.
-    pub relax_steps: u64,
-    /// Vibration cycles discarded before measuring.
-    pub warmup_cycles: u64,
-    /// Measured vibration cycles.
-    pub measure_cycles: u64,
-    /// Samples per cycle of the time series.
-    pub samples_per_cycle: u64,
-    /// Verlet skin, cm (pairs closer than a_i + a_j + skin are listed). Default 0.04 cm, chosen
-    /// by measurement (BENCHMARKS.md: 9.6 % fewer instructions per vibrating step than 0.02 cm
-    /// at N = 1,000, the rebuilds being rarer).
-    pub skin: f64,
-    /// Time integrator (`"gear5"`, the paper's, or `"verlet"`).
-    pub integrator: crate::simulation::Integrator,
-    /// Overlap, as a fraction of the smaller radius, at which the run stops as unphysical.
-    pub max_overlap: f64,
-    /// Write a checkpoint every this many cycles (of 1/f in simulated time, relaxation included);
-    /// 0 = by wall time instead, every `checkpoint_minutes`.
-    pub checkpoint_every: u64,
-    /// With `checkpoint_every = 0`: wall-clock minutes between checkpoints.
-    pub checkpoint_minutes: f64,
-}
-
-/// `[output]`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct OutputParams {
-    /// HDF5 file to write.
-    pub path: PathBuf,
-    /// Number of height bins of the phase-averaged fields; 0 = no fields (nothing is binned,
-    /// `/fields` holds no datasets, and τ is taken about the whole bed's mean velocity).
-    pub y_bins: usize,
-    /// Number of phase bins of the phase-averaged fields.
-    pub phase_bins: usize,
-    /// Top of the field grid, cm above y = 0; `None` = twice the bed top at rest.
-    pub y_max: Option<f64>,
-}
-
-/// `[theory]`: the undetermined constants of Haff's kinetic theory as used by L97 §3
-/// ([`crate::analysis::theory`]). Only the analysis reads them; the simulation never does.
-/// Defaults: t = q = r = a = 1 (O(1) constants whose L95 fits could not be read), γ and e_w from
-/// the contact law (see the fields).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TheoryParams {
-    /// Pressure constant t (p = t d ρ T/s), default 1.
-    pub t: f64,
-    /// Viscosity constant q (η = q d² ρ √T/s), default 1.
-    pub q: f64,
-    /// Conductivity constant r (K = r d² √T/s), default 1.
-    pub r: f64,
-    /// Dissipation constant γ (I = γ ρ T^{3/2}/s); `None` (key < 0, the default) = 1 − e² with e
-    /// the particle–particle restitution of the contact law (γ ∝ energy lost per collision).
-    pub gamma: Option<f64>,
-    /// Particle–wall restitution e_w; `None` (key < 0, the default) = the contact law's value
-    /// for the mean disk on a plate.
-    pub e_w: Option<f64>,
-    /// Moving-boundary constant a of L95, default 1.
-    pub a: f64,
-}
-
-/// A validated scene: everything the engine and the observers need, with units.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Scene {
-    /// Particle population.
-    pub particles: Particles,
-    /// Contact law constants.
-    pub contact: ContactParams,
-    /// Box geometry and gravity.
-    pub geometry: BoxGeom,
-    /// Plate drive.
-    pub drive: Drive,
-    /// Time stepping and protocol.
-    pub run: RunParams,
-    /// Output settings.
-    pub output: OutputParams,
-    /// Kinetic-theory constants for the analysis.
-    pub theory: TheoryParams,
-    /// The effective TOML text (file with overrides applied), stored as provenance.
-    pub effective_toml: String,
 }
 
 /// The schema: every accepted key, its type and its default (`None` = required).
@@ -910,7 +767,7 @@ impl Scene {
             min,
             max,
         };
-        let contact = ContactParams {
+        let contact = CundallStrack {
             k_n: r.positive("contact.k_n")?,
             k_s: r.non_negative("contact.k_s")?,
             gamma_n: r.non_negative("contact.gamma_n")?,
@@ -936,8 +793,8 @@ impl Scene {
             samples_per_cycle: r.int("run.samples_per_cycle", 1, 1 << 20)?,
             skin: r.positive("run.skin")?,
             integrator: match r.string("run.integrator")?.as_str() {
-                "gear5" => crate::simulation::Integrator::Gear5,
-                "verlet" => crate::simulation::Integrator::VelocityVerlet,
+                "gear5" => crate::model::integrate::Integrator::Gear5,
+                "verlet" => crate::model::integrate::Integrator::VelocityVerlet,
                 _ => {
                     let (v, o) = r.raw("run.integrator")?;
                     return Err(r.bad("run.integrator", &v, o, "expected \"gear5\" or \"verlet\""));
@@ -1063,7 +920,7 @@ impl Scene {
                 ),
             ));
         }
-        let band = crate::protocol::insertion_band_height(count, &radius, geometry.width);
+        let band = insertion_band_height(count, &radius, geometry.width);
         if band + 4.0 * max + drive.amplitude >= geometry.height {
             let (_, v, o) = r.f64("box.height")?;
             return Err(r.bad(
@@ -1143,351 +1000,12 @@ fn path_string(p: &Path) -> String {
     p.display().to_string()
 }
 
-/// Largest |z| the generator's normal deviate can take: Box–Muller's radius √(−2 ln u₁) with
-/// u₁ ≥ 2⁻⁵³ ([`crate::rng::Rng::normal`]), i.e. √(106 ln 2). No radius is ever drawn further than
-/// this many standard deviations from the mean.
-pub const NORMAL_Z_MAX: f64 = 8.571_674_348_652_905;
-
-/// Smallest probability mass of the truncation interval accepted. Below it the CDF used to
-/// compute it (|error| < 1.5·10⁻⁷ on each end) would no longer give the mass to within 0.3 %, and
-/// each disk needs more than 10⁴ draws.
-pub const MIN_RADIUS_MASS: f64 = 1e-4;
-
-/// Most expected redraws N·(1/p − 1) accepted for the whole bed: 10⁹ draws take ≈ 80 s at the
-/// 83 ns per draw measured in this project's test build (and `grainbox check` draws them again).
-pub const MAX_RADIUS_REDRAWS: f64 = 1e9;
-
-impl RadiusDist {
-    /// Smallest radius the insertion can draw, cm: `min`, or the mean minus [`NORMAL_Z_MAX`]
-    /// standard deviations if that is larger (the mean itself when monodisperse).
-    pub fn smallest(&self) -> f64 {
-        if self.std == 0.0 {
-            self.mean
-        } else {
-            self.min.max(self.mean - NORMAL_Z_MAX * self.std)
-        }
-    }
-
-    /// Probability mass p of the Gaussian inside `[min, max]` (1 or 0 when monodisperse).
-    pub fn mass_inside(&self) -> f64 {
-        if self.std == 0.0 {
-            return if self.mean < self.min || self.mean > self.max {
-                0.0
-            } else {
-                1.0
-            };
-        }
-        normal_cdf((self.max - self.mean) / self.std)
-            - normal_cdf((self.min - self.mean) / self.std)
-    }
-
-    /// Refuse an interval from which drawing `count` radii would practically never finish
-    /// ([`crate::protocol::draw_radii`] redraws every value outside `[min, max]`): mass p below
-    /// [`MIN_RADIUS_MASS`], or more than [`MAX_RADIUS_REDRAWS`] expected redraws N·(1/p − 1).
-    pub fn check_mass(&self, count: usize) -> Result<(), String> {
-        if self.std == 0.0 {
-            if self.mean < self.min || self.mean > self.max {
-                return Err(format!(
-                    "monodisperse radius {} lies outside [min, max] = [{}, {}]",
-                    self.mean, self.min, self.max
-                ));
-            }
-            return Ok(());
-        }
-        let p = self.mass_inside();
-        let redraws = count as f64 * (1.0 / p - 1.0);
-        if p.is_nan() || p < MIN_RADIUS_MASS {
-            return Err(format!(
-                "the Gaussian (mean {}, std {}) has probability {p:.2e} inside [min, max] = [{}, {}] \
-                 (at least {MIN_RADIUS_MASS:e} needed: radii outside are redrawn)",
-                self.mean, self.std, self.min, self.max
-            ));
-        }
-        if redraws.is_nan() || redraws > MAX_RADIUS_REDRAWS {
-            return Err(format!(
-                "the Gaussian (mean {}, std {}) has probability {p:.3} inside [min, max] = [{}, {}]: \
-                 {count} disks would need {redraws:.2e} redraws (at most {MAX_RADIUS_REDRAWS:e})",
-                self.mean, self.std, self.min, self.max
-            ));
-        }
-        Ok(())
-    }
-}
-
-/// Bytes per disk of everything that scales with N except the Verlet pairs, counted from the
-/// layout: [`crate::state::Particles`] (radius, mass, 1/m, 1/I, three force/torque arrays: 7 f64;
-/// x, y, θ with six Gear derivatives each: 18 f64) = 200 B; [`crate::neighbor::Neighbors`] (row
-/// start u32, x_ref and y_ref, the two plate shear arrays, the plate candidate lists) = 44 B; a
-/// rebuild's scratch (cell index usize, sorted u32, two cell counters u32 for at most one cell
-/// per disk) = 20 B; spatial renumbering (the permutation and its inverse u32, one permuted
-/// column f64) = 16 B.
-pub const BYTES_PER_DISK: f64 = 280.0;
-
-/// Bytes per listed pair of the Verlet table: partner u32, δs f64, the pair's effective mass f64
-/// and, at a rebuild, its entry (i, j, δs) in the contact table taken out (16 B, counted for every
-/// pair).
-pub const BYTES_PER_PAIR: f64 = 36.0;
-
-/// Area fraction used to count Verlet pairs: a dense random packing of disks (random close
-/// packing in 2D is ≈ 0.84; the hexagonal maximum 0.907).
-const PAIR_PACKING: f64 = 0.84;
-
-/// Bytes per cell of the phase-averaged fields: four accumulators and three derived values, f64.
-pub const BYTES_PER_FIELD_CELL: f64 = 56.0;
-
-/// An estimate of the memory a run holds at its peak, bytes, from N and the layout.
-///
-/// A lower bound in practice: vectors that grow by pushing (the Verlet arrays) may hold up to
-/// twice their length, and the program, the HDF5 library and the allocator add a few MiB. It is
-/// compared with the machine's memory only to refuse runs that cannot fit at all.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MemoryEstimate {
-    /// N.
-    pub count: usize,
-    /// Estimated Verlet pairs per disk (half list): ½ φ (2⟨a⟩ + skin)² / ⟨a²⟩ with φ = 0.84, at
-    /// most (N − 1)/2. Measured: 2.11 (N = 100) and 1.96 (N = 10⁴) in relaxed quick.toml beds,
-    /// where this gives 1.95.
-    pub pairs_per_disk: f64,
-    /// Particle state and tables, bytes.
-    pub particles: f64,
-    /// The measured samples, all kept in memory until the run ends, bytes.
-    pub samples: f64,
-    /// The phase-averaged field grid, bytes.
-    pub fields: f64,
-}
-
-impl MemoryEstimate {
-    /// The estimate for a scene's N, radii, skin (cm), output grid and protocol.
-    pub fn of(
-        count: usize,
-        r: &RadiusDist,
-        skin: f64,
-        output: &OutputParams,
-        run: &RunParams,
-    ) -> MemoryEstimate {
-        // (2⟨a⟩ + skin)²/⟨a²⟩ with ⟨a²⟩^½ = hypot(mean, std), as ratios so that no square
-        // overflows; a disk cannot have more partners than there are other disks.
-        let h = r.mean.hypot(r.std);
-        let ratio = 2.0 * (r.mean / h) + skin / h;
-        let n = count as f64;
-        let pairs_per_disk = (0.5 * PAIR_PACKING * ratio * ratio).min(0.5 * (n - 1.0));
-        MemoryEstimate {
-            count,
-            pairs_per_disk,
-            particles: n * (BYTES_PER_DISK + pairs_per_disk * BYTES_PER_PAIR),
-            samples: (run.measure_cycles as f64)
-                * (run.samples_per_cycle as f64)
-                * std::mem::size_of::<crate::observe::Sample>() as f64,
-            fields: output.y_bins as f64 * output.phase_bins as f64 * BYTES_PER_FIELD_CELL,
-        }
-    }
-
-    /// Total, bytes.
-    pub fn total(&self) -> f64 {
-        self.particles + self.samples + self.fields
-    }
-
-    /// Refuse a run whose estimate exceeds `machine` (bytes and where the number came from), or
-    /// whose Verlet table would overflow its u32 offsets; `Err` names the key of the largest part.
-    pub fn check(&self, machine: Option<(f64, &str)>) -> Result<(), (&'static str, String)> {
-        let pairs = self.count as f64 * self.pairs_per_disk;
-        let u32_overflow = || {
-            Err((
-                "particles.count",
-                format!(
-                    "the Verlet table would hold ~{pairs:.2e} pairs ({:.1} per disk), beyond its u32 offsets (4.29e9)",
-                    self.pairs_per_disk
-                ),
-            ))
-        };
-        let total = self.total();
-        let Some((limit, source)) = machine else {
-            return if pairs >= u32::MAX as f64 {
-                u32_overflow()
-            } else {
-                Ok(())
-            };
-        };
-        if total <= limit {
-            return if pairs >= u32::MAX as f64 {
-                u32_overflow()
-            } else {
-                Ok(())
-            };
-        }
-        let key = if self.particles >= self.samples && self.particles >= self.fields {
-            "particles.count"
-        } else if self.samples >= self.fields {
-            "run.measure_cycles"
-        } else {
-            "output.y_bins"
-        };
-        Err((
-            key,
-            format!(
-                "the run needs an estimated {} (disks {}: {} x ({BYTES_PER_DISK} B + {:.1} pairs x {BYTES_PER_PAIR} B); samples {}; fields {}) but this machine has {} ({source})",
-                bytes(total),
-                bytes(self.particles),
-                self.count,
-                self.pairs_per_disk,
-                bytes(self.samples),
-                bytes(self.fields),
-                bytes(limit),
-            ),
-        ))
-    }
-}
-
-/// A byte count in binary units, e.g. `1.50 GiB`.
-fn bytes(b: f64) -> String {
-    let units = ["B", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"];
-    let mut x = b;
-    let mut k = 0;
-    while x >= 1024.0 && k + 1 < units.len() {
-        x /= 1024.0;
-        k += 1;
-    }
-    if k == 0 {
-        format!("{x:.0} B")
-    } else {
-        format!("{x:.2} {}", units[k])
-    }
-}
-
-/// The memory this process may use, bytes, and where that number came from: the smaller of
-/// `MemTotal` in /proc/meminfo and a cgroup limit (v2 `memory.max`, v1 `memory.limit_in_bytes`),
-/// where available; `None` when neither can be read (then no run is refused for memory). Read
-/// once per process.
-pub fn machine_memory() -> Option<(f64, &'static str)> {
-    static MEM: std::sync::OnceLock<Option<(f64, &'static str)>> = std::sync::OnceLock::new();
-    *MEM.get_or_init(|| {
-        let meminfo = std::fs::read_to_string("/proc/meminfo").ok().and_then(|t| {
-            t.lines()
-                .find_map(|l| l.strip_prefix("MemTotal:"))
-                .and_then(|v| v.trim().strip_suffix("kB"))
-                .and_then(|v| v.trim().parse::<f64>().ok())
-                .map(|kib| (kib * 1024.0, "MemTotal in /proc/meminfo"))
-        });
-        let cgroup = [
-            "/sys/fs/cgroup/memory.max",
-            "/sys/fs/cgroup/memory/memory.limit_in_bytes",
-        ]
-        .iter()
-        .find_map(|p| {
-            std::fs::read_to_string(p)
-                .ok()
-                .and_then(|t| t.trim().parse::<f64>().ok())
-                .map(|b| (b, "the cgroup memory limit"))
-        });
-        match (meminfo, cgroup) {
-            (Some(m), Some(c)) if c.0 < m.0 => Some(c),
-            (Some(m), _) => Some(m),
-            (None, c) => c,
-        }
-    })
-}
-
-/// Largest stable step of a lasting contact, in units of its contact time t_c, for Gear-5:
-/// BENCHMARKS.md "Stability limits", resting contact with the scene's law (γ_n = 200 1/s), pp and
-/// wall: 0.312. The largest ratio documented there (undamped: 0.180); the scene broke down at the
-/// first step above it scaled to its smallest disks.
-pub const GEAR5_STABLE_DT: f64 = 0.312;
-
-/// As [`GEAR5_STABLE_DT`] for velocity Verlet: 0.639 (pp, scene law; wall 0.625, undamped 0.636,
-/// i.e. ω₀ dt = 2).
-pub const VERLET_STABLE_DT: f64 = 0.639;
-
-/// Most time steps a protocol may take: 2⁵³, where step counts held in f64 stop being exact.
-pub const MAX_STEPS: f64 = 9_007_199_254_740_992.0;
-
-/// The largest time step a scene accepts: the documented stability limit ([`GEAR5_STABLE_DT`],
-/// [`VERLET_STABLE_DT`]) times the contact time of the stiffest contact it can hold, two disks of
-/// the smallest radius the insertion can draw ([`RadiusDist::smallest`]; m_e = m/2, t_c from
-/// [`crate::contact::Collision::of`] as in `protocol::derive`; π/ω₀ if overdamped).
-///
-/// Steps above it are refused as unstable. Steps below it are not proven stable: the limit falls
-/// without damping (Gear-5: 0.180 t_c) and with strong damping, and the engine's health check
-/// stops a run that blows up anyway.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DtLimit {
-    /// Largest accepted dt, s.
-    pub dt_max: f64,
-    /// dt_max / t_c.
-    pub ratio: f64,
-    /// Contact time t_c of two smallest disks, s.
-    pub contact_time: f64,
-    /// Smallest radius, cm.
-    pub radius: f64,
-    /// The integrator the ratio belongs to.
-    pub integrator: crate::simulation::Integrator,
-}
-
-impl DtLimit {
-    /// The limit for disks of areal density `density` (g/cm²) drawn from `radius` under the
-    /// contact law `contact`, integrated with `integrator`.
-    pub fn of(
-        density: f64,
-        radius: &RadiusDist,
-        contact: &ContactParams,
-        integrator: crate::simulation::Integrator,
-    ) -> DtLimit {
-        use crate::contact::{Collision, CundallStrack};
-        let a = radius.smallest();
-        let m = density * std::f64::consts::PI * a * a;
-        let c = Collision::of(&CundallStrack::from(contact), 0.5 * m);
-        let contact_time = if c.contact_time.is_finite() {
-            c.contact_time
-        } else {
-            std::f64::consts::PI / c.omega0
-        };
-        let ratio = match integrator {
-            crate::simulation::Integrator::Gear5 => GEAR5_STABLE_DT,
-            crate::simulation::Integrator::VelocityVerlet => VERLET_STABLE_DT,
-        };
-        DtLimit {
-            dt_max: ratio * contact_time,
-            ratio,
-            contact_time,
-            radius: a,
-            integrator,
-        }
-    }
-
-    /// Why `dt` (s) is refused.
-    pub fn refusal(&self, dt: f64) -> String {
-        let name = match self.integrator {
-            crate::simulation::Integrator::Gear5 => "gear5",
-            crate::simulation::Integrator::VelocityVerlet => "verlet",
-        };
-        format!(
-            "above the {name} stability limit {} t_c = {:.3e} s (t_c = {:.3e} s for two disks of the smallest radius {:.4} cm; BENCHMARKS.md \"Stability limits\"): lower run.dt below {:.3e} s ({:.2}x too large)",
-            self.ratio,
-            self.dt_max,
-            self.contact_time,
-            self.radius,
-            self.dt_max,
-            dt / self.dt_max
-        )
-    }
-}
-
-/// Standard normal CDF, |error| < 1.5e-7 (Abramowitz & Stegun 7.1.26 on erf).
-pub fn normal_cdf(z: f64) -> f64 {
-    let x = z / std::f64::consts::SQRT_2;
-    let t = 1.0 / (1.0 + 0.327_591_1 * x.abs());
-    let poly = t
-        * (0.254_829_592
-            + t * (-0.284_496_736
-                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
-    let erf = 1.0 - poly * (-x * x).exp();
-    0.5 * (1.0 + if x >= 0.0 { erf } else { -erf })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scene::preflight::*;
 
-    const BASE: &str = include_str!("../configs/quick.toml");
+    const BASE: &str = include_str!("../../configs/quick.toml");
 
     fn load(sets: &[&str]) -> Result<Scene, ConfigError> {
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
@@ -1758,31 +1276,6 @@ mod tests {
             "run.integrator=\"verlet\""
         ])
         .is_ok());
-    }
-
-    /// Independent check of the limits against the engine: a lasting contact of two smallest
-    /// disks of quick.toml (`accuracy::resting_contact_bounded`, the test behind BENCHMARKS.md's
-    /// table) stays bounded at 0.9 of the accepted step and grows at 1.1 of it, for both
-    /// integrators.
-    #[test]
-    fn dt_limit_matches_the_engine() {
-        use crate::accuracy::{resting_contact_bounded, Partner};
-        use crate::simulation::Integrator;
-        let s = load(&[]).unwrap();
-        let law = crate::contact::CundallStrack::from(&s.contact);
-        let a = s.particles.radius.smallest();
-        let m = s.particles.density * std::f64::consts::PI * a * a;
-        for integ in [Integrator::Gear5, Integrator::VelocityVerlet] {
-            let lim = DtLimit::of(s.particles.density, &s.particles.radius, &s.contact, integ);
-            assert!(
-                resting_contact_bounded(&law, m, Partner::Disk, 0.9 * lim.dt_max, integ),
-                "{integ:?} unstable below the limit"
-            );
-            assert!(
-                !resting_contact_bounded(&law, m, Partner::Disk, 1.1 * lim.dt_max, integ),
-                "{integ:?} still stable above the limit: the refusal would be too strict"
-            );
-        }
     }
 
     /// A stroke 2A at least the plate separation is refused by the amplitude's key.

@@ -1,0 +1,6 @@
+//! Running a scene: the protocol (insert, relax, warm up, measure), the observers that sample
+//! the bed, and checkpoints. It writes through its [`protocol::Sink`], never to a file itself.
+
+pub mod checkpoint;
+pub mod observe;
+pub mod protocol;

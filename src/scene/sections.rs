@@ -1,0 +1,138 @@
+//! The typed sections of a scene (`[particles]`, `[contact]`, `[box]`, `[drive]`, `[run]`,
+//! `[output]`, `[theory]`) and the validated [`Scene`] they make up, with units. Parsing and
+//! validation ([`super::config`]) build them; everything downstream reads them.
+
+use std::path::PathBuf;
+
+use crate::model::contact::CundallStrack;
+
+/// Truncated Gaussian radius distribution, cm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RadiusDist {
+    /// Mean of the Gaussian, cm.
+    pub mean: f64,
+    /// Standard deviation of the Gaussian, cm (0 = monodisperse).
+    pub std: f64,
+    /// Smallest radius kept, cm (draws below are redrawn).
+    pub min: f64,
+    /// Largest radius kept, cm (draws above are redrawn).
+    pub max: f64,
+}
+
+/// `[particles]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Particles {
+    /// Number of disks N.
+    pub count: usize,
+    /// Areal density, g/cm² (disk mass m = density·π·a²).
+    pub density: f64,
+    /// Radius distribution.
+    pub radius: RadiusDist,
+}
+
+/// `[box]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoxGeom {
+    /// Periodic width W, cm.
+    pub width: f64,
+    /// Plate separation H, cm (top plate at H + y_b(t)).
+    pub height: f64,
+    /// Gravitational acceleration g, cm/s² (acts in −y).
+    pub gravity: f64,
+}
+
+/// `[drive]`: bottom plate y_b(t) = A sin(2π f t).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Drive {
+    /// Amplitude A, cm.
+    pub amplitude: f64,
+    /// Frequency f, Hz.
+    pub frequency: f64,
+}
+
+/// `[run]`: time step and protocol.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunParams {
+    /// Time step, s.
+    pub dt: f64,
+    /// RNG seed (insertion); same seed → same run.
+    pub seed: u64,
+    /// Relaxation steps with the plates fixed.
+    pub relax_steps: u64,
+    /// Vibration cycles discarded before measuring.
+    pub warmup_cycles: u64,
+    /// Measured vibration cycles.
+    pub measure_cycles: u64,
+    /// Samples per cycle of the time series.
+    pub samples_per_cycle: u64,
+    /// Verlet skin, cm (pairs closer than a_i + a_j + skin are listed). Default 0.04 cm, chosen
+    /// by measurement (BENCHMARKS.md: 9.6 % fewer instructions per vibrating step than 0.02 cm
+    /// at N = 1,000, the rebuilds being rarer).
+    pub skin: f64,
+    /// Time integrator (`"gear5"`, the paper's, or `"verlet"`).
+    pub integrator: crate::model::integrate::Integrator,
+    /// Overlap, as a fraction of the smaller radius, at which the run stops as unphysical.
+    pub max_overlap: f64,
+    /// Write a checkpoint every this many cycles (of 1/f in simulated time, relaxation included);
+    /// 0 = by wall time instead, every `checkpoint_minutes`.
+    pub checkpoint_every: u64,
+    /// With `checkpoint_every = 0`: wall-clock minutes between checkpoints.
+    pub checkpoint_minutes: f64,
+}
+
+/// `[output]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OutputParams {
+    /// HDF5 file to write.
+    pub path: PathBuf,
+    /// Number of height bins of the phase-averaged fields; 0 = no fields (nothing is binned,
+    /// `/fields` holds no datasets, and τ is taken about the whole bed's mean velocity).
+    pub y_bins: usize,
+    /// Number of phase bins of the phase-averaged fields.
+    pub phase_bins: usize,
+    /// Top of the field grid, cm above y = 0; `None` = twice the bed top at rest.
+    pub y_max: Option<f64>,
+}
+
+/// `[theory]`: the undetermined constants of Haff's kinetic theory as used by L97 §3
+/// ([`crate::study::analysis::theory`]). Only the analysis reads them; the simulation never does.
+/// Defaults: t = q = r = a = 1 (O(1) constants whose L95 fits could not be read), γ and e_w from
+/// the contact law (see the fields).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TheoryParams {
+    /// Pressure constant t (p = t d ρ T/s), default 1.
+    pub t: f64,
+    /// Viscosity constant q (η = q d² ρ √T/s), default 1.
+    pub q: f64,
+    /// Conductivity constant r (K = r d² √T/s), default 1.
+    pub r: f64,
+    /// Dissipation constant γ (I = γ ρ T^{3/2}/s); `None` (key < 0, the default) = 1 − e² with e
+    /// the particle–particle restitution of the contact law (γ ∝ energy lost per collision).
+    pub gamma: Option<f64>,
+    /// Particle–wall restitution e_w; `None` (key < 0, the default) = the contact law's value
+    /// for the mean disk on a plate.
+    pub e_w: Option<f64>,
+    /// Moving-boundary constant a of L95, default 1.
+    pub a: f64,
+}
+
+/// A validated scene: everything the engine and the observers need, with units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scene {
+    /// Particle population.
+    pub particles: Particles,
+    /// Contact law constants.
+    pub contact: CundallStrack,
+    /// Box geometry and gravity.
+    pub geometry: BoxGeom,
+    /// Plate drive.
+    pub drive: Drive,
+    /// Time stepping and protocol.
+    pub run: RunParams,
+    /// Output settings.
+    pub output: OutputParams,
+    /// Kinetic-theory constants for the analysis.
+    pub theory: TheoryParams,
+    /// The effective TOML text (file with overrides applied), stored as provenance.
+    pub effective_toml: String,
+}
