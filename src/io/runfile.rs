@@ -165,9 +165,15 @@ pub(crate) fn open_hdf5(path: &Path) -> Result<Opened, String> {
                 .to_string(),
         );
     }
-    Err(if low.contains("signature") {
-        "not an HDF5 file".to_string()
-    } else if low.contains("truncated") || low.contains("eof") {
+    if low.contains("signature") {
+        return Err("not an HDF5 file".to_string());
+    }
+    // A live SWMR writer's file can look truncated to a plain open (its end of allocation runs
+    // ahead of the bytes on disk between two flushes); SWMR read mode retries such reads.
+    if let Ok(file) = File::with_options().open_as(path, OpenMode::ReadSWMR) {
+        return Ok(Opened { file, swmr: true });
+    }
+    Err(if low.contains("truncated") || low.contains("eof") {
         "truncated HDF5 file".to_string()
     } else {
         format!("cannot be opened as HDF5 (truncated or damaged?): {first}")
