@@ -349,8 +349,8 @@ fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
     } else {
         if resume {
             if matches!(
-                grainbox::io::results::RunFile::status(&path),
-                grainbox::io::results::Status::Complete(_)
+                grainbox::io::runfile::RunFile::status(&path),
+                grainbox::io::runfile::Status::Complete(_)
             ) {
                 eprintln!(
                     "grainbox: {} is complete and has no checkpoint: nothing to resume",
@@ -889,10 +889,10 @@ fn sweep(args: SweepArgs) -> ExitCode {
         // writeln! on a locked stdout: `--list | head` must end quietly, not in a panic.
         let mut out = std::io::stdout().lock();
         for p in plan.shard(args.shard) {
-            let status = match grainbox::io::results::RunFile::status(p.path()) {
-                grainbox::io::results::Status::Missing => "missing",
-                grainbox::io::results::Status::Incomplete(_) => "incomplete",
-                grainbox::io::results::Status::Complete(_) => "complete",
+            let status = match grainbox::io::runfile::RunFile::status(p.path()) {
+                grainbox::io::runfile::Status::Missing => "missing",
+                grainbox::io::runfile::Status::Incomplete(_) => "incomplete",
+                grainbox::io::runfile::Status::Complete(_) => "complete",
             };
             if writeln!(
                 out,

@@ -360,13 +360,10 @@ fn complete_file_with_unequal_series_is_refused_by_every_command() {
             n - 37
         )],
     );
-    // The library says the same through both readers.
+    // The library's one reader says the same.
     let e = grainbox::io::runfile::RunFile::open(&bad)
         .unwrap_err()
         .to_string();
-    assert!(e.contains("/series/p_o has"), "{e}");
-    let f = grainbox::io::results::RunFile::open(&bad).unwrap();
-    let e = f.series().unwrap_err();
     assert!(e.contains("/series/p_o has"), "{e}");
 }
 
@@ -387,18 +384,15 @@ fn incomplete_file_with_unequal_series_keeps_the_common_rows_and_says_so() {
         shorten(f, "p_o_inst", n - 37);
     });
 
-    // Both readers keep the n − 37 rows every series has and count the 37 dropped.
+    // The reader keeps the n − 37 rows every series has and counts the 37 dropped.
     let r = grainbox::io::runfile::RunFile::open(&killed).unwrap();
     assert!(!r.complete);
     assert_eq!(r.dropped_rows, 37);
     assert_eq!(r.series.t.len(), n - 37);
     assert_eq!(r.series.p_o.len(), n - 37);
     assert_eq!(r.notes().len(), 1, "{:?}", r.notes());
-    let f = grainbox::io::results::RunFile::open(&killed).unwrap();
-    let (cols, dropped) = f.series().unwrap();
-    assert_eq!(dropped, 37);
-    assert!(cols.iter().all(|(_, v)| v.len() == n - 37));
-    drop(f);
+    assert!(r.series_columns().iter().all(|(_, v)| v.len() == n - 37));
+    drop(r);
 
     let said = format!(
         "dropped the last 37 rows of the longer series, kept the {} rows",
@@ -588,7 +582,7 @@ fn file_of_a_live_swmr_writer_is_read_as_incomplete() {
         r.notes()
     );
     drop(r);
-    let f = grainbox::io::results::RunFile::open(&part).unwrap();
+    let f = grainbox::io::runfile::RunFile::open(&part).unwrap();
     assert!(!f.complete && f.being_written);
     drop(f);
 

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant, SystemTime};
 
-use grainbox::io::results::{RunFile, Status};
+use grainbox::io::runfile::{RunFile, Status};
 
 mod common;
 use common::bin;
@@ -237,7 +237,7 @@ fn summary_has_a_row_per_run_and_seed_means(out: &Path) {
         assert_eq!(f(r, "seed"), f(r, "run.seed"));
         // The row is the file's own /summary.
         let file = RunFile::open(&out.join(format!("{}.h5", r[col("name")]))).unwrap();
-        let s = file.summary().unwrap();
+        let s = &file.summary;
         assert_eq!(f(r, "tau_std"), s["tau_std"]);
         assert_eq!(f(r, "p_o_mean"), s["p_o_mean"]);
     }

@@ -3,6 +3,6 @@
 
 pub mod map;
 pub mod publish;
-pub mod results;
 pub mod runfile;
+pub mod tables;
 pub mod writer;

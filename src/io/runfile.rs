@@ -1,9 +1,8 @@
-//! Reading a grainbox run file (the layout written by [`crate::io::writer`]) and writing its
-//! `/analysis` group. The read side of the HDF5 layout: a file that is not HDF5, not a grainbox
-//! file, truncated or of an older layout is refused with a one-line [`ReadError`].
-//!
-//! The checks every reader of a run file needs live here once, and [`crate::io::results::RunFile`]
-//! (sweep, compare) uses them as well as [`RunFile`] (analyze, plot, reproduce):
+//! The one reader of grainbox run files (the layout written by [`crate::io::writer`]), used by
+//! every command: [`RunFile::open`] reads a whole file (analyze, plot, compare, reproduce) and
+//! [`RunFile::status`] says whether a path holds a complete run (sweep, resume). A file that is
+//! not HDF5, not a grainbox file, truncated or of an older layout is refused with a one-line
+//! [`ReadError`]. The checks, each written once:
 //!
 //! * `open_hdf5`: open read-only; a file another process is writing is opened in SWMR-read
 //!   mode when it can be (then read as incomplete), and said to be locked when it cannot —
@@ -90,7 +89,27 @@ pub struct RunFile {
     pub fields: Option<FieldMaps>,
     /// The numeric `/summary` attributes by name (units in its `units` attribute).
     pub summary: BTreeMap<String, f64>,
+    /// The stored effective TOML (root attribute `config`), as text.
+    pub config_text: String,
+    /// `config_text` parsed as a table (what sweeps compare against a point's configuration).
+    pub config: toml::Table,
+    /// Root attribute `seed`.
+    pub seed: u64,
 }
+
+/// What is at an output path.
+pub enum Status {
+    /// No file.
+    Missing,
+    /// A file that is not a complete grainbox run (killed, failed, being written, foreign,
+    /// damaged): why, in one line.
+    Incomplete(String),
+    /// A complete run.
+    Complete(Box<RunFile>),
+}
+
+/// The three phase-averaged fields, in the order `/fields` stores them.
+pub const FIELDS: [&str; 3] = ["density", "v_y", "temperature"];
 
 fn str_attr(loc: &Location, name: &str) -> Option<String> {
     loc.attr(name)
@@ -290,7 +309,7 @@ pub(crate) fn read_f64(
 /// The writer appends every series by the same rows, one series after the other, so series of
 /// unequal length are a kill between two series' appends — or damage. One policy, the same in
 /// every command that reads a run file (analyze, plot, reproduce through [`RunFile`]; sweep and
-/// compare through [`crate::io::results::RunFile`]):
+/// compare alike):
 ///
 /// * a **complete** file (`complete = true`) with series of unequal length is damaged: refused,
 ///   naming the longest and the shortest series and their lengths;
@@ -349,7 +368,12 @@ impl RunFile {
             path: path.display().to_string(),
             reason,
         };
-        let meta = std::fs::metadata(path).map_err(|e| bad(format!("cannot read: {e}")))?;
+        let meta = std::fs::metadata(path).map_err(|e| {
+            bad(match e.kind() {
+                std::io::ErrorKind::NotFound => "no such file".to_string(),
+                _ => format!("cannot read: {e}"),
+            })
+        })?;
         if !meta.is_file() {
             return Err(bad("not a file".into()));
         }
@@ -414,6 +438,13 @@ impl RunFile {
         if complete && !summary.contains_key("y_exp_std") {
             return Err(layout("/summary attribute y_exp_std in a complete file"));
         }
+        let config = text
+            .parse::<toml::Table>()
+            .map_err(|_| bad("the `config` attribute is not valid TOML".into()))?;
+        let seed = file
+            .attr("seed")
+            .and_then(|a| a.read_scalar::<u64>())
+            .map_err(|_| layout("the root attribute seed"))?;
         Ok(RunFile {
             path: path.to_path_buf(),
             scene,
@@ -424,7 +455,70 @@ impl RunFile {
             being_written: swmr,
             fields,
             summary,
+            config_text: text,
+            config,
+            seed,
         })
+    }
+
+    /// What is at `path`: missing, incomplete (with the reason) or a complete run.
+    pub fn status(path: &Path) -> Status {
+        if !path.exists() {
+            return Status::Missing;
+        }
+        match RunFile::open(path) {
+            Err(e) => Status::Incomplete(e.to_string()),
+            Ok(f) if f.being_written => Status::Incomplete(format!(
+                "{}: being written by another process (or its writer was killed)",
+                path.display()
+            )),
+            Ok(f) if !f.complete => Status::Incomplete(format!(
+                "{}: complete = false (killed or failed run)",
+                path.display()
+            )),
+            Ok(f) => Status::Complete(Box::new(f)),
+        }
+    }
+
+    /// A numeric value of the stored config by dotted key (integers widened to f64).
+    pub fn config_f64(&self, key: &str) -> Option<f64> {
+        let mut cur = &self.config;
+        let parts: Vec<&str> = key.split('.').collect();
+        for p in &parts[..parts.len() - 1] {
+            cur = cur.get(*p)?.as_table()?;
+        }
+        match cur.get(parts[parts.len() - 1])? {
+            toml::Value::Float(x) => Some(*x),
+            toml::Value::Integer(i) => Some(*i as f64),
+            _ => None,
+        }
+    }
+
+    /// The series by name, in the order of [`crate::run::observe::SERIES`].
+    pub fn series_columns(&self) -> Vec<(&'static str, &[f64])> {
+        let s = &self.series;
+        vec![
+            ("t", &s.t[..]),
+            ("wall_y", &s.wall_y[..]),
+            ("y_exp", &s.y_exp[..]),
+            ("v_y", &s.v_y[..]),
+            ("tau", &s.tau[..]),
+            ("p_o", &s.p_o[..]),
+            ("p_o_inst", &s.p_o_inst[..]),
+        ]
+    }
+
+    /// The phase-averaged fields by name (flattened `[phase, y]`), in the order of [`FIELDS`];
+    /// empty when the file has none.
+    pub fn field_columns(&self) -> Vec<(&'static str, &[f64])> {
+        match &self.fields {
+            Some(m) => vec![
+                ("density", &m.density.values[..]),
+                ("v_y", &m.v_y.values[..]),
+                ("temperature", &m.temperature.values[..]),
+            ],
+            None => Vec::new(),
+        }
     }
 
     /// What the command must say about how the file was read (one line each, naming the file):

@@ -20,7 +20,7 @@
 
 use std::path::Path;
 
-use crate::io::results::RunFile;
+use crate::io::runfile::RunFile;
 
 /// Comparison settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -197,7 +197,7 @@ fn jackknife(x: &[f64], batches: usize) -> [(f64, f64); 2] {
 /// HDF5, not a grainbox run, incomplete, truncated, too short for statistics).
 pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
     let open = |p: &Path| -> Result<RunFile, String> {
-        let f = RunFile::open(p)?;
+        let f = RunFile::open(p).map_err(|e| e.to_string())?;
         if f.being_written {
             return Err(format!(
                 "{}: open for writing by another process (or its writer was killed): the run has \
@@ -214,14 +214,25 @@ pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
         Ok(f)
     };
     let (fa, fb) = (open(a)?, open(b)?);
-    // Both complete, so no rows are dropped: unequal series in a complete file are refused.
-    let ((sa, _), (sb, _)) = (fa.series()?, fb.series()?);
+    // Both complete, so no rows were dropped: unequal series in a complete file are refused.
+    let (sa, sb) = (fa.series_columns(), fb.series_columns());
     // Runs asked for no fields (`output.y_bins = 0`) have none to compare.
     let no_fields = |f: &RunFile| f.config_f64("output.y_bins") == Some(0.0);
     let (qa, qb) = if no_fields(&fa) && no_fields(&fb) {
         (Vec::new(), Vec::new())
     } else {
-        (fa.fields()?, fb.fields()?)
+        fn fields(f: &RunFile) -> Result<Vec<(&'static str, &[f64])>, String> {
+            let q = f.field_columns();
+            if q.is_empty() {
+                Err(format!(
+                    "{}: no phase-averaged fields (no /fields/v_y)",
+                    f.path.display()
+                ))
+            } else {
+                Ok(q)
+            }
+        }
+        (fields(&fa)?, fields(&fb)?)
     };
 
     let mut config_differences = Vec::new();
@@ -292,10 +303,10 @@ pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
     }
     let batches = c.min(MAX_BATCHES);
     let y_rest = |f: &RunFile| -> Result<f64, String> {
-        f.summary()?
+        f.summary
             .get("y_rest")
             .copied()
-            .ok_or_else(|| format!("{}: /summary has no y_rest", f.file.filename()))
+            .ok_or_else(|| format!("{}: /summary has no y_rest", f.path.display()))
     };
     let rest = [y_rest(&fa)?, y_rest(&fb)?];
     let mut statistics = Vec::new();

@@ -58,7 +58,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
 
-use crate::io::results::{self, Column, ColumnData, RunFile, Status};
+use crate::io::runfile::{RunFile, Status};
+use crate::io::tables::{self, Column, ColumnData};
 use crate::io::writer::H5Writer;
 use crate::run::protocol::{self, Silent};
 use crate::scene::config::{leaf_paths as leaves, Scene};
@@ -856,7 +857,7 @@ pub fn summary(plan: &Plan) -> Result<Summary, SweepError> {
                 p.path().display()
             )));
         }
-        let s = file.summary().map_err(SweepError)?;
+        let s = &file.summary;
         let get = |k: &str| {
             s.get(k)
                 .copied()
@@ -872,7 +873,7 @@ pub fn summary(plan: &Plan) -> Result<Summary, SweepError> {
             a: p.scene.drive.amplitude,
             f: p.scene.drive.frequency,
             gamma: get("gamma")?,
-            seed: file.seed().map_err(SweepError)? as f64,
+            seed: file.seed as f64,
             stats,
         });
     }
@@ -991,10 +992,10 @@ pub fn write_summary(plan: &Plan, s: &Summary) -> Result<Vec<PathBuf>, SweepErro
     let write = |path: &Path, text: String| {
         crate::io::publish::write_whole(path, text.as_bytes()).map_err(SweepError)
     };
-    write(&csv_runs, results::csv(&s.runs))?;
-    write(&csv_mean, results::csv(&s.means))?;
+    write(&csv_runs, tables::csv(&s.runs))?;
+    write(&csv_mean, tables::csv(&s.means))?;
     let tmp = crate::io::publish::part_path(&h5);
-    results::write_h5_tables(
+    tables::write_h5_tables(
         &tmp,
         &[
             (
