@@ -15,6 +15,8 @@
 //! [`engine::step::Simulation`] stepped by [`run::protocol::run`] → [`run::observe`] samples and
 //! fields → a [`run::protocol::Sink`] such as [`io::writer::H5Writer`].
 
+#![warn(missing_docs)]
+
 pub mod engine;
 pub mod io;
 pub mod model;
