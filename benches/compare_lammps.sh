@@ -14,7 +14,8 @@
 #   PAIRS=3              alternating pairs per N: LAMMPS, grainbox, LAMMPS, grainbox, ...
 #   LMP=lmp              the LAMMPS binary (installed with apt-get if `lmp` is missing)
 #   LAMMPS_ANCHOR_DIR    folder holding run_bench.sh; overrides the default location
-#                        $(git rev-parse --show-toplevel)/../shared/anchors/lammps
+#                        $(git rev-parse --show-toplevel)/../shared/anchors/lammps (outside the
+#                        repository: a clone does not hold the LAMMPS deck)
 #   BENCH_CPU            pin both programs to this CPU with taskset (default: not pinned)
 #   KEEP_TMP=1           keep the temporary folder with all logs (kept anyway on failure)
 #

@@ -5,14 +5,15 @@
 //!
 //! `cargo bench --bench streams` (environment, optional: `NS="10000 30000"` particle counts,
 //! `ROUNDS=3` alternating rounds). Printed per N: µs per pass on one and two threads (medians)
-//! and the speed-up of each round's pair. BENCHMARKS.md, "Ninth round", uses it to tell what the
+//! and the speed-up of each round's pair. BENCHMARKS.md, "Two cores", uses it to tell what the
 //! corrector's memory traffic allows from what the threading costs.
 //!
 //! Then what handing a parallel region to the second thread costs by itself: a region of two
 //! near-empty blocks, (a) split by rayon to a helper that waits busily in `rayon::yield_now`
-//! (how the engine's step runs, `busy_pool` in src/simulation.rs), (b) published to a persistent
+//! (how the engine's step runs, `busy_pool` in src/engine/step.rs), (b) published to a persistent
 //! helper that spins on a counter (a team with a spin barrier), (c) both blocks on the calling
-//! thread. Printed: µs per region, medians over the rounds ("Tenth round").
+//! thread. Printed: µs per region, medians over the rounds (BENCHMARKS.md, "Two cores", the
+//! ceiling).
 
 use grainbox::model::integrate::{correct_predict_block, predict_block, Gear};
 use std::sync::atomic::{AtomicUsize, Ordering};

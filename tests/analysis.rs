@@ -94,7 +94,8 @@ fn analyze_prints_theory_and_writes_analysis_idempotently() {
     let first = members(&p);
     {
         let f = File::open(&p).unwrap();
-        // Single block (L97 §3.4): max p_o = (Mg/W)(1 + Γ), Γ = Aω²/g, from the run's own Mg/W.
+        // Single block (L97 §3; docs/physics.md §13, first order): max p_o = (Mg/W)(1 + Γ),
+        // Γ = Aω²/g, from the run's own Mg/W.
         let w = attr_f64(&f, "summary", "weight_per_width");
         let gamma = 0.01 * (2.0 * std::f64::consts::PI * 100.0f64).powi(2) / 981.0;
         let th = attr_f64(&f, "analysis", "theory_max_p_o");
@@ -339,8 +340,8 @@ fn plot_writes_every_figure_of_a_run_and_of_a_directory() {
         .contains("a0.005_f200.h5"));
 }
 
-/// physics_reference §2.2 row 3: V_y is the centre-of-mass velocity, so it must equal dy/dt.
-/// Checked against the central difference of the stored y_exp (sampled every T/100: the
+/// docs/physics.md §15, check table row 3: V_y is the centre-of-mass velocity, so it must equal
+/// dy/dt. Checked against the central difference of the stored y_exp (sampled every T/100: the
 /// difference's own error for the 100 Hz motion is (ωΔt)²/6 ≈ 7e-4 of it).
 #[test]
 fn com_velocity_is_dy_dt() {

@@ -241,7 +241,7 @@ fn check_prints_the_derived_numbers() {
     ] {
         assert!(text.contains(needle), "missing {needle}:\n{text}");
     }
-    // Γ = A(2πf)²/g = 0.01·(200π)²/981 = 4.0243 (physics_reference §2.1).
+    // Γ = A(2πf)²/g = 0.01·(200π)²/981 = 4.0243 (docs/physics.md §15, driving table).
     assert!(text.contains("4.0243"), "{text}");
     // Under-resolved contacts are warned about.
     let o = run(&[

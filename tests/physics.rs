@@ -1,7 +1,7 @@
-//! Analytic physics tests of the engine (physics_reference.md §1.3 and §4).
+//! Analytic physics tests of the engine (docs/physics.md §9.1 and §16, analytic test cases).
 //!
 //! Every test states the independent truth it checks: a closed-form solution of the contact law
-//! (§1.3), a conservation law (energy, momentum balance of a static bed) or an exact property of
+//! (§9.1), a conservation law (energy, momentum balance of a static bed) or an exact property of
 //! the integrator (free fall) or of the geometry (periodic images, contact history). The scenes
 //! are built directly with the library API; parameters are the paper's unless stated: k_n = k_s =
 //! 1e5 dyn/cm, γ_n = 200 1/s, μ = 0.2, areal density 0.1 g/cm², a = 0.1 cm, dt = 5e-6 s,
@@ -98,7 +98,7 @@ struct Impact {
     t_c: f64,
     /// Steps whose force evaluation saw the contact, times dt, s.
     t_c_steps: f64,
-    /// The analytic collision (§1.3).
+    /// The analytic collision (docs/physics.md §9.1).
     truth: Collision,
 }
 
@@ -226,8 +226,8 @@ fn check_impact(imp: &Impact, dt: f64, e_tol: f64) {
 
 /// Onset phases of the contact within a step (fraction of dt between the last force evaluation
 /// without overlap and the touch), (k + ½)/20: the discretisation error of e depends on them
-/// (§4.1). Phase 0 (touch exactly at a step) is avoided: there round-off decides which step sees
-/// the contact.
+/// (docs/physics.md §16.1; why: §9.2). Phase 0 (touch exactly at a step) is avoided: there
+/// round-off decides which step sees the contact.
 const PHASES: usize = 20;
 
 /// Runs one collision over all onset phases at dt and dt/4; checks every run against the analytic
@@ -261,7 +261,7 @@ fn restitution_case(label: &str, impact: impl Fn(f64, f64) -> Impact) -> ([f64; 
         );
     }
     // Convergence. The dashpot force jumps at δ = 0, so the error of e is first order in dt and
-    // oscillates with the onset phase (physics_reference §4.1): the worst case over the phases
+    // oscillates with the onset phase (docs/physics.md §16.1, §9.2): the worst case over the phases
     // must shrink when dt is divided by 4 (first order: by ~4), and be well inside 1e-3.
     assert!(
         worst[1] < 1e-3,
@@ -277,7 +277,7 @@ fn restitution_case(label: &str, impact: impl Fn(f64, f64) -> Impact) -> ([f64; 
     (worst, es)
 }
 
-/// Truth: the linear spring–dashpot δ'' + γ_n δ' + (k_n/m_e) δ = 0 (physics_reference §1.3) gives
+/// Truth: the linear spring–dashpot δ'' + γ_n δ' + (k_n/m_e) δ = 0 (docs/physics.md §9.1) gives
 /// t_c = π/ω_d and e = exp(−γ_n t_c/2) with ω_d = √(k_n/m_e − γ_n²/4), independent of the impact
 /// speed (the law is linear) and, expressed with m_e = m_i m_j/(m_i + m_j), of how the mass is
 /// split between the partners.
@@ -312,8 +312,8 @@ fn restitution_particle_particle() {
     });
 }
 
-/// Truth: as above with the plate as an infinitely heavy partner, m_e = m (§1.3, A6); against a
-/// moving plate the same law holds for the velocity relative to the plate.
+/// Truth: as above with the plate as an infinitely heavy partner, m_e = m (docs/physics.md §9.1,
+/// §7, §14 A6); against a moving plate the same law holds for the velocity relative to the plate.
 #[test]
 fn restitution_particle_wall() {
     let truth = Collision::of(&paper_law(), disk_mass(A));
@@ -352,9 +352,10 @@ fn restitution_particle_wall() {
     });
 }
 
-/// ∫|F_n| dt / m_e over one analytic collision at normal impact speed `v` (§1.3): with
-/// δ' = v e^{−βt}[cos ω_d t − (β/ω_d) sin ω_d t], β = γ_n/2, the normal force −m_e δ'' changes sign
-/// (the unclipped dashpot pulls at the end) where δ' is minimal, so ∫|δ''| = v(1 − e) − 2 δ'_min.
+/// ∫|F_n| dt / m_e over one analytic collision at normal impact speed `v` (docs/physics.md §9.1):
+/// with δ' = v e^{−βt}[cos ω_d t − (β/ω_d) sin ω_d t], β = γ_n/2, the normal force −m_e δ'' changes
+/// sign (the unclipped dashpot pulls at the end) where δ' is minimal, so
+/// ∫|δ''| = v(1 − e) − 2 δ'_min.
 fn abs_normal_impulse_per_mass(c: &Collision, gamma_n: f64, v: f64) -> f64 {
     let beta = 0.5 * gamma_n;
     let wd = PI / c.contact_time;
@@ -525,7 +526,7 @@ fn bouncing_gas(dt: f64, t_end: f64) -> EnergyRun {
 /// Truth: with γ_n = 0 and μ = 0 the forces derive from the potential Σ m g y + Σ ½ k_n δ², so
 /// the total energy (kinetic + rotational + gravitational + elastic) is conserved; the Gear
 /// integrator is not symplectic, so each collision leaves a small error that must shrink with dt
-/// (physics_reference §4.2: budget |ΔE|/E ≲ 1e-3 per collision).
+/// (docs/physics.md §16.2: budget |ΔE|/E ≲ 1e-3 per collision).
 #[test]
 fn energy_conserved_without_damping() {
     let t_end = 0.4;
@@ -586,7 +587,7 @@ fn sliding_disk(v0: f64, truncation: bool, t_end: f64) -> Vec<(f64, f64, f64)> {
     trace
 }
 
-/// Truth (physics_reference §4.4): a disk launched sliding with v0 and no spin on a flat plate
+/// Truth (docs/physics.md §16.4): a disk launched sliding with v0 and no spin on a flat plate
 /// decelerates as v = v0 − μ g t while friction spins it up as a ω = −2 μ g t (I = m a²/2; ω < 0,
 /// clockwise, so that the contact-point velocity v + a ω falls); rolling (v + a ω = 0) starts at
 /// t* = v0/(3 μ g) with v* = (2/3) v0 and then persists (rolling without slip needs no force).
@@ -684,7 +685,7 @@ fn sliding_disk_reaches_rolling() {
 
 /// Truth: under constant gravity the exact trajectory y = y0 + v0 t − g t²/2 is a quadratic,
 /// which the 6-value Gear predictor reproduces exactly (the corrector's Δ vanishes) when the
-/// history starts exact (r2 = −g dt²/2): errors are round-off only (§4.3).
+/// history starts exact (r2 = −g dt²/2): errors are round-off only (docs/physics.md §16.3).
 #[test]
 fn free_fall_is_exact() {
     let (x0, y0, vx, vy) = (3.0, 50.0, 2.0, 30.0);
@@ -964,7 +965,7 @@ fn momentum_y(sim: &Simulation) -> f64 {
         .sum()
 }
 
-/// Truth (physics_reference §4.3): a bed at rest on the fixed plate, periodic in x (no side walls,
+/// Truth (docs/physics.md §16.3): a bed at rest on the fixed plate, periodic in x (no side walls,
 /// no Janssen screening), is held up by the plate alone, so the time-mean force of the plate on it
 /// is its weight M g, up to the change ΔP of the bed's vertical momentum over the averaging time T
 /// (Newton's second law for the whole bed: the disk–disk forces cancel in pairs).
@@ -1032,9 +1033,9 @@ fn static_bed_pressure_equals_weight() {
     );
 }
 
-/// Truth: the spring–dashpot analytics (§1.3) again. The paper's law evaluated once per step
-/// misses part of the dashpot's jump at each end of a contact (first order in dt, ≈ γ_n dt at
-/// worst); `contact.onset_correction` accounts for the partial step and must remove that error
+/// Truth: the spring–dashpot analytics (docs/physics.md §9.1) again. The paper's law evaluated once
+/// per step misses part of the dashpot's jump at each end of a contact (first order in dt, ≈ γ_n dt
+/// at worst); `contact.onset_correction` accounts for the partial step and must remove that error
 /// for both integrators, for particle–particle and particle–plate collisions, at the paper's dt,
 /// with friction and without (μ = 0 takes the engine's frictionless pair path).
 #[test]

@@ -294,7 +294,8 @@ impl Neighbors {
     /// largest displacements d₁ ≥ d₂ add up to more than the skin. A pair not listed was at
     /// least a_i + a_j + skin apart and has closed by at most d_i + d_j ≤ d₁ + d₂, so no contact
     /// is missed; the usual test (d₁ > skin/2) rebuilds earlier whenever one particle outruns
-    /// the rest, as the fastest grain of a vibrated bed does (BENCHMARKS.md, "Fourth round").
+    /// the rest, as the fastest grain of a vibrated bed does (BENCHMARKS.md, row "Verlet table
+    /// with a skin").
     pub fn needs_rebuild(&self, x: &[f64], y: &[f64], width: f64) -> bool {
         let n = x.len();
         if self.x_ref.len() != n {

@@ -37,7 +37,7 @@ pub struct Simulation {
     /// From this many particles on, the step runs on all rayon threads (same result). Step from
     /// a thread of the pool (`ThreadPool::install`, as `grainbox run` does): from any other
     /// thread each of a step's parallel loops waits for the pool's threads to wake, and at
-    /// N = 10⁴ two threads then gained nothing (BENCHMARKS.md, "Two cores").
+    /// N = 10⁴ two threads then gained nothing (BENCHMARKS.md, row "Busy-waiting pool").
     pub parallel_min: usize,
     /// From this many particles the pair loop visits the pairs that touched at the last build
     /// first (the parallel loop's plan) and may run on several threads; below, it runs the rows
@@ -63,9 +63,10 @@ pub struct Simulation {
     /// x_i − x_j in the pair loop. Set at each build from the build's positions; x is wrapped
     /// into [0, W) only at a build, so between builds every pair keeps its image and the loop
     /// needs no minimum-image test (a particle leaves [0, W) by less than the skin meanwhile;
-    /// the test cost ≈ 2.5 % of a step at N = 1,000, BENCHMARKS.md "Twelfth round"). Moving a
-    /// particle by a period by hand between builds (wrapping x yourself) leaves its pairs'
-    /// images wrong, and the displacement test does not see it: call [`Simulation::rebuild`].
+    /// the test cost ≈ 2.5 % of a step at N = 1,000, BENCHMARKS.md, row "Fixed periodic images
+    /// between builds"). Moving a particle by a period by hand between builds (wrapping x
+    /// yourself) leaves its pairs' images wrong, and the displacement test does not see it:
+    /// call [`Simulation::rebuild`].
     pub pair_shift: Vec<f64>,
     /// Where step time goes, when profiling is switched on (`grainbox run --profile`).
     pub profile: Option<Profile>,
@@ -94,7 +95,8 @@ pub const PARALLEL_MIN: usize = 2_000;
 
 /// Default [`Simulation::touching_first_from`]. Measured on the 2-core VM, whole `grainbox run`
 /// measure phases of the row loop against the plan's visits (with the four lanes), one thread
-/// (BENCHMARKS.md, "Seventh round"): N = 100 0.81×, 1,000 0.91×, 3,000 1.21×, 10⁴ ≈ 1.3×.
+/// (BENCHMARKS.md, row "Touching pairs first"): N = 100 0.81×, 1,000 0.91×, 3,000 1.21×,
+/// 10⁴ ≈ 1.3×.
 pub const TOUCHING_FIRST_FROM: usize = 2_000;
 
 /// Energy exchanged with the outside since the ledger was switched on, erg.
@@ -1363,7 +1365,7 @@ impl Frame {
         let d = d2.sqrt();
         // 1/d as d/d²: the division no longer waits for the square root, which shortens a
         // contact's longest chain of latencies (1.07–1.10× a whole step at N = 1,000, 1.04× at
-        // 10⁴, BENCHMARKS.md "Eleventh round"); within 2 ulp of 1/d.
+        // 10⁴, BENCHMARKS.md, row "1/d as d·(1/d²)"); within 2 ulp of 1/d.
         let inv_d = d * (1.0 / d2);
         let overlap = sum - d;
         Frame {
@@ -1415,7 +1417,8 @@ impl Frame {
 /// The pairs that touched at the build come first, then the rest (each part in table order):
 /// whether a listed pair touches is a branch the CPU cannot learn for the ≈ 25,000 pairs of an
 /// N = 10⁴ bed, taken in table order, but between two builds few pairs change side, so in this
-/// order it is nearly always taken, then nearly always not (BENCHMARKS.md, "Seventh round").
+/// order it is nearly always taken, then nearly always not (BENCHMARKS.md, row "Touching pairs
+/// first").
 /// The order is a function of the table and the build's positions only, so a run restored from
 /// a checkpoint sums its forces as the uninterrupted run did.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -2137,7 +2140,7 @@ struct Rows<'a> {
 /// The pair loop of a small bed, one thread: gravity, then the rows in table order, each row's
 /// own terms summed aside and added at its end. Below [`Simulation::touching_first_from`]
 /// particles the CPU learns the whole table's touch pattern, and this loop beats the plan's
-/// visits (BENCHMARKS.md, "Seventh round"). Compiled for AVX2 where the CPU has it
+/// visits (BENCHMARKS.md, row "Touching pairs first"). Compiled for AVX2 where the CPU has it
 /// ([`row_pairs_avx2`]).
 fn row_pairs<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>(
     v: &PairView,
@@ -2155,7 +2158,8 @@ fn row_pairs<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>(
 
 /// [`row_pairs`] compiled for AVX2: the same scalar code in three-operand (VEX) form, which
 /// saves the register copies of the two-operand baseline (≈ 4 % of a step at N = 1,000,
-/// BENCHMARKS.md "Eighth round"). No FMA contraction: bit-identical to the baseline copy.
+/// BENCHMARKS.md, row "Row loop and Gear kernels compiled for AVX2"). No FMA contraction:
+/// bit-identical to the baseline copy.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn row_pairs_avx2<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>(
@@ -2275,10 +2279,11 @@ fn coordinate_blocks<'a>(
 /// A rayon worker that finds nothing to do soon sleeps; the next parallel loop must wake it (≈ 10
 /// µs), and on this VM it then ran its block about half as fast as the thread that never slept
 /// (blocks of the corrector at N = 10⁴: 41 µs on the caller, 78 µs on the woken worker): a
-/// halted vCPU comes back with cold caches. Busy-waiting helpers keep both (BENCHMARKS.md, "Sixth
-/// round"). Only when the other threads are free: if the helpers do not all start within 100 µs
-/// (a sweep running other points on them), `f` runs as before, the late helpers exit at once,
-/// and this thread's next 64 calls do not try (so a sweep loses < 2 µs per batch, not 100).
+/// halted vCPU comes back with cold caches. Busy-waiting helpers keep both (BENCHMARKS.md, row
+/// "Busy-waiting pool"). Only when the other threads are free: if the helpers do not all start
+/// within 100 µs (a sweep running other points on them), `f` runs as before, the late helpers
+/// exit at once, and this thread's next 64 calls do not try (so a sweep loses < 2 µs per
+/// batch, not 100).
 fn busy_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
     use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
     thread_local! {

@@ -47,7 +47,7 @@ impl CundallStrack {
 
     /// [`CundallStrack::normal_force`] with the onset switch fixed at compile time, for the pair
     /// loop (its run-time test and the truncation flag's cost ≈ 9 % of a step at N = 1,000,
-    /// BENCHMARKS.md "Eighth round"): `ONSET` must equal `self.onset_correction`.
+    /// BENCHMARKS.md, row "Compiled variants"): `ONSET` must equal `self.onset_correction`.
     #[inline(always)]
     pub fn normal_force_as<const ONSET: bool>(
         &self,
@@ -77,9 +77,9 @@ impl CundallStrack {
         if ONSET && overlap < reach {
             // The contact began (or ends) within this step, τ dt from the force evaluation: the
             // evaluation stands for (½ + τ) dt of dashpot, and the spring's kink at the touch
-            // misses k_n |v_n| dt (τ − ½)²/2 (BENCHMARKS.md, "contact onset": the first-order
-            // restitution error at dt = 5e-6 s drops from 8e-4 to below 1e-6 with Gear-5, to ~1e-5 with
-            // velocity Verlet).
+            // misses k_n |v_n| dt (τ − ½)²/2 (BENCHMARKS.md, "Run time against error", finding
+            // 5: the first-order restitution error at dt = 5e-6 s drops from 8e-4 to below 1e-6
+            // with Gear-5, to ~1e-5 with velocity Verlet).
             let tau = overlap / reach;
             self.k_n * overlap + 0.5 * self.k_n * reach * (tau - 0.5) * (tau - 0.5)
                 - (0.5 + tau) * damp * m_e * d_n
@@ -169,7 +169,8 @@ fn clamp(x: f64, lim: f64) -> f64 {
     }
 }
 
-/// Linear spring–dashpot analytics (physics_reference §1.3): contact time and restitution.
+/// Linear spring–dashpot analytics (docs/physics.md §9.1, the linear spring–dashpot
+/// collision): contact time and restitution.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Collision {
     /// Undamped angular frequency √(k_n/m_e), 1/s.
@@ -263,7 +264,7 @@ mod tests {
 
     #[test]
     fn paper_restitution_values() {
-        // physics_reference §1.3: e = 0.961 (pp, m_e = m/2), e_w = 0.946 (wall, m_e = m), a = 0.1.
+        // docs/physics.md §9.1: e = 0.961 (pp, m_e = m/2), e_w = 0.946 (wall, m_e = m), a = 0.1.
         let m = 0.1 * std::f64::consts::PI * 0.01;
         let pp = Collision::of(&law(true), m / 2.0);
         let pw = Collision::of(&law(true), m);

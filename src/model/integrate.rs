@@ -185,8 +185,9 @@ macro_rules! compiled_for {
 
 // The same loops compiled twice: for the baseline x86-64 (SSE2) and for AVX2, chosen at run time;
 // the fused pass, which runs 19 steps in 20, a third time for AVX-512 (eight lanes: 1.02–1.03× a
-// whole step at N = 1,000, neutral at 10⁴; BENCHMARKS.md "Eighth round"). Only the vector width
-// differs (no FMA contraction), so all give bit-identical results.
+// whole step at N = 1,000, neutral at 10⁴; BENCHMARKS.md, row "Row loop and Gear kernels
+// compiled for AVX2"). Only the vector width differs (no FMA contraction), so all give
+// bit-identical results.
 compiled_for!("avx2": fn predict_avx2(r: Orders) = predict_orders);
 compiled_for!("avx2": fn correct_avx2(r: Orders, f: &[f64], m: &[f64], dt: f64) = correct_orders);
 compiled_for!("avx2": fn correct_predict_avx2(

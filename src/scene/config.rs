@@ -1144,8 +1144,9 @@ mod tests {
 
     /// N beyond the machine's memory is refused, with the estimate in the message; the estimate's
     /// parts follow the layout (truth: 280 B per disk plus 36 B per pair, counted by hand from
-    /// state.rs / neighbor.rs / simulation.rs; measured: a relaxed N = 10⁴ bed raised the
-    /// process's peak RSS by 3.8 MB against an estimate of 3.8 MB, see RELIABILITY.md).
+    /// src/model/state.rs / src/engine/neighbor.rs / src/engine/step.rs; measured: a relaxed
+    /// N = 10⁴ bed raised the process's peak RSS by 3.8 MB against an estimate of 3.8 MB, see
+    /// RELIABILITY.md).
     #[test]
     fn count_beyond_memory_is_refused_with_the_estimate() {
         // At the skin the 1.95 pairs per disk were measured with (the default is now 0.04 cm).

@@ -66,8 +66,8 @@ pub struct RunParams {
     /// Samples per cycle of the time series.
     pub samples_per_cycle: u64,
     /// Verlet skin, cm (pairs closer than a_i + a_j + skin are listed). Default 0.04 cm, chosen
-    /// by measurement (BENCHMARKS.md: 9.6 % fewer instructions per vibrating step than 0.02 cm
-    /// at N = 1,000, the rebuilds being rarer).
+    /// by measurement (BENCHMARKS.md, row "Verlet table with a skin": 9.6 % fewer instructions
+    /// per vibrating step than 0.02 cm at N = 1,000, the rebuilds being rarer).
     pub skin: f64,
     /// Time integrator (`"gear5"`, the paper's, or `"verlet"`).
     pub integrator: crate::model::integrate::Integrator,

@@ -3,10 +3,10 @@
 //!
 //! * [`restitution`]: error of the restitution coefficient of one head-on collision (two equal
 //!   disks, or a disk and a fixed plate; g = 0) against the linear spring–dashpot's closed form
-//!   (physics_reference §1.3, §4.1), worst and mean over the phase at which the contact starts
+//!   (docs/physics.md §9.1, §16.1), worst and mean over the phase at which the contact starts
 //!   within a step;
 //! * [`energy_drift`]: energy error per collision of a few elastic, frictionless disks bouncing
-//!   under gravity (γ_n = 0, μ = 0: the energy is conserved exactly, §4.2);
+//!   under gravity (γ_n = 0, μ = 0: the energy is conserved exactly, §16.2);
 //! * [`stability_limit`]: the largest step, in units of the contact time, at which repeated
 //!   collisions stay bounded;
 //! * [`largest_dt_for_tolerance`]: the largest step at which the restitution error stays below a
@@ -98,7 +98,7 @@ impl Partner {
 /// Restitution coefficient measured over several contact-onset phases, against the analytic one.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RestitutionError {
-    /// Analytic e = exp(−γ_n t_c/2) (§1.3).
+    /// Analytic e = exp(−γ_n t_c/2) (docs/physics.md §9.1).
     pub analytic: f64,
     /// Analytic contact time π/ω_d, s.
     pub contact_time: f64,
@@ -231,7 +231,7 @@ pub fn collision_restitution(
 /// Restitution error of a head-on collision of `disk` with `partner` at step `dt` (s) with
 /// `integrator`, over `onset_phases` contact-onset phases (k + ½)/n: worst and mean
 /// |e − e_analytic| and the mean signed error. The analytic e uses m_e = m/2 (two equal disks) or
-/// m_e = m (plate); g = 0 (physics_reference §1.3, §4.1).
+/// m_e = m (plate); g = 0 (docs/physics.md §9.1, §16.1).
 pub fn restitution(
     law: &CundallStrack,
     disk: Disk,
@@ -455,7 +455,7 @@ pub const ENERGY_RUN_TIME: f64 = 0.4;
 /// density 0.1 g/cm², k_n = 10⁵ dyn/cm, γ_n = 0, μ = 0) bouncing on the fixed bottom plate and on
 /// each other under g = 981 cm/s² in a periodic box 0.6 cm wide, for [`ENERGY_RUN_TIME`] s at
 /// step `dt` (s). With γ_n = 0 and μ = 0 the forces derive from a potential, so the total energy
-/// is conserved exactly (physics_reference §4.2); what is left is the integrator's error. The
+/// is conserved exactly (docs/physics.md §16.2); what is left is the integrator's error. The
 /// same scene as the physics test `energy_conserved_without_damping`.
 pub fn energy_drift(dt: f64, integrator: Integrator) -> EnergyDrift {
     let law = CundallStrack {
@@ -928,8 +928,8 @@ mod tests {
 
     /// Independent check of the limits against the engine: a lasting contact of two smallest
     /// disks of quick.toml (`accuracy::resting_contact_bounded`, the test behind BENCHMARKS.md's
-    /// table) stays bounded at 0.9 of the accepted step and grows at 1.1 of it, for both
-    /// integrators.
+    /// "Stability limits" table) stays bounded at 0.9 of the accepted step and grows at 1.1 of
+    /// it, for both integrators.
     #[test]
     fn dt_limit_matches_the_engine() {
         use crate::scene::config::{Origin, Scene};
@@ -981,9 +981,9 @@ mod tests {
         assert_eq!(Partner::Plate.effective_mass(2.0), 2.0);
     }
 
-    /// Truth: §1.3/§4.1 — at the paper's dt = 5e-6 the restitution of both collisions is within
-    /// 2e-3 of exp(−γ_n t_c/2) for both integrators, and the worst error over the onset phases
-    /// shrinks when dt is divided by 4 (the error is first order in dt).
+    /// Truth: docs/physics.md §9.1/§16.1 — at the paper's dt = 5e-6 the restitution of both
+    /// collisions is within 2e-3 of exp(−γ_n t_c/2) for both integrators, and the worst error
+    /// over the onset phases shrinks when dt is divided by 4 (the error is first order in dt).
     #[test]
     fn restitution_matches_analytic_and_converges() {
         for integrator in [Integrator::Gear5, Integrator::VelocityVerlet] {
@@ -1085,8 +1085,8 @@ mod tests {
         }
     }
 
-    /// Truth (§4.2): with γ_n = 0, μ = 0 the energy is conserved; the error per collision is
-    /// below 1e-3 at the paper's dt and shrinks with dt.
+    /// Truth (docs/physics.md §16.2): with γ_n = 0, μ = 0 the energy is conserved; the error per
+    /// collision is below 1e-3 at the paper's dt and shrinks with dt.
     #[test]
     fn elastic_energy_error_small_and_shrinking() {
         for integrator in [Integrator::Gear5, Integrator::VelocityVerlet] {

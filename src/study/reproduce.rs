@@ -89,10 +89,10 @@ impl Verdict {
     }
 }
 
-/// One row of the validation table (numbered as physics_reference.md §2.2).
+/// One row of the validation table (numbered as the check table of docs/physics.md §15).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Check {
-    /// Row number of physics_reference.md §2.2.
+    /// Row number in the check table of docs/physics.md §15.
     pub row: u32,
     /// What and where (A, f).
     pub quantity: String,
@@ -181,8 +181,9 @@ fn fit_rms(pts: &[(f64, f64)]) -> f64 {
         .sqrt()
 }
 
-/// The validation table: the paper's checkable claims (physics_reference.md §2.2) against the
-/// single runs (`singles`) and the Fig. 1 sweep (`fig1`). Each tolerance is the reference's.
+/// The validation table: the paper's checkable claims (docs/physics.md §15, the check table)
+/// against the single runs (`singles`) and the Fig. 1 sweep (`fig1`). Each tolerance is that
+/// table's.
 pub fn checks(singles: &[Single], fig1: &[SweepPoint]) -> Vec<Check> {
     let mut out = Vec::new();
     let mut push = |row, quantity: &str, claim: &str, r: Option<(String, bool)>| {
@@ -543,8 +544,8 @@ fn html(paper: &Paper, r: &Report) -> String {
         h.push_str("</ul>\n");
     }
     h.push_str(
-        "<h2>Validation against the paper</h2>\n<p>Rows of physics_reference.md §2.2 that these \
-         runs can check, each with the reference's tolerance (single runs are seed 1; Fig. 1 \
+        "<h2>Validation against the paper</h2>\n<p>Rows of docs/physics.md §15 that these \
+         runs can check, each with the tolerance stated there (single runs are seed 1; Fig. 1 \
          values are seed means). VALIDATION.md has the ensemble version.</p>\n<table \
          border=\"1\" cellpadding=\"4\">\n<tr><th>row</th><th>quantity</th><th>paper</th>\
          <th>grainbox</th><th>verdict</th></tr>\n",

@@ -94,8 +94,8 @@ fn front_fit(map: &crate::study::analysis::Map, f: f64, range: Option<(f64, f64)
     }
 }
 
-/// Scalars over the fit range that the validation table reads (physics_reference §2.2 rows
-/// 15–17, 19).
+/// Scalars over the fit range that the validation table reads (docs/physics.md §15, check
+/// table rows 15–17, 19).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BedMetrics {
     /// Mean over the range's height bins of (max − min over φ of ρ(y, φ)) / time-mean ρ(y).

@@ -1,15 +1,15 @@
-//! Kinetic-theory predictions (L97 §3, Haff 1983; physics_reference §3) to set beside the
+//! Kinetic-theory predictions (L97 §3, Haff 1983; docs/physics.md §13) to set beside the
 //! measurements. CGS units: cm, g, s, dyn; 2D densities are per unit area (g/cm²) and forces
 //! per unit width (dyn/cm).
 //!
-//! First order ("single block", §3.4): the pile moves with the plate, y_b = A sin φ, so
+//! First order ("single block", §13): the pile moves with the plate, y_b = A sin φ, so
 //! V_y(φ) = v_w cos φ with v_w = 2πAf (δV_y = v_w/√2, max v_w at φ = 0), and the bottom
 //! pressure is p_o(φ) = (Mg/W)(1 − Γ sin φ) with Γ = Aω²/g (max (Mg/W)(1 + Γ) at φ = 3π/2,
 //! δp_o = M A ω²/(√2 W)); p⁽¹⁾(y) = ρ_o A ω² (y_o − y).
 //!
-//! Zeroth order (time averages, §3.2): p⁽⁰⁾(y) = ρ_o g (y_o − y); T⁽⁰⁾(y) = B² v_w²
+//! Zeroth order (time averages, §13): p⁽⁰⁾(y) = ρ_o g (y_o − y); T⁽⁰⁾(y) = B² v_w²
 //! [I₀((y_o − y)/ℓ)/I₀(y_o/ℓ)]² (the regular solution of the zeroth-order energy equation; the
-//! paper prints its large-argument form with a typo, see physics_reference A14);
+//! paper prints its large-argument form with a typo, see docs/physics.md §14 A14);
 //! s⁽⁰⁾(y) = t d T⁽⁰⁾/(g (y_o − y)) from p = t d ρ T/s; ℓ = d √(r/γ);
 //! B² = (1 + e_w)² / [1 − e_w² − (2rd/(aℓ))(1 − ℓ/(2y_o))].
 //!
@@ -243,7 +243,8 @@ mod tests {
 
     #[test]
     fn single_block_numbers_match_the_driving_table() {
-        // physics_reference §2.1: f = 100, A = 0.03 → v_w = 18.85, Γ = 12.07, max/Mg = 13.07.
+        // docs/physics.md §15, driving table: f = 100, A = 0.03 → v_w = 18.85, Γ = 12.07,
+        // max/Mg = 13.07.
         let th = paper();
         assert!((th.v_w - 18.849_555_921_538_76).abs() < 1e-9);
         assert!((th.accel - 12.07).abs() < 0.01);
@@ -281,7 +282,8 @@ mod tests {
             );
         }
         // T0(0) = B² v_w², finite at the free surface, and near the bottom the large-argument
-        // form B² v_w² y_o/(y_o − y) e^{−2y/ℓ} (physics_reference §3.2) holds to O(ℓ/y_o).
+        // form B² v_w² y_o/(y_o − y) e^{−2y/ℓ} (docs/physics.md §13, zeroth order) holds to
+        // O(ℓ/y_o).
         assert!((th.t0(0.0).unwrap() - th.b2 * th.v_w * th.v_w).abs() < 1e-9 * th.t0(0.0).unwrap());
         assert!(th.t0(yo).unwrap().is_finite());
         let y = 0.5;
