@@ -1,4 +1,4 @@
-//! Measurements (design.md §4): the sampled time series and the phase-averaged fields.
+//! Measurements (docs/physics.md §11): the sampled time series and the phase-averaged fields.
 //!
 //! Observers read the simulation and never change it. All particle averages are mass-weighted
 //! (paper: ⟨A⟩ = ∫Aρ / ∫ρ). The local granular temperature is T = ⟨|v − u|²⟩ with u the mean

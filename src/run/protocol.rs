@@ -197,7 +197,7 @@ pub fn build(scene: &Scene) -> Result<Simulation, RunError> {
     // The insertion order is random in space: renumber now, not at the 16th build. (Until then,
     // at N = 10⁴ on two threads, ≈ 1,450 pairs per build crossed the blocks' boundary, ≈ 10
     // after it, and those 16 builds span 24 % of a 20,000-step relaxation: BENCHMARKS.md,
-    // "Tenth round".)
+    // row "Spatial renumbering".)
     if sim.sort_every > 0 {
         sim.sort_spatially();
     }

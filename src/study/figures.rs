@@ -697,7 +697,7 @@ pub fn plot_run(a: &RunAnalysis, title: &str, out: &Path) -> Result<Vec<Figure>,
                             .collect();
                         if !t0.is_empty() {
                             curves.push(curve(
-                                "kinetic theory: T0(y), time mean (L97 3.2)",
+                                "kinetic theory: T0(y), time mean (L97 §3)",
                                 t0,
                                 COLORS[1],
                                 Style::Dashed,

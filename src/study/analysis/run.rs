@@ -432,7 +432,7 @@ impl RunAnalysis {
             )
         };
         row(
-            "time-averaged theory (L97 3.2)",
+            "time-averaged theory (L97 §3)",
             format!("dissipation length l = d sqrt(r/gamma) = {:.4} cm", th.ell),
             b2,
         );
