@@ -2,25 +2,22 @@
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
 use std::time::Instant;
 
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use grainbox::io::publish::{self, OutputLock};
-use grainbox::io::runfile::RunFile;
+use grainbox::io::runfile::{RunFile, Status};
 use grainbox::io::writer::H5Writer;
-use grainbox::run::checkpoint;
 use grainbox::run::protocol::{self, Phase, Progress};
+use grainbox::run::{checkpoint, lifecycle};
 use grainbox::scene::config::Scene;
 use grainbox::study::accuracy;
 use grainbox::study::analysis::run::RunAnalysis;
 use grainbox::study::compare;
 use grainbox::study::figures;
 use grainbox::study::sweep;
-use signal_hook::consts::{SIGINT, SIGTERM};
 
 #[derive(Parser)]
 #[command(
@@ -259,9 +256,6 @@ impl Progress for Bar {
     }
 }
 
-/// Exit code after SIGINT/SIGTERM (128 + SIGINT, the shell's convention).
-const EXIT_INTERRUPTED: u8 = 130;
-
 /// The command line to continue an interrupted run: this one, with `--resume`.
 fn resume_command() -> String {
     let mut args: Vec<String> = std::env::args()
@@ -329,7 +323,6 @@ fn on_pool<T: Send>(f: impl FnOnce() -> T + Send) -> T {
 fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
     let path = scene.output.path.clone();
     let ckpt = checkpoint::path_for(&path);
-    let t0 = Instant::now();
     // Held to the end of the run: no other run, resume or sweep writes this output meanwhile.
     let _lock = match prepare_output(&path, &ckpt) {
         Ok(l) => l,
@@ -338,38 +331,27 @@ fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
             return ExitCode::from(code);
         }
     };
-    let resumed = if resume && ckpt.exists() {
-        match checkpoint::load(&scene, &ckpt) {
-            Ok(x) => Some(x),
-            Err(e) => {
-                eprintln!("grainbox: cannot resume: {e}");
-                return ExitCode::from(EXIT_INPUT);
-            }
-        }
-    } else {
-        if resume {
-            if matches!(
-                grainbox::io::runfile::RunFile::status(&path),
-                grainbox::io::runfile::Status::Complete(_)
-            ) {
+    let start = match lifecycle::start(&scene, &ckpt, resume) {
+        Ok((start, note)) => {
+            let nothing_left = resume
+                && matches!(start, lifecycle::Start::Fresh)
+                && matches!(RunFile::status(&path), Status::Complete(_));
+            if nothing_left {
                 eprintln!(
                     "grainbox: {} is complete and has no checkpoint: nothing to resume",
                     path.display()
                 );
                 return ExitCode::SUCCESS;
             }
-            eprintln!(
-                "grainbox: no checkpoint {}: starting from the beginning",
-                ckpt.display()
-            );
-        } else if ckpt.exists() {
-            eprintln!(
-                "grainbox: note: {} is left from an interrupted run; starting over (--resume \
-                 continues it)",
-                ckpt.display()
-            );
+            if let Some(note) = note {
+                eprintln!("grainbox: {note}");
+            }
+            start
         }
-        None
+        Err(e) => {
+            eprintln!("grainbox: cannot resume: {e}");
+            return ExitCode::from(EXIT_INPUT);
+        }
     };
     // The in-progress file is created before the insertion, so that an unwritable path is
     // reported before any work; a bed that cannot be inserted is bad input and leaves no file
@@ -381,22 +363,6 @@ fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
             return ExitCode::from(EXIT_RUNTIME);
         }
     };
-    let (mut state, wall_before) = match resumed {
-        Some(x) => x,
-        None => match protocol::build(&scene) {
-            Ok(sim) => (protocol::RunState::fresh(sim), 0.0),
-            Err(e) => {
-                let part = writer.path().to_path_buf();
-                let _ = writer.abort(&e.to_string());
-                let _ = std::fs::remove_file(&part);
-                eprintln!("grainbox: {}: {e}", path.display());
-                return ExitCode::from(EXIT_INPUT);
-            }
-        },
-    };
-    if profile {
-        state.sim.profile = Some(Default::default());
-    }
     let bar = ProgressBar::new(1);
     if quiet {
         bar.set_draw_target(ProgressDrawTarget::hidden());
@@ -409,27 +375,27 @@ fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
         .progress_chars("=> "),
     );
     let mut progress = Bar { bar };
-
-    // First SIGINT/SIGTERM: stop at the next batch boundary with a checkpoint; a second one
-    // exits at once.
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [SIGINT, SIGTERM] {
-        let _ = signal_hook::flag::register_conditional_shutdown(
-            sig,
-            EXIT_INTERRUPTED as i32,
-            Arc::clone(&stop),
-        );
-        let _ = signal_hook::flag::register(sig, Arc::clone(&stop));
-    }
-    let mut save = |st: &protocol::RunState| {
-        let wall = wall_before + t0.elapsed().as_secs_f64();
-        checkpoint::save(&ckpt, &checkpoint::encode(&scene, st, wall)).map_err(|e| e.to_string())
-    };
-    let mut control = protocol::Control::for_scene(&scene, Some(&stop), &mut save);
-    let result = protocol::run_from(&scene, state, &mut writer, &mut progress, &mut control);
-    let outcome = match result {
-        Ok(o) => o,
-        Err(e) => {
+    let stop = lifecycle::stop_on_signals();
+    let result = lifecycle::drive(
+        &scene,
+        start,
+        &ckpt,
+        &mut writer,
+        &mut progress,
+        &stop,
+        profile,
+    );
+    let (outcome, wall) = match result {
+        Ok(f) => (f.outcome, f.wall_seconds),
+        Err(lifecycle::Ended::Build(e)) => {
+            progress.bar.abandon();
+            let part = writer.path().to_path_buf();
+            let _ = writer.abort(&e.to_string());
+            let _ = std::fs::remove_file(&part);
+            eprintln!("grainbox: {}: {e}", path.display());
+            return ExitCode::from(EXIT_INPUT);
+        }
+        Err(lifecycle::Ended::Run(e)) => {
             progress.bar.abandon();
             let msg = e.to_string();
             let part = writer.path().to_path_buf();
@@ -442,7 +408,7 @@ fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
                     part.display(),
                     resume_command()
                 );
-                return ExitCode::from(EXIT_INTERRUPTED);
+                return ExitCode::from(lifecycle::EXIT_INTERRUPTED as u8);
             }
             let hint = if ckpt.exists() {
                 format!(
@@ -458,7 +424,6 @@ fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
         }
     };
     progress.bar.finish_and_clear();
-    let wall = wall_before + t0.elapsed().as_secs_f64();
     let phase_edges = outcome.fields.phase_edges();
     if let Err(e) = writer.finish(
         &outcome.field_values,

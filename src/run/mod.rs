@@ -2,5 +2,6 @@
 //! the bed, and checkpoints. It writes through its [`protocol::Sink`], never to a file itself.
 
 pub mod checkpoint;
+pub mod lifecycle;
 pub mod observe;
 pub mod protocol;
