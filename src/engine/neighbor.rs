@@ -9,6 +9,8 @@
 //! sorted by partner). After a renumbering the contact table is taken out as a sorted list of
 //! `(i, j, δs)` — the paper's second table — renumbered and merged into the new rows.
 
+use super::simd::compiled_for;
+
 /// One contact of the contact table.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Contact {
@@ -235,37 +237,18 @@ fn count_beyond(x: &[f64], y: &[f64], x0: &[f64], y0: &[f64], width: f64, limit:
     count
 }
 
-// The same loops compiled for AVX2, chosen at run time (comparisons only: the same answers).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn largest_avx2(x: &[f64], y: &[f64], x0: &[f64], y0: &[f64], width: f64) -> f64 {
-    largest_shift2(x, y, x0, y0, width)
+compiled_for! {
+    /// [`largest_shift2`] on the widest vectors the CPU has.
+    fn largest(x: &[f64], y: &[f64], x0: &[f64], y0: &[f64], width: f64) -> f64 = largest_shift2;
+    // The same loops compiled for AVX2, chosen at run time (comparisons only: the same answers).
+    unsafe fn largest_avx2 for "avx2"
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn count_avx2(x: &[f64], y: &[f64], x0: &[f64], y0: &[f64], width: f64, limit: f64) -> u64 {
-    count_beyond(x, y, x0, y0, width, limit)
-}
-
-/// [`largest_shift2`] on the widest vectors the CPU has.
-fn largest(x: &[f64], y: &[f64], x0: &[f64], y0: &[f64], width: f64) -> f64 {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2 (checked just above).
-        return unsafe { largest_avx2(x, y, x0, y0, width) };
-    }
-    largest_shift2(x, y, x0, y0, width)
-}
-
-/// [`count_beyond`] on the widest vectors the CPU has.
-fn count(x: &[f64], y: &[f64], x0: &[f64], y0: &[f64], width: f64, limit: f64) -> u64 {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2 (checked just above).
-        return unsafe { count_avx2(x, y, x0, y0, width, limit) };
-    }
-    count_beyond(x, y, x0, y0, width, limit)
+compiled_for! {
+    /// [`count_beyond`] on the widest vectors the CPU has.
+    fn count(x: &[f64], y: &[f64], x0: &[f64], y0: &[f64], width: f64, limit: f64) -> u64
+        = count_beyond;
+    unsafe fn count_avx2 for "avx2"
 }
 
 impl Neighbors {

@@ -1,0 +1,213 @@
+//! The pair view and the contact frame: what the pair and plate loops read of the particles
+//! ([`PairView`]), and one touching pair's geometry, relative motion and law ([`Frame`]), the
+//! same for the visits one by one and four at a time.
+
+use super::energy::Ledger;
+use crate::model::contact::{ContactForce, CundallStrack};
+
+/// The pair kernel's inputs: per-particle slices cut to one length (one bounds check on j covers
+/// them all) and the step's constants.
+pub(super) struct PairView<'a> {
+    pub(super) x0: &'a [f64],
+    pub(super) x1: &'a [f64],
+    pub(super) y0: &'a [f64],
+    pub(super) y1: &'a [f64],
+    pub(super) w1: &'a [f64],
+    pub(super) rad: &'a [f64],
+    pub(super) dt: f64,
+    pub(super) inv_dt: f64,
+    /// γ_n/dt, 1/s² (the law per step, [`CundallStrack::force_step`]).
+    pub(super) damp: f64,
+}
+
+/// Particle i's values, read once per row: position (cm), Gear first orders Δx₁, Δy₁ (cm),
+/// a Δθ₁ (cm) and radius a (cm).
+pub(super) struct PairI {
+    pub(super) x: f64,
+    pub(super) y: f64,
+    pub(super) x1: f64,
+    pub(super) y1: f64,
+    pub(super) aw: f64,
+    pub(super) a: f64,
+}
+
+/// A listed pair's constants for the step: its effective mass m_i m_j/(m_i + m_j) (g) and x
+/// image shift (cm, [`Simulation::pair_shift`](super::step::Simulation::pair_shift)).
+#[derive(Clone, Copy)]
+pub(super) struct PairK {
+    pub(super) m_e: f64,
+    pub(super) shift: f64,
+}
+
+impl<'a> PairView<'a> {
+    pub(super) fn new(
+        x: &'a crate::model::integrate::Gear,
+        y: &'a crate::model::integrate::Gear,
+        th: &'a crate::model::integrate::Gear,
+        rad: &'a [f64],
+        law: &CundallStrack,
+        dt: f64,
+    ) -> Self {
+        let n = rad.len();
+        PairView {
+            x0: &x.r[0][..n],
+            x1: &x.r[1][..n],
+            y0: &y.r[0][..n],
+            y1: &y.r[1][..n],
+            w1: &th.r[1][..n],
+            rad,
+            dt,
+            inv_dt: 1.0 / dt,
+            damp: law.gamma_n / dt,
+        }
+    }
+
+    /// Particle `i`'s values (panics unless i < n).
+    #[inline(always)]
+    pub(super) fn particle(&self, i: usize) -> PairI {
+        assert!(i < self.rad.len());
+        // SAFETY: `new` cut every slice of the view to n = rad.len() > i.
+        let at = |s: &[f64]| unsafe { *s.get_unchecked(i) };
+        PairI {
+            x: at(self.x0),
+            y: at(self.y0),
+            x1: at(self.x1),
+            y1: at(self.y1),
+            aw: at(self.rad) * at(self.w1),
+            a: at(self.rad),
+        }
+    }
+
+    /// One pair (i, j) with its constants `pair`: `None` when apart (δs forgotten), else the
+    /// force on i (dyn) and F_s.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    pub(super) fn pair<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>(
+        &self,
+        law: &CundallStrack,
+        pi: &PairI,
+        j: usize,
+        pair: PairK,
+        shear: &mut f64,
+        worst: &mut f64,
+        ledger: &mut Ledger,
+    ) -> Option<(f64, f64, f64)> {
+        debug_assert!(j < self.rad.len());
+        // SAFETY: every caller passes a j from the Verlet table, which `checked_table` has
+        // verified to be < n = the length of every slice of the view.
+        let at = |s: &[f64]| unsafe { *s.get_unchecked(j) };
+        let m_e = pair.m_e;
+        let dx = (pi.x - at(self.x0)) + pair.shift;
+        let dy = pi.y - at(self.y0);
+        let aj = at(self.rad);
+        let sum = pi.a + aj;
+        let d2 = dx * dx + dy * dy;
+        if d2 >= sum * sum {
+            if FRICTION {
+                if LEDGER {
+                    // The spring's energy leaves the model with the contact: dissipated.
+                    ledger.friction += 0.5 * law.k_s * *shear * *shear;
+                }
+                *shear = 0.0; // contact over: forget δs
+            }
+            return None;
+        }
+        let c = Frame::of([dx, dy, d2, sum], pi.a, aj);
+        // The largest ratio, whatever the order of the visits (its particle: `found_overlap`).
+        *worst = if c.ratio > *worst { c.ratio } else { *worst };
+        let c = c.moving(
+            [pi.x1, pi.y1, pi.aw],
+            [at(self.x1), at(self.y1), aj * at(self.w1)],
+        );
+        let (v_n, slip) = (c.d_n * self.inv_dt, c.d_s * self.inv_dt); // (the ledger's rates)
+        if FRICTION {
+            let old = *shear;
+            let (f_x, f_y, f) = c.force::<ONSET>(law, m_e, old, self.damp);
+            *shear = f.shear;
+            if LEDGER {
+                ledger.add_contact(law, m_e, v_n, slip, f.f_s, old, f.shear, self.dt);
+            }
+            Some((f_x, f_y, f.f_s))
+        } else {
+            // eq. (fn), as with friction
+            let f_n = law.normal_force_step::<ONSET>(c.overlap, c.d_n, m_e, self.damp);
+            if LEDGER {
+                ledger.add_contact(law, m_e, v_n, 0.0, 0.0, 0.0, 0.0, self.dt);
+            }
+            Some((f_n * c.nx, f_n * c.ny, 0.0))
+        }
+    }
+}
+
+/// A touching pair's contact frame and relative motion: what the law needs, computed once for
+/// the one-by-one visits (`PairView::pair`) and the lanes (`touching_lanes`) alike, so that
+/// both give the same bits.
+pub(super) struct Frame {
+    /// n̂ = (R_i − R_j)/|R_i − R_j|.
+    pub(super) nx: f64,
+    pub(super) ny: f64,
+    /// a_i + a_j − |R_i − R_j|, cm.
+    pub(super) overlap: f64,
+    /// Overlap / the smaller radius.
+    pub(super) ratio: f64,
+    /// This step's normal approach v·n̂ dt, cm.
+    pub(super) d_n: f64,
+    /// This step's slip along ŝ (n̂ turned clockwise by π/2), rolling included: (ds/dt) dt, cm.
+    pub(super) d_s: f64,
+}
+
+impl Frame {
+    /// The geometry, from `[dx, dy, dx² + dy², a_i + a_j]` (cm, cm²) and the radii (cm); the
+    /// motion is filled in by [`Frame::moving`].
+    #[inline(always)]
+    pub(super) fn of(geo: [f64; 4], ai: f64, aj: f64) -> Frame {
+        let [dx, dy, d2, sum] = geo;
+        let d = d2.sqrt();
+        // 1/d as d/d²: the division no longer waits for the square root, which shortens a
+        // contact's longest chain of latencies (1.07–1.10× a whole step at N = 1,000, 1.04× at
+        // 10⁴, BENCHMARKS.md, row "1/d as d·(1/d²)"); within 2 ulp of 1/d.
+        let inv_d = d * (1.0 / d2);
+        let overlap = sum - d;
+        Frame {
+            nx: dx * inv_d,
+            ny: dy * inv_d,
+            overlap,
+            ratio: overlap / if ai < aj { ai } else { aj },
+            d_n: 0.0,
+            d_s: 0.0,
+        }
+    }
+
+    /// With this step's relative motion, from each partner's `[Δx₁, Δy₁, a Δθ₁]` (its Gear first
+    /// orders, rate × dt, the last times its radius; cm).
+    #[inline(always)]
+    pub(super) fn moving(self, i: [f64; 3], j: [f64; 3]) -> Frame {
+        let ([x1i, y1i, awi], [x1j, y1j, awj]) = (i, j);
+        let (ux, uy) = (x1i - x1j, y1i - y1j);
+        let (sx, sy) = (self.ny, -self.nx);
+        Frame {
+            d_n: ux * self.nx + uy * self.ny,
+            d_s: ux * sx + uy * sy + (awi + awj),
+            ..self
+        }
+    }
+
+    /// The Cundall–Strack forces in this frame (δs `shear` before the step, cm; `damp` = γ_n/dt,
+    /// 1/s²): the force on i (F_x, F_y), dyn, and the law's result.
+    #[inline(always)]
+    pub(super) fn force<const ONSET: bool>(
+        &self,
+        law: &CundallStrack,
+        m_e: f64,
+        shear: f64,
+        damp: f64,
+    ) -> (f64, f64, ContactForce) {
+        let c = law.force_step::<ONSET>(self.overlap, self.d_n, self.d_s, m_e, shear, damp);
+        let (sx, sy) = (self.ny, -self.nx);
+        (
+            c.f_n * self.nx + c.f_s * sx,
+            c.f_n * self.ny + c.f_s * sy,
+            c,
+        )
+    }
+}

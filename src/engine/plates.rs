@@ -1,0 +1,144 @@
+//! The plate rows: the contacts of the bottom and top plates with their candidates, added to
+//! the particles' forces in list order.
+
+use super::blocks::Forces;
+use super::energy::Ledger;
+use super::frame::PairView;
+use super::step::Simulation;
+use crate::model::contact::CundallStrack;
+use crate::model::wall::plate_contact;
+
+/// A plate as the force loops see it: `up` = +1 for the bottom plate (n̂ = +ŷ), −1 for the top;
+/// its height `y` (cm) and speed `v` (cm/s).
+#[derive(Clone, Copy)]
+pub(super) struct PlateJob {
+    pub(super) up: f64,
+    pub(super) y: f64,
+    pub(super) v: f64,
+}
+
+/// A plate's candidates within one block of particles (the block of the [`Forces`] they go
+/// to): their numbers (increasing), the plate's δs of the block's particles (indexed like the
+/// forces, from `first`), and where each candidate's F_y goes (0 without contact).
+pub(super) struct PlateRows<'a> {
+    pub(super) list: &'a [u32],
+    pub(super) shear: &'a mut [f64],
+    pub(super) fy: &'a mut [f64],
+}
+
+/// The plate's contacts with its candidates (the wall law, [`plate_contact`]) added to their
+/// forces in list order; returns the largest overlap / radius and the first candidate at it
+/// ((0, 0) without contact). The ledger, when given, receives the contacts' dissipation and
+/// the plate's work.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn plate_rows(
+    v: &PairView,
+    law: &CundallStrack,
+    mass: &[f64],
+    plate: PlateJob,
+    friction: bool,
+    job: PlateRows,
+    f: &mut Forces,
+    mut ledger: Option<&mut Ledger>,
+) -> (f64, usize) {
+    let (dt, inv_dt, up) = (v.dt, v.inv_dt, plate.up);
+    let mut worst = (0.0, 0);
+    for (&i, fy) in job.list.iter().zip(job.fy.iter_mut()) {
+        let i = i as usize;
+        let k = i - f.first;
+        let (a, m) = (v.rad[i], mass[i]);
+        let (vx, vy) = (v.x1[i] * inv_dt, v.y1[i] * inv_dt);
+        let w = if friction { v.w1[i] * inv_dt } else { 0.0 };
+        let old = job.shear[k];
+        let y = v.y0[i];
+        match plate_contact(law, up, y, vx, vy, w, a, m, plate.y, plate.v, old, dt) {
+            Some(c) => {
+                f.fx[k] += c.fx;
+                f.fy[k] += c.fy;
+                f.tq[k] += c.torque;
+                job.shear[k] = c.shear;
+                *fy = c.fy;
+                let ratio = (a - up * (y - plate.y)) / a;
+                if ratio > worst.0 {
+                    worst = (ratio, i);
+                }
+                if let Some(l) = ledger.as_deref_mut() {
+                    let f_s = c.fx * up;
+                    let (v_n, slip) = (up * (vy - plate.v), up * vx + a * w);
+                    l.add_contact(law, m, v_n, slip, f_s, old, c.shear, dt);
+                    l.plate_work += c.fy * plate.v * dt;
+                }
+            }
+            None => {
+                if let Some(l) = ledger.as_deref_mut() {
+                    l.friction += 0.5 * law.k_s * old * old;
+                }
+                job.shear[k] = 0.0;
+            }
+        }
+    }
+    worst
+}
+
+/// The plain sum from the first value to the last (the serial loops' order, so that every path
+/// that sums the same values gets the same bits).
+pub(super) fn sum_in_order(v: &[f64]) -> f64 {
+    v.iter().fold(0.0, |t, &x| t + x)
+}
+
+impl Simulation {
+    /// One plate's contacts with its candidate list, added to the forces; returns the plate's
+    /// total normal force on the particles (dyn, the bottom pressure's numerator). `up` = +1 for
+    /// the bottom plate at `plate_y` (cm), −1 for the top; `plate_v` its speed, cm/s.
+    pub(super) fn plate_forces(&mut self, up: f64, plate_y: f64, plate_v: f64) -> f64 {
+        let plate = PlateJob {
+            up,
+            y: plate_y,
+            v: plate_v,
+        };
+        let (law, friction, n) = (self.law, self.rotates(), self.p.len());
+        let p = &mut self.p;
+        let (list, shear) = if up > 0.0 {
+            (&self.nb.bottom, &mut self.nb.bottom_shear)
+        } else {
+            (&self.nb.top, &mut self.nb.top_shear)
+        };
+        let mut fy = std::mem::take(&mut self.plate_fy);
+        fy.clear();
+        fy.resize(list.len(), 0.0);
+        let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, &self.law, self.dt);
+        let mut f = Forces {
+            fx: &mut p.fx[..n],
+            fy: &mut p.fy[..n],
+            tq: &mut p.torque[..n],
+            first: 0,
+        };
+        let mut ledger = self.ledger.map(|_| Ledger::default());
+        let job = PlateRows {
+            list,
+            shear: &mut shear[..n],
+            fy: &mut fy,
+        };
+        let worst = plate_rows(
+            &v,
+            &law,
+            &p.mass,
+            plate,
+            friction,
+            job,
+            &mut f,
+            ledger.as_mut(),
+        );
+        if worst.0 > self.worst_overlap.0 {
+            self.worst_overlap = worst;
+        }
+        if let (Some(l), Some(total)) = (ledger, self.ledger.as_mut()) {
+            total.damping += l.damping;
+            total.friction += l.friction;
+            total.plate_work += l.plate_work;
+        }
+        let total = sum_in_order(&fy);
+        self.plate_fy = fy;
+        total
+    }
+}
