@@ -925,10 +925,14 @@ fn sweep(args: SweepArgs) -> ExitCode {
         eprintln!("grainbox: --jobs 0: need at least one worker");
         return ExitCode::from(EXIT_INPUT);
     }
+    // SIGINT/SIGTERM (a Slurm preemption): the running points checkpoint, no new one starts;
+    // the same command later resumes them.
+    let stop = lifecycle::stop_on_signals();
     let opts = sweep::Options {
         jobs,
         shard: args.shard,
         force: args.force,
+        stop: Some(std::sync::Arc::clone(&stop)),
     };
     let shard = args.shard.map_or(String::new(), |s| {
         format!(" (shard {}/{})", s.index, s.count)
@@ -958,6 +962,12 @@ fn sweep(args: SweepArgs) -> ExitCode {
         report.skipped.len(),
         t0.elapsed().as_secs_f64()
     );
+    if stop.load(std::sync::atomic::Ordering::SeqCst) {
+        println!(
+            "interrupted: the stopped points kept their checkpoints; the same command resumes them"
+        );
+        return ExitCode::from(lifecycle::EXIT_INTERRUPTED as u8);
+    }
     if failed > 0 {
         ExitCode::from(EXIT_RUNTIME)
     } else {

@@ -359,3 +359,91 @@ fn emitted_slurm_script_has_the_array_resources_and_shard_line() {
         .unwrap();
     assert!(sh.status.success(), "{}", text(&sh));
 }
+
+/// Every series and field of a run file, as bits.
+fn bits(path: &Path) -> Vec<(String, Vec<u64>)> {
+    let f = hdf5::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut out = Vec::new();
+    for g in ["series", "fields"] {
+        let grp = f.group(g).unwrap();
+        let mut names = grp.member_names().unwrap();
+        names.sort();
+        for n in names {
+            let v: Vec<f64> = grp.dataset(&n).unwrap().read_raw().unwrap();
+            out.push((
+                format!("{g}/{n}"),
+                v.into_iter().map(f64::to_bits).collect(),
+            ));
+        }
+    }
+    out
+}
+
+/// SIGTERM to a sweep (a batch system's preemption): the running point stops at a batch
+/// boundary with a checkpoint, no new point starts, exit 130; the same command then resumes the
+/// point from its checkpoint and runs the rest, every file bit-identical to an uninterrupted
+/// sweep's.
+#[test]
+fn a_stopped_sweep_checkpoints_its_running_point_and_resumes_it_bit_identically() {
+    let dir = tempfile::tempdir().unwrap();
+    let sweep = dir.path().join("s.toml");
+    let base = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/quick.toml");
+    std::fs::write(
+        &sweep,
+        format!(
+            "base = {:?}\nout = \"runs\"\n[grid]\n\"run.relax_steps\" = 2000\n\
+             \"run.warmup_cycles\" = 1\n\"run.measure_cycles\" = 150\n\"particles.count\" = 60\n\
+             \"run.checkpoint_every\" = 1\n\"run.seed\" = [1, 2]\n",
+            base.display().to_string()
+        ),
+    )
+    .unwrap();
+    let sweep_into = |out: &Path| {
+        let mut c = bin();
+        c.arg("sweep")
+            .arg(&sweep)
+            .args(["--jobs", "1", "--quiet", "--out"])
+            .arg(out)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped());
+        c
+    };
+    let want_dir = dir.path().join("want");
+    let o = sweep_into(&want_dir).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+
+    let out = dir.path().join("runs");
+    let child = sweep_into(&out).spawn().unwrap();
+    // Both points have the same cost, so the first to run is the lower index: seed1.
+    let ckpt = out.join("seed1.h5.ckpt");
+    let t = Instant::now();
+    while !ckpt.exists() {
+        assert!(
+            t.elapsed() < Duration::from_secs(120),
+            "no checkpoint appeared"
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGTERM);
+    }
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(130), "{}", text(&o));
+    assert!(text(&o).contains("resumes them"), "{}", text(&o));
+    assert!(ckpt.exists(), "the stopped point keeps its checkpoint");
+    assert!(
+        !out.join("seed1.h5").exists(),
+        "nothing incomplete is published"
+    );
+    assert!(
+        !out.join("seed2.h5").exists() && !out.join("seed2.h5.part").exists(),
+        "no new point starts after the stop"
+    );
+
+    let o = sweep_into(&out).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    for name in ["seed1.h5", "seed2.h5"] {
+        assert_eq!(bits(&out.join(name)), bits(&want_dir.join(name)), "{name}");
+    }
+    assert!(!ckpt.exists(), "a completed point deletes its checkpoint");
+}

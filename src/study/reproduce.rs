@@ -430,6 +430,7 @@ pub fn run(
         jobs,
         shard: None,
         force: false,
+        stop: None,
     };
     let (mut ran, mut skipped, mut failed) = (0, 0, Vec::new());
     for plan in [&paper.runs, &paper.fig1] {

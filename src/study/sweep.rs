@@ -61,6 +61,8 @@ use std::time::Instant;
 use crate::io::runfile::{RunFile, Status};
 use crate::io::tables::{self, Column, ColumnData};
 use crate::io::writer::H5Writer;
+use crate::run::checkpoint;
+use crate::run::lifecycle::{self, Ended};
 use crate::run::protocol::{self, Silent};
 use crate::scene::config::{leaf_paths as leaves, Scene};
 
@@ -481,7 +483,7 @@ impl std::str::FromStr for Shard {
 }
 
 /// How to run a sweep.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Options {
     /// Runs at once (rayon workers), ≥ 1.
     pub jobs: usize,
@@ -489,6 +491,10 @@ pub struct Options {
     pub shard: Option<Shard>,
     /// Rerun points whose file is complete (replacing it only when the new run completes).
     pub force: bool,
+    /// Set to stop (SIGINT/SIGTERM, [`crate::run::lifecycle::stop_on_signals`]): the running
+    /// points stop at their next batch boundary with a checkpoint, no new point starts, and the
+    /// next sweep resumes them.
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 /// What happened to one point.
@@ -579,7 +585,11 @@ fn same_config(file: &RunFile, point: &Point) -> bool {
 /// job array) is left to it; one that became complete while this sweep waited is not run again
 /// (unless `force`). So two sweeps may share a directory point by point, and never write one
 /// point twice at once.
-pub fn run_point(point: &Point, force: bool) -> Result<Outcome, String> {
+pub fn run_point(
+    point: &Point,
+    force: bool,
+    stop: Option<&std::sync::atomic::AtomicBool>,
+) -> Result<Outcome, String> {
     let scene = &point.scene;
     crate::io::publish::ensure_parent(point.path())?;
     let _lock = match crate::io::publish::OutputLock::acquire(point.path()) {
@@ -599,21 +609,34 @@ pub fn run_point(point: &Point, force: bool) -> Result<Outcome, String> {
             }
         }
     }
-    let t0 = Instant::now();
-    let sim = protocol::build(scene).map_err(|e| e.to_string())?;
+    // A point stopped by a signal (or killed) left its checkpoint: continue from it, bit for bit.
+    let ckpt = checkpoint::path_for(point.path());
+    let (start, _) = lifecycle::start(scene, &ckpt, true)
+        .map_err(|e| format!("cannot resume {}: {e}", point.path().display()))?;
+    let never = std::sync::atomic::AtomicBool::new(false);
+    let stop = stop.unwrap_or(&never);
     let mut writer = H5Writer::create(point.path(), scene)?;
-    let outcome = match protocol::run(scene, sim, &mut writer, &mut Silent) {
-        Ok(o) => o,
-        Err(e) => return Err(writer.abort(&e.to_string())),
-    };
+    let finished =
+        match lifecycle::drive(scene, start, &ckpt, &mut writer, &mut Silent, stop, false) {
+            Ok(f) => f,
+            Err(Ended::Build(e)) => {
+                let part = writer.path().to_path_buf();
+                let _ = writer.abort(&e.to_string());
+                let _ = std::fs::remove_file(&part);
+                return Err(e.to_string());
+            }
+            Err(Ended::Run(e)) => return Err(writer.abort(&e.to_string())),
+        };
+    let outcome = finished.outcome;
     writer.finish(
         &outcome.field_values,
         &outcome.fields.bins,
         &outcome.fields.phase_edges(),
         &outcome.summary,
         outcome.steps,
-        t0.elapsed().as_secs_f64(),
+        finished.wall_seconds,
     )?;
+    let _ = std::fs::remove_file(&ckpt);
     Ok(Outcome::Ran)
 }
 
@@ -664,13 +687,21 @@ pub fn run(
     pool.scope(|s| {
         for _ in 0..opts.jobs.max(1).min(todo.len()) {
             s.spawn(|_| loop {
+                // Stopped: no new point starts; the running ones checkpoint and end.
+                if opts
+                    .stop
+                    .as_deref()
+                    .is_some_and(|f| f.load(Ordering::SeqCst))
+                {
+                    break;
+                }
                 let k = next.fetch_add(1, Ordering::SeqCst);
                 let Some(&i) = order.get(k) else { break };
                 let point = todo[i];
                 let t0 = Instant::now();
                 // A bug in one run must not take the other points down with it.
                 let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    run_point(point, opts.force)
+                    run_point(point, opts.force, opts.stop.as_deref())
                 }))
                 .unwrap_or_else(|_| {
                     Err(format!(
