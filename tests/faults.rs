@@ -97,21 +97,7 @@ fn complete(path: &Path) -> Option<bool> {
 
 /// Every dataset under `groups`, as bits, by path.
 fn datasets(path: &Path, groups: &[&str]) -> Vec<(String, Vec<u64>)> {
-    let f = open(path).unwrap_or_else(|| panic!("{} does not open", path.display()));
-    let mut out = Vec::new();
-    for g in groups {
-        let Ok(grp) = f.group(g) else { continue };
-        let mut names = grp.member_names().unwrap();
-        names.sort();
-        for n in names {
-            let v: Vec<f64> = grp.dataset(&n).unwrap().read_raw().unwrap();
-            out.push((
-                format!("{g}/{n}"),
-                v.into_iter().map(f64::to_bits).collect(),
-            ));
-        }
-    }
-    out
+    common::dataset_bits(path, groups)
 }
 
 fn stderr(o: &Output) -> String {

@@ -362,21 +362,7 @@ fn emitted_slurm_script_has_the_array_resources_and_shard_line() {
 
 /// Every series and field of a run file, as bits.
 fn bits(path: &Path) -> Vec<(String, Vec<u64>)> {
-    let f = hdf5::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut out = Vec::new();
-    for g in ["series", "fields"] {
-        let grp = f.group(g).unwrap();
-        let mut names = grp.member_names().unwrap();
-        names.sort();
-        for n in names {
-            let v: Vec<f64> = grp.dataset(&n).unwrap().read_raw().unwrap();
-            out.push((
-                format!("{g}/{n}"),
-                v.into_iter().map(f64::to_bits).collect(),
-            ));
-        }
-    }
-    out
+    common::dataset_bits(path, &["series", "fields"])
 }
 
 /// SIGTERM to a sweep (a batch system's preemption): the running point stops at a batch
