@@ -461,14 +461,8 @@ fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
         "y_rest {:.5} cm  M {:.5e} g  Mg/W {:.3} dyn/cm  Gamma {:.3}",
         s.y_rest, s.total_mass, s.weight_per_width, s.gamma
     );
-    if let Some(p) = &outcome.sim.profile {
+    if let Some(parts) = outcome.time_by_section() {
         let steps = outcome.steps.max(1) as f64;
-        let mut parts: Vec<(&str, f64)> = grainbox::engine::step::Profile::SECTIONS
-            .iter()
-            .copied()
-            .zip(p.seconds)
-            .collect();
-        parts.push(("observe+output", outcome.observe_seconds));
         let total: f64 = parts.iter().map(|(_, s)| s).sum();
         println!("profile (whole run, {} steps):", outcome.steps);
         for (name, sec) in parts {

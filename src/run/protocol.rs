@@ -345,6 +345,21 @@ pub struct Outcome {
     pub sim: Simulation,
 }
 
+impl Outcome {
+    /// Where a profiled run's time went (`--profile`): each section of the step, then the
+    /// observers and output, with its seconds; `None` when the run was not profiled.
+    pub fn time_by_section(&self) -> Option<Vec<(&'static str, f64)>> {
+        let p = self.sim.profile.as_ref()?;
+        let mut parts: Vec<(&'static str, f64)> = crate::engine::step::Profile::SECTIONS
+            .iter()
+            .copied()
+            .zip(p.seconds)
+            .collect();
+        parts.push(("observe+output", self.observe_seconds));
+        Some(parts)
+    }
+}
+
 /// Steps and wall time of one protocol phase.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct PhaseTime {
