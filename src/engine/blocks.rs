@@ -11,9 +11,9 @@ use super::plates::{plate_rows, sum_in_order, PlateJob, PlateRows};
 use super::rows::{row_pairs, Rows};
 use super::simd::compiled_for;
 use super::step::Simulation;
-use crate::model::contact::CundallStrack;
+use crate::model::law::ContactLaw;
 
-impl Simulation {
+impl<L: ContactLaw> Simulation<L> {
     /// Gravity and the pair forces, into `p.fx`, `p.fy`, `p.torque` (overwritten). Below
     /// [`Simulation::touching_first_from`] particles the rows run in table order on this thread
     /// ([`row_pairs`]). From there on the pairs are visited in the [`Plan`]'s order — those
@@ -313,7 +313,7 @@ impl Forces<'_> {
 /// the block's pairs' δs. Returns the largest overlap ratio.
 fn crossing_pairs<const FRICTION: bool, const ONSET: bool>(
     v: &PairView,
-    law: &CundallStrack,
+    law: &impl ContactLaw,
     t: &Tables,
     c: usize,
     shear: &mut [f64],
@@ -361,7 +361,7 @@ pub(super) struct BlockJob<'a> {
 /// receives inserted where that order puts them.
 fn block_pairs<const FRICTION: bool, const LEDGER: bool, const ONSET: bool, const CROSS: bool>(
     v: &PairView,
-    law: &CundallStrack,
+    law: &impl ContactLaw,
     t: &Tables,
     block: BlockJob,
 ) -> (f64, Ledger) {
@@ -384,7 +384,7 @@ compiled_for! {
     /// contraction): bit-identical to the baseline copy.
     "avx2": fn block_pairs_avx2<const CROSS: bool>(
         v: &PairView,
-        law: &CundallStrack,
+        law: &impl ContactLaw,
         t: &Tables,
         block: BlockJob,
     ) -> (f64, Ledger) = block_pairs_kernel::<true, false, false, CROSS, true>
@@ -402,7 +402,7 @@ pub(super) fn block_pairs_kernel<
     const LANED: bool,
 >(
     v: &PairView,
-    law: &CundallStrack,
+    law: &impl ContactLaw,
     t: &Tables,
     block: BlockJob,
 ) -> (f64, Ledger) {
@@ -485,7 +485,7 @@ pub(super) fn block_pairs_kernel<
 #[inline(always)]
 fn visit<const FRICTION: bool, const LEDGER: bool, const ONSET: bool, const CROSS: bool>(
     v: &PairView,
-    law: &CundallStrack,
+    law: &impl ContactLaw,
     t: &Tables,
     q: usize,
     k0: usize,

@@ -3,7 +3,7 @@
 
 use super::neighbor::min_image;
 use super::step::Simulation;
-use crate::model::contact::CundallStrack;
+use crate::model::law::ContactLaw;
 
 /// Energy exchanged with the outside since the ledger was switched on, erg.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -23,7 +23,7 @@ impl Ledger {
     #[inline(always)]
     pub(super) fn add_contact(
         &mut self,
-        law: &CundallStrack,
+        law: &impl ContactLaw,
         m_e: f64,
         v_n: f64,
         slip: f64,
@@ -32,9 +32,9 @@ impl Ledger {
         shear_new: f64,
         dt: f64,
     ) {
-        self.damping += law.gamma_n * m_e * v_n * v_n * dt;
-        self.friction +=
-            -f_s * slip * dt - 0.5 * law.k_s * (shear_new * shear_new - shear_old * shear_old);
+        let (damping, friction) = law.dissipation(m_e, v_n, slip, f_s, shear_old, shear_new, dt);
+        self.damping += damping;
+        self.friction += friction;
     }
 }
 
@@ -58,7 +58,7 @@ impl Energy {
     }
 }
 
-impl Simulation {
+impl<L: ContactLaw> Simulation<L> {
     /// Total mechanical energy, erg: translational and rotational kinetic, gravitational
     /// (from y = 0) and the elastic energy of the normal springs and of the shear springs.
     pub fn energy(&self) -> Energy {
@@ -79,8 +79,9 @@ impl Simulation {
                 let dy = p.y.value(i) - p.y.value(j);
                 let ov = p.radius[i] + p.radius[j] - (dx * dx + dy * dy).sqrt();
                 if ov > 0.0 {
-                    e.elastic += 0.5 * self.law.k_n * ov * ov;
-                    e.elastic += 0.5 * self.law.k_s * self.nb.shear[k].powi(2);
+                    let (normal, shear) = self.law.elastic_energy(ov, self.nb.shear[k]);
+                    e.elastic += normal;
+                    e.elastic += shear;
                 }
             }
             for (plate_y, up, s) in [
@@ -89,7 +90,7 @@ impl Simulation {
             ] {
                 let ov = p.radius[i] - up * (p.y.value(i) - plate_y);
                 if ov > 0.0 {
-                    e.elastic += 0.5 * self.law.k_n * ov * ov + 0.5 * self.law.k_s * s * s;
+                    e.elastic += self.law.normal_energy(ov) + self.law.shear_energy(s);
                 }
             }
         }

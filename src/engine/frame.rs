@@ -3,7 +3,7 @@
 //! same for the visits one by one and four at a time.
 
 use super::energy::Ledger;
-use crate::model::contact::{ContactForce, CundallStrack};
+use crate::model::law::{ContactForce, ContactLaw};
 
 /// The pair kernel's inputs: per-particle slices cut to one length (one bounds check on j covers
 /// them all) and the step's constants.
@@ -16,7 +16,7 @@ pub(super) struct PairView<'a> {
     pub(super) rad: &'a [f64],
     pub(super) dt: f64,
     pub(super) inv_dt: f64,
-    /// γ_n/dt, 1/s² (the law per step, [`CundallStrack::force_step`]).
+    /// The law's per-step constant ([`ContactLaw::damp`]: γ_n/dt, 1/s², for Cundall–Strack).
     pub(super) damp: f64,
 }
 
@@ -45,7 +45,7 @@ impl<'a> PairView<'a> {
         y: &'a crate::model::integrate::Gear,
         th: &'a crate::model::integrate::Gear,
         rad: &'a [f64],
-        law: &CundallStrack,
+        law: &impl ContactLaw,
         dt: f64,
     ) -> Self {
         let n = rad.len();
@@ -58,7 +58,7 @@ impl<'a> PairView<'a> {
             rad,
             dt,
             inv_dt: 1.0 / dt,
-            damp: law.gamma_n / dt,
+            damp: law.damp(dt),
         }
     }
 
@@ -84,7 +84,7 @@ impl<'a> PairView<'a> {
     #[inline(always)]
     pub(super) fn pair<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>(
         &self,
-        law: &CundallStrack,
+        law: &impl ContactLaw,
         pi: &PairI,
         j: usize,
         pair: PairK,
@@ -106,7 +106,7 @@ impl<'a> PairView<'a> {
             if FRICTION {
                 if LEDGER {
                     // The spring's energy leaves the model with the contact: dissipated.
-                    ledger.friction += 0.5 * law.k_s * *shear * *shear;
+                    ledger.friction += law.shear_energy(*shear);
                 }
                 *shear = 0.0; // contact over: forget δs
             }
@@ -192,12 +192,12 @@ impl Frame {
         }
     }
 
-    /// The Cundall–Strack forces in this frame (δs `shear` before the step, cm; `damp` = γ_n/dt,
-    /// 1/s²): the force on i (F_x, F_y), dyn, and the law's result.
+    /// The law's forces in this frame (δs `shear` before the step, cm; `damp` the law's per-step
+    /// constant, [`ContactLaw::damp`]): the force on i (F_x, F_y), dyn, and the law's result.
     #[inline(always)]
     pub(super) fn force<const ONSET: bool>(
         &self,
-        law: &CundallStrack,
+        law: &impl ContactLaw,
         m_e: f64,
         shear: f64,
         damp: f64,

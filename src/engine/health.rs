@@ -5,6 +5,7 @@
 use super::frame::{Frame, PairView};
 use super::simd::compiled_for;
 use super::step::Simulation;
+use crate::model::law::ContactLaw;
 
 /// What went wrong in a step.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -32,7 +33,7 @@ pub struct Trouble {
     pub value: f64,
 }
 
-impl Simulation {
+impl<L: ContactLaw> Simulation<L> {
     /// The per-step health check: non-finite coordinates, excessive overlap. O(N) additions,
     /// vectorised; the slow search for the culprit runs only once something is wrong.
     /// `finite`: whether x, y and ẏ are all finite, when the step already found out.

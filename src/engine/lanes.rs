@@ -4,7 +4,7 @@
 use super::blocks::{Forces, Tables};
 use super::frame::{Frame, PairView};
 use super::plan::CROSSING;
-use crate::model::contact::CundallStrack;
+use crate::model::law::ContactLaw;
 
 /// Visits evaluated side by side.
 pub(super) const LANES: usize = 4;
@@ -16,7 +16,7 @@ pub(super) const LANES: usize = 4;
 #[inline(always)]
 pub(super) fn touching_lanes<const CROSS: bool>(
     v: &PairView,
-    law: &CundallStrack,
+    law: &impl ContactLaw,
     t: &Tables,
     q0: usize,
     k0: usize,

@@ -5,7 +5,7 @@ use super::blocks::Forces;
 use super::energy::Ledger;
 use super::frame::PairView;
 use super::step::Simulation;
-use crate::model::contact::CundallStrack;
+use crate::model::law::ContactLaw;
 use crate::model::wall::plate_contact;
 
 /// A plate as the force loops see it: `up` = +1 for the bottom plate (n̂ = +ŷ), −1 for the top;
@@ -33,7 +33,7 @@ pub(super) struct PlateRows<'a> {
 #[allow(clippy::too_many_arguments)]
 pub(super) fn plate_rows(
     v: &PairView,
-    law: &CundallStrack,
+    law: &impl ContactLaw,
     mass: &[f64],
     plate: PlateJob,
     friction: bool,
@@ -71,7 +71,7 @@ pub(super) fn plate_rows(
             }
             None => {
                 if let Some(l) = ledger.as_deref_mut() {
-                    l.friction += 0.5 * law.k_s * old * old;
+                    l.friction += law.shear_energy(old);
                 }
                 job.shear[k] = 0.0;
             }
@@ -86,7 +86,7 @@ pub(super) fn sum_in_order(v: &[f64]) -> f64 {
     v.iter().fold(0.0, |t, &x| t + x)
 }
 
-impl Simulation {
+impl<L: ContactLaw> Simulation<L> {
     /// One plate's contacts with its candidate list, added to the forces; returns the plate's
     /// total normal force on the particles (dyn, the bottom pressure's numerator). `up` = +1 for
     /// the bottom plate at `plate_y` (cm), −1 for the top; `plate_v` its speed, cm/s.

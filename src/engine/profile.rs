@@ -1,6 +1,7 @@
 //! Where step time goes ([`Profile`], `grainbox run --profile`).
 
 use super::step::Simulation;
+use crate::model::law::ContactLaw;
 use std::time::Instant;
 
 /// Wall-clock seconds spent in each section of the step.
@@ -15,7 +16,7 @@ impl Profile {
     pub const SECTIONS: [&'static str; 4] = ["predict", "neighbours", "forces", "correct"];
 }
 
-impl Simulation {
+impl<L: ContactLaw> Simulation<L> {
     #[inline]
     pub(super) fn lap(&mut self, clock: &mut Option<Instant>, section: usize) {
         if let (Some(c), Some(p)) = (clock.as_mut(), self.profile.as_mut()) {

@@ -4,7 +4,7 @@ use super::blocks::Forces;
 use super::energy::Ledger;
 use super::frame::{PairK, PairView};
 use super::simd::compiled_for;
-use crate::model::contact::CundallStrack;
+use crate::model::law::ContactLaw;
 
 /// The whole table, for the row loop: rows `start`, partners `nbr`, effective masses `pair_me`
 /// (g) and δs `shear` (cm) per pair; the particles' masses (g) and gravity `g` (cm/s²).
@@ -27,7 +27,7 @@ compiled_for! {
     /// ([`row_pairs_avx2`]).
     pub(super) fn row_pairs<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>(
         v: &PairView,
-        law: &CundallStrack,
+        law: &impl ContactLaw,
         rows: Rows,
         f: Forces,
     ) -> (f64, Ledger) = row_pairs_kernel;
@@ -42,7 +42,7 @@ compiled_for! {
 #[inline(always)]
 fn row_pairs_kernel<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>(
     v: &PairView,
-    law: &CundallStrack,
+    law: &impl ContactLaw,
     rows: Rows,
     mut f: Forces,
 ) -> (f64, Ledger) {

@@ -8,6 +8,7 @@ use super::pool::busy_pool;
 use super::simd::compiled_for;
 use crate::model::contact::CundallStrack;
 use crate::model::integrate::{correct_block, correct_predict_block, predict_block, Integrator};
+use crate::model::law::ContactLaw;
 use crate::model::state::Particles;
 use crate::model::wall::Plates;
 use std::time::Instant;
@@ -18,13 +19,13 @@ pub use super::profile::Profile;
 
 /// A running simulation: particles, plates, the law, the neighbour tables and the clock.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Simulation {
+pub struct Simulation<L: ContactLaw = CundallStrack> {
     /// Particle state.
     pub p: Particles,
     /// Plate motion.
     pub plates: Plates,
-    /// Contact law.
-    pub law: CundallStrack,
+    /// Contact law (Cundall–Strack unless another [`ContactLaw`] is named).
+    pub law: L,
     /// Verlet and contact tables.
     pub nb: Neighbors,
     /// Periodic width W, cm.
@@ -108,17 +109,17 @@ pub const PARALLEL_MIN: usize = 2_000;
 /// 10⁴ ≈ 1.3×.
 pub const TOUCHING_FIRST_FROM: usize = 2_000;
 
-impl Simulation {
+impl<L: ContactLaw> Simulation<L> {
     /// Assemble a simulation; the neighbour tables are built immediately.
     pub fn new(
         p: Particles,
         plates: Plates,
-        law: CundallStrack,
+        law: L,
         width: f64,
         gravity: f64,
         dt: f64,
         skin: f64,
-    ) -> Simulation {
+    ) -> Self {
         let n = p.len();
         let mut sim = Simulation {
             p,
@@ -514,10 +515,11 @@ impl Simulation {
         (shift2, finite)
     }
 
-    /// True when some contact can exert a torque (μ > 0 and k_s > 0): otherwise the rotation is
-    /// not integrated at all (ω stays as it is and θ enters no force).
+    /// True when some contact can exert a torque ([`ContactLaw::has_friction`]; for
+    /// Cundall–Strack μ > 0 and k_s > 0): otherwise the rotation is not integrated at all (ω
+    /// stays as it is and θ enters no force).
     pub fn rotates(&self) -> bool {
-        self.law.mu > 0.0 && self.law.k_s > 0.0
+        self.law.has_friction()
     }
 
     fn step_gear(&mut self) {
@@ -620,7 +622,7 @@ impl Simulation {
         let with_plates = match (
             self.rotates(),
             self.ledger.is_some(),
-            self.law.onset_correction,
+            self.law.onset_correction(),
         ) {
             (true, false, false) => self.pair_forces::<true, false, false>(plates),
             (false, false, false) => self.pair_forces::<false, false, false>(plates),

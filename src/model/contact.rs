@@ -23,16 +23,8 @@ pub struct CundallStrack {
     pub onset_correction: bool,
 }
 
-/// What the law returns for one contact.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ContactForce {
-    /// Normal force on i along n̂ (positive = repulsive), dyn.
-    pub f_n: f64,
-    /// Shear force on i along ŝ, dyn.
-    pub f_s: f64,
-    /// Shear displacement to carry to the next step, cm.
-    pub shear: f64,
-}
+pub use crate::model::law::ContactForce;
+use crate::model::law::ContactLaw;
 
 impl CundallStrack {
     /// Normal force of one contact along n̂ (positive = repulsive), dyn: eq. (fn), with the
@@ -156,6 +148,112 @@ impl CundallStrack {
     }
 }
 
+/// The engine's view of the law ([`ContactLaw`]): each function is the inherent one of the same
+/// name, or the expression the engine's loops and ledger used before they were generic over the
+/// law (the same floating-point operations in the same order: the same bits).
+impl ContactLaw for CundallStrack {
+    #[inline(always)]
+    fn onset_correction(&self) -> bool {
+        self.onset_correction
+    }
+
+    /// μ > 0 and k_s > 0.
+    #[inline(always)]
+    fn has_friction(&self) -> bool {
+        self.mu > 0.0 && self.k_s > 0.0
+    }
+
+    /// γ_n/dt, 1/s².
+    #[inline(always)]
+    fn damp(&self, dt: f64) -> f64 {
+        self.gamma_n / dt
+    }
+
+    #[inline(always)]
+    fn normal_force_step<const ONSET: bool>(
+        &self,
+        overlap: f64,
+        d_n: f64,
+        m_e: f64,
+        damp: f64,
+    ) -> f64 {
+        CundallStrack::normal_force_step::<ONSET>(self, overlap, d_n, m_e, damp)
+    }
+
+    #[inline(always)]
+    fn force_step<const ONSET: bool>(
+        &self,
+        overlap: f64,
+        d_n: f64,
+        d_s: f64,
+        m_e: f64,
+        shear: f64,
+        damp: f64,
+    ) -> ContactForce {
+        CundallStrack::force_step::<ONSET>(self, overlap, d_n, d_s, m_e, shear, damp)
+    }
+
+    #[inline]
+    fn force(
+        &self,
+        overlap: f64,
+        v_n: f64,
+        slip: f64,
+        m_e: f64,
+        shear: f64,
+        dt: f64,
+    ) -> ContactForce {
+        CundallStrack::force(self, overlap, v_n, slip, m_e, shear, dt)
+    }
+
+    /// ½ k_n δ².
+    #[inline(always)]
+    fn normal_energy(&self, overlap: f64) -> f64 {
+        0.5 * self.k_n * overlap * overlap
+    }
+
+    /// ½ k_s δs².
+    #[inline(always)]
+    fn shear_energy(&self, shear: f64) -> f64 {
+        0.5 * self.k_s * shear * shear
+    }
+
+    /// ½ k_n δ² and ½ k_s (δs²): the shear part squares δs first (as the energy always has), which
+    /// may differ from [`ContactLaw::shear_energy`] in the last bit.
+    #[inline(always)]
+    fn elastic_energy(&self, overlap: f64, shear: f64) -> (f64, f64) {
+        (
+            0.5 * self.k_n * overlap * overlap,
+            0.5 * self.k_s * shear.powi(2),
+        )
+    }
+
+    /// ½ k_s (δs_new² − δs_old²) taken off the shear force's work −F_s (ds/dt) dt; the dashpot's
+    /// γ_n m_e v_n² dt.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn dissipation(
+        &self,
+        m_e: f64,
+        v_n: f64,
+        slip: f64,
+        f_s: f64,
+        shear_old: f64,
+        shear_new: f64,
+        dt: f64,
+    ) -> (f64, f64) {
+        let damping = self.gamma_n * m_e * v_n * v_n * dt;
+        let friction =
+            -f_s * slip * dt - 0.5 * self.k_s * (shear_new * shear_new - shear_old * shear_old);
+        (damping, friction)
+    }
+
+    #[inline]
+    fn collision(&self, m_e: f64) -> Option<Collision> {
+        Some(Collision::of(self, m_e))
+    }
+}
+
 /// `x` limited to [−lim, lim] (lim ≥ 0) by two compare-selects, as x86's minsd/maxsd compute
 /// them: the same value as `x.max(-lim).min(lim)` for every number, without the extra NaN
 /// handling of `f64::max`/`min` (a NaN x stays NaN here; the health check then stops the run).
@@ -260,6 +358,34 @@ mod tests {
                 assert_eq!(clamp(x, lim), want, "clamp({x}, {lim})");
             }
         }
+    }
+
+    /// The law as the engine sees it ([`ContactLaw`]) gives the inherent functions' bits, and its
+    /// springs' forces are the derivatives of its energies (central differences).
+    #[test]
+    fn the_engine_view_is_the_law() {
+        let l = law(true);
+        let c = ContactLaw::force_step::<false>(&l, 1e-3, -2e-6, 1e-7, 0.5, 3e-6, l.damp(1e-6));
+        let d = l.force_step::<false>(1e-3, -2e-6, 1e-7, 0.5, 3e-6, l.gamma_n / 1e-6);
+        assert_eq!(c, d);
+        assert!(l.has_friction() && !law(false).onset_correction());
+        let h = 1e-7;
+        for x in [1e-4, 1e-3, 5e-3] {
+            let f_n = ContactLaw::normal_force_step::<false>(&l, x, 0.0, 1.0, 0.0);
+            let de = (l.normal_energy(x + h) - l.normal_energy(x - h)) / (2.0 * h);
+            assert!((f_n - de).abs() < 1e-6 * f_n, "normal {x}: {f_n} vs {de}");
+            let f_s = ContactLaw::force_step::<false>(&l, 1.0, 0.0, 0.0, 1.0, x, 0.0).f_s;
+            let de = (l.shear_energy(x + h) - l.shear_energy(x - h)) / (2.0 * h);
+            assert!((f_s + de).abs() < 1e-6 * de, "shear {x}: {f_s} vs {de}");
+        }
+        let (n, s) = l.elastic_energy(1e-3, 2e-4);
+        assert_eq!(n, l.normal_energy(1e-3));
+        assert!((s - l.shear_energy(2e-4)).abs() <= 1e-15 * s);
+        // Sticking with no slip and no approach: nothing dissipated.
+        assert_eq!(
+            l.dissipation(0.5, 0.0, 0.0, -1.0, 1e-5, 1e-5, 1e-6),
+            (0.0, 0.0)
+        );
     }
 
     #[test]

@@ -3,6 +3,7 @@
 
 pub mod contact;
 pub mod integrate;
+pub mod law;
 pub mod rng;
 pub mod state;
 pub mod wall;

@@ -1,6 +1,6 @@
 //! The two rigid plates and the particle–plate contact (paper: eqs. fn–tq with a_j = 0, m_e = m_i).
 
-use crate::model::contact::{ContactForce, CundallStrack};
+use crate::model::law::{ContactForce, ContactLaw};
 
 /// Bottom plate at y_b(t) = A sin(ω (t − t_0)) once the drive has started (y_b = 0 before);
 /// top plate at H + y_b(t). Rigid: collisions do not move them.
@@ -62,7 +62,7 @@ pub struct PlateForce {
 #[allow(clippy::too_many_arguments)]
 #[inline]
 pub fn plate_contact(
-    law: &CundallStrack,
+    law: &impl ContactLaw,
     up: f64,
     y: f64,
     vx: f64,
