@@ -2,14 +2,18 @@
 //!
 //! The file is parsed once into a `toml::Table`, `--set KEY=VALUE` overrides are applied by dotted
 //! path (a table value, `--set 'particles={count=5}'`, replaces the whole table, and keys of the
-//! file it would drop are refused by name), and every key is then read, type-checked and
-//! range-checked here. The engine only ever sees a [`Scene`]; every rejection is a
-//! [`ConfigError`] whose one-line message names where the value came from (the file or `--set`),
-//! the key and the value. Units are CGS throughout.
+//! file it would drop are refused by name). A walker over the table then refuses unknown keys,
+//! values where tables belong and wrong types with its own messages; the accepted table, with the
+//! schema's defaults filled in, is deserialised (serde) into raw sections, and one validation pass
+//! range- and cross-checks their fields into the typed sections. The engine only ever sees a
+//! [`Scene`]; every rejection is a [`ConfigError`] whose one-line message names where the value
+//! came from (the file or `--set`), the key and the value. Units are CGS throughout.
 
 use std::collections::BTreeMap;
 use std::fmt;
 use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
 
 use super::preflight::{insertion_band_height, machine_memory, DtLimit, MemoryEstimate, MAX_STEPS};
 pub use super::sections::{
@@ -481,6 +485,25 @@ impl Sourced {
         cur.get(parts[parts.len() - 1])
     }
 
+    /// The table with every defaulted key of [`SCHEMA`] that nothing set filled in (for
+    /// deserialising; the effective TOML stays the text and the `--set`s). Call after the shape
+    /// walker: every table on a key's path is then a table.
+    fn with_defaults(&self) -> toml::Table {
+        let mut table = self.table.clone();
+        for (key, _, default) in SCHEMA {
+            let Some(d) = default else { continue };
+            let parts: Vec<&str> = key.split('.').collect();
+            let Some((leaf, path)) = parts.split_last() else {
+                continue;
+            };
+            if let Some(t) = table_at(&mut table, path) {
+                t.entry(leaf.to_string())
+                    .or_insert_with(|| parse_set_value(d));
+            }
+        }
+        table
+    }
+
     /// Who set `key`: its own record, else that of the nearest table above it set as a whole (a
     /// `--set KEY={...}`), else the text itself (a value no leaf recorded, such as an empty
     /// inline table `k = {}`).
@@ -622,6 +645,21 @@ impl Sourced {
     }
 }
 
+/// The table at the dotted `path` below `t`, created where absent; `None` if a value is in the
+/// way.
+fn table_at<'t>(t: &'t mut toml::Table, path: &[&str]) -> Option<&'t mut toml::Table> {
+    match path.split_first() {
+        None => Some(t),
+        Some((p, rest)) => match t
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+        {
+            toml::Value::Table(sub) => table_at(sub, rest),
+            _ => None,
+        },
+    }
+}
+
 /// A value as a message shows it: finite floats in Rust's shortest form (`1e-300`, not the 300
 /// digits TOML's writer spells out), everything else in TOML syntax.
 fn show_value(v: &toml::Value) -> String {
@@ -631,87 +669,209 @@ fn show_value(v: &toml::Value) -> String {
     }
 }
 
-/// Typed access with one-line errors; collects each value once.
-struct Reader<'a> {
+/// The sections as deserialised from the checked table, before the validation pass. Every field
+/// is an `Option`: `None` is a required key nothing gave (the defaults of [`SCHEMA`] are filled
+/// in before deserialising). The types are the schema's kinds (integers as `i64`, TOML's own
+/// integer, so a negative count reaches the range check; a TOML integer is accepted for a
+/// number); the shape walker has already refused every unknown key and wrong type with its own
+/// message, so `deny_unknown_fields` only guards the structs and the schema against drifting apart.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScene {
+    #[serde(default)]
+    particles: RawParticles,
+    #[serde(default)]
+    contact: RawContact,
+    #[serde(default, rename = "box")]
+    geometry: RawBox,
+    #[serde(default)]
+    drive: RawDrive,
+    #[serde(default)]
+    run: RawRun,
+    #[serde(default)]
+    output: RawOutput,
+    #[serde(default)]
+    theory: RawTheory,
+}
+
+/// `[particles]` as given.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawParticles {
+    count: Option<i64>,
+    density: Option<f64>,
+    #[serde(default)]
+    radius: RawRadius,
+}
+
+/// `[particles.radius]` as given.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRadius {
+    mean: Option<f64>,
+    std: Option<f64>,
+    min: Option<f64>,
+    max: Option<f64>,
+}
+
+/// `[contact]` as given.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawContact {
+    k_n: Option<f64>,
+    k_s: Option<f64>,
+    gamma_n: Option<f64>,
+    mu: Option<f64>,
+    shear_truncation: Option<bool>,
+    onset_correction: Option<bool>,
+}
+
+/// `[box]` as given.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawBox {
+    width: Option<f64>,
+    height: Option<f64>,
+    gravity: Option<f64>,
+}
+
+/// `[drive]` as given.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawDrive {
+    amplitude: Option<f64>,
+    frequency: Option<f64>,
+}
+
+/// `[run]` as given.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRun {
+    dt: Option<f64>,
+    seed: Option<i64>,
+    relax_steps: Option<i64>,
+    warmup_cycles: Option<i64>,
+    measure_cycles: Option<i64>,
+    samples_per_cycle: Option<i64>,
+    skin: Option<f64>,
+    integrator: Option<String>,
+    max_overlap: Option<f64>,
+    checkpoint_every: Option<i64>,
+    checkpoint_minutes: Option<f64>,
+}
+
+/// `[output]` as given.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawOutput {
+    path: Option<String>,
+    y_bins: Option<i64>,
+    phase_bins: Option<i64>,
+    y_max: Option<f64>,
+}
+
+/// `[theory]` as given.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTheory {
+    t: Option<f64>,
+    q: Option<f64>,
+    r: Option<f64>,
+    gamma: Option<f64>,
+    e_w: Option<f64>,
+    a: Option<f64>,
+}
+
+impl RawScene {
+    /// Deserialise the table the walker accepted, with the defaults filled in. Cannot fail after
+    /// the walker; if it ever does, the error is a [`ConfigError`] naming the key serde stopped
+    /// at (`toml` says it on a line `in `KEY``), never a panic.
+    fn of(src: &Sourced) -> Result<RawScene, ConfigError> {
+        src.with_defaults()
+            .try_into()
+            .map_err(|e: toml::de::Error| {
+                let shown = e.to_string();
+                let key = shown
+                    .lines()
+                    .find_map(|l| l.strip_prefix("in `")?.strip_suffix('`'))
+                    .unwrap_or("")
+                    .to_string();
+                let value = src.lookup(&key).map_or_else(|| "<file>".into(), show_value);
+                ConfigError {
+                    origin: src.origin(&key),
+                    value,
+                    reason: format!("does not fit the schema: {}", one_line(e.message())),
+                    key,
+                }
+            })
+    }
+}
+
+/// The validation pass's checks of one value read from a [`RawScene`]: each names the key, and
+/// its message the value as written and who set it.
+struct Check<'a> {
     src: &'a Sourced,
 }
 
-impl Reader<'_> {
-    fn raw(&self, key: &str) -> Result<(toml::Value, Origin), ConfigError> {
-        let (_, _, default) = SCHEMA
-            .iter()
-            .find(|(k, _, _)| *k == key)
-            .expect("key is in SCHEMA");
-        match self.src.lookup(key) {
-            Some(v) => Ok((v.clone(), self.src.origin(key))),
-            None => match default {
-                Some(d) => Ok((parse_set_value(d), Origin::Default)),
-                None => Err(self.src.missing(key)),
+impl Check<'_> {
+    /// The refusal of `key`: its value as written (or its default) and its origin.
+    fn bad(&self, key: &str, reason: impl Into<String>) -> ConfigError {
+        let (value, origin) = match self.src.lookup(key) {
+            Some(v) => (show_value(v), self.src.origin(key)),
+            None => match schema_leaf(key).and_then(|(_, d)| d) {
+                Some(d) => (show_value(&parse_set_value(d)), Origin::Default),
+                None => ("<missing>".into(), self.src.file.clone()),
             },
-        }
-    }
-
-    fn bad(&self, key: &str, v: &toml::Value, o: Origin, reason: impl Into<String>) -> ConfigError {
+        };
         ConfigError {
-            origin: o,
+            origin,
             key: key.into(),
-            value: show_value(v),
+            value,
             reason: reason.into(),
         }
     }
 
-    fn f64(&self, key: &str) -> Result<(f64, toml::Value, Origin), ConfigError> {
-        let (v, o) = self.raw(key)?;
-        let x = match &v {
-            toml::Value::Float(x) => *x,
-            toml::Value::Integer(i) => *i as f64,
-            _ => return Err(self.bad(key, &v, o, "expected a number")),
-        };
+    /// The value, or the error for a required key nothing gave.
+    fn given<T>(&self, key: &str, v: Option<T>) -> Result<T, ConfigError> {
+        v.ok_or_else(|| self.src.missing(key))
+    }
+
+    fn number(&self, key: &str, v: Option<f64>) -> Result<f64, ConfigError> {
+        let x = self.given(key, v)?;
         if !x.is_finite() {
-            return Err(self.bad(key, &v, o, "must be a finite number"));
+            return Err(self.bad(key, "must be a finite number"));
         }
-        Ok((x, v, o))
+        Ok(x)
     }
 
-    fn positive(&self, key: &str) -> Result<f64, ConfigError> {
-        let (x, v, o) = self.f64(key)?;
+    fn positive(&self, key: &str, v: Option<f64>) -> Result<f64, ConfigError> {
+        let x = self.number(key, v)?;
         if x <= 0.0 {
-            return Err(self.bad(key, &v, o, "must be > 0"));
+            return Err(self.bad(key, "must be > 0"));
         }
         Ok(x)
     }
 
-    fn non_negative(&self, key: &str) -> Result<f64, ConfigError> {
-        let (x, v, o) = self.f64(key)?;
+    fn non_negative(&self, key: &str, v: Option<f64>) -> Result<f64, ConfigError> {
+        let x = self.number(key, v)?;
         if x < 0.0 {
-            return Err(self.bad(key, &v, o, "must be >= 0"));
+            return Err(self.bad(key, "must be >= 0"));
         }
         Ok(x)
     }
 
-    fn int(&self, key: &str, min: u64, max: u64) -> Result<u64, ConfigError> {
-        let (v, o) = self.raw(key)?;
-        let i = match &v {
-            toml::Value::Integer(i) => *i,
-            _ => return Err(self.bad(key, &v, o, "expected an integer")),
-        };
+    fn int(&self, key: &str, v: Option<i64>, min: u64, max: u64) -> Result<u64, ConfigError> {
+        let i = self.given(key, v)?;
         if i < 0 || (i as u64) < min || (i as u64) > max {
-            return Err(self.bad(key, &v, o, format!("must be an integer in [{min}, {max}]")));
+            return Err(self.bad(key, format!("must be an integer in [{min}, {max}]")));
         }
         Ok(i as u64)
     }
 
-    fn bool(&self, key: &str) -> Result<bool, ConfigError> {
-        let (v, o) = self.raw(key)?;
-        v.as_bool()
-            .ok_or_else(|| self.bad(key, &v, o, "expected true or false"))
-    }
-
-    fn string(&self, key: &str) -> Result<String, ConfigError> {
-        let (v, o) = self.raw(key)?;
-        match v.as_str() {
-            Some(s) if !s.is_empty() => Ok(s.to_string()),
-            _ => Err(self.bad(key, &v, o, "expected a non-empty string")),
+    fn string(&self, key: &str, v: Option<String>) -> Result<String, ConfigError> {
+        match self.given(key, v)? {
+            s if !s.is_empty() => Ok(s),
+            _ => Err(self.bad(key, "expected a non-empty string")),
         }
     }
 }
@@ -745,19 +905,20 @@ impl Scene {
         // Then what a `--set KEY={...}` dropped from the table it replaced.
         src.check_table_sets()?;
 
-        let r = Reader { src: &src };
-        let count = r.int("particles.count", 1, MAX_PARTICLES)? as usize;
-        let density = r.positive("particles.density")?;
-        let mean = r.positive("particles.radius.mean")?;
-        let std = r.non_negative("particles.radius.std")?;
-        let min = r.positive("particles.radius.min")?;
-        let max = r.positive("particles.radius.max")?;
+        // The accepted table, deserialised into the raw sections; then the one validation pass.
+        let raw = RawScene::of(&src)?;
+        let c = Check { src: &src };
+        let p = raw.particles;
+        let rd = p.radius;
+        let count = c.int("particles.count", p.count, 1, MAX_PARTICLES)? as usize;
+        let density = c.positive("particles.density", p.density)?;
+        let mean = c.positive("particles.radius.mean", rd.mean)?;
+        let std = c.non_negative("particles.radius.std", rd.std)?;
+        let min = c.positive("particles.radius.min", rd.min)?;
+        let max = c.positive("particles.radius.max", rd.max)?;
         if min > max {
-            let (_, v, o) = r.f64("particles.radius.min")?;
-            return Err(r.bad(
+            return Err(c.bad(
                 "particles.radius.min",
-                &v,
-                o,
                 format!("must not exceed particles.radius.max = {max}"),
             ));
         }
@@ -767,48 +928,49 @@ impl Scene {
             min,
             max,
         };
+        let k = raw.contact;
         let contact = CundallStrack {
-            k_n: r.positive("contact.k_n")?,
-            k_s: r.non_negative("contact.k_s")?,
-            gamma_n: r.non_negative("contact.gamma_n")?,
-            mu: r.non_negative("contact.mu")?,
-            shear_truncation: r.bool("contact.shear_truncation")?,
-            onset_correction: r.bool("contact.onset_correction")?,
+            k_n: c.positive("contact.k_n", k.k_n)?,
+            k_s: c.non_negative("contact.k_s", k.k_s)?,
+            gamma_n: c.non_negative("contact.gamma_n", k.gamma_n)?,
+            mu: c.non_negative("contact.mu", k.mu)?,
+            shear_truncation: c.given("contact.shear_truncation", k.shear_truncation)?,
+            onset_correction: c.given("contact.onset_correction", k.onset_correction)?,
         };
+        let b = raw.geometry;
         let geometry = BoxGeom {
-            width: r.positive("box.width")?,
-            height: r.positive("box.height")?,
-            gravity: r.non_negative("box.gravity")?,
+            width: c.positive("box.width", b.width)?,
+            height: c.positive("box.height", b.height)?,
+            gravity: c.non_negative("box.gravity", b.gravity)?,
         };
         let drive = Drive {
-            amplitude: r.non_negative("drive.amplitude")?,
-            frequency: r.positive("drive.frequency")?,
+            amplitude: c.non_negative("drive.amplitude", raw.drive.amplitude)?,
+            frequency: c.positive("drive.frequency", raw.drive.frequency)?,
         };
+        let u = raw.run;
         let run = RunParams {
-            dt: r.positive("run.dt")?,
-            seed: r.int("run.seed", 0, i64::MAX as u64)?,
-            relax_steps: r.int("run.relax_steps", 0, 1 << 40)?,
-            warmup_cycles: r.int("run.warmup_cycles", 0, 1 << 30)?,
-            measure_cycles: r.int("run.measure_cycles", 1, 1 << 30)?,
-            samples_per_cycle: r.int("run.samples_per_cycle", 1, 1 << 20)?,
-            skin: r.positive("run.skin")?,
-            integrator: match r.string("run.integrator")?.as_str() {
+            dt: c.positive("run.dt", u.dt)?,
+            seed: c.int("run.seed", u.seed, 0, i64::MAX as u64)?,
+            relax_steps: c.int("run.relax_steps", u.relax_steps, 0, 1 << 40)?,
+            warmup_cycles: c.int("run.warmup_cycles", u.warmup_cycles, 0, 1 << 30)?,
+            measure_cycles: c.int("run.measure_cycles", u.measure_cycles, 1, 1 << 30)?,
+            samples_per_cycle: c.int("run.samples_per_cycle", u.samples_per_cycle, 1, 1 << 20)?,
+            skin: c.positive("run.skin", u.skin)?,
+            integrator: match c.string("run.integrator", u.integrator)?.as_str() {
                 "gear5" => crate::model::integrate::Integrator::Gear5,
                 "verlet" => crate::model::integrate::Integrator::VelocityVerlet,
-                _ => {
-                    let (v, o) = r.raw("run.integrator")?;
-                    return Err(r.bad("run.integrator", &v, o, "expected \"gear5\" or \"verlet\""));
-                }
+                _ => return Err(c.bad("run.integrator", "expected \"gear5\" or \"verlet\"")),
             },
-            max_overlap: r.positive("run.max_overlap")?,
-            checkpoint_every: r.int("run.checkpoint_every", 0, 1 << 30)?,
-            checkpoint_minutes: r.positive("run.checkpoint_minutes")?,
+            max_overlap: c.positive("run.max_overlap", u.max_overlap)?,
+            checkpoint_every: c.int("run.checkpoint_every", u.checkpoint_every, 0, 1 << 30)?,
+            checkpoint_minutes: c.positive("run.checkpoint_minutes", u.checkpoint_minutes)?,
         };
-        let y_max = r.non_negative("output.y_max")?;
+        let o = raw.output;
+        let y_max = c.non_negative("output.y_max", o.y_max)?;
         let output = OutputParams {
-            path: PathBuf::from(r.string("output.path")?),
-            y_bins: r.int("output.y_bins", 0, 1 << 16)? as usize,
-            phase_bins: r.int("output.phase_bins", 1, 1 << 16)? as usize,
+            path: PathBuf::from(c.string("output.path", o.path)?),
+            y_bins: c.int("output.y_bins", o.y_bins, 0, 1 << 16)? as usize,
+            phase_bins: c.int("output.phase_bins", o.phase_bins, 1, 1 << 16)? as usize,
             y_max: (y_max > 0.0).then_some(y_max),
         };
 
@@ -816,57 +978,45 @@ impl Scene {
         let mem = MemoryEstimate::of(count, &radius, run.skin, &output, &run);
         let machine = if ran { None } else { machine_memory() };
         if let Err((key, reason)) = mem.check(machine) {
-            let (v, o) = r.raw(key)?;
-            return Err(r.bad(key, &v, o, reason));
+            return Err(c.bad(key, reason));
         }
         if let Err(reason) = radius.check_mass(count) {
-            let (_, v, o) = r.f64("particles.radius.mean")?;
-            return Err(r.bad("particles.radius.mean", &v, o, reason));
+            return Err(c.bad("particles.radius.mean", reason));
         }
         // The smallest and largest disks must have a usable mass (1/m and 1/I enter the step).
         for (a, which) in [(radius.smallest(), "smallest"), (max, "largest")] {
             let m = density * std::f64::consts::PI * a * a;
             let inv_inertia = 2.0 / (m * a * a);
             if !(m.is_finite() && m > 0.0 && inv_inertia.is_finite()) {
-                let (_, v, o) = r.f64("particles.density")?;
-                return Err(r.bad(
+                return Err(c.bad(
                     "particles.density",
-                    &v,
-                    o,
                     format!(
                         "the {which} disk (a = {a:e} cm) has mass {m:e} g and 1/I = {inv_inertia:e} 1/(g cm^2): not positive finite numbers"
                     ),
                 ));
             }
         }
+        let h = raw.theory;
         let theory = TheoryParams {
-            t: r.positive("theory.t")?,
-            q: r.positive("theory.q")?,
-            r: r.positive("theory.r")?,
+            t: c.positive("theory.t", h.t)?,
+            q: c.positive("theory.q", h.q)?,
+            r: c.positive("theory.r", h.r)?,
             gamma: {
-                let (x, _, _) = r.f64("theory.gamma")?;
+                let x = c.number("theory.gamma", h.gamma)?;
                 (x >= 0.0).then_some(x)
             },
             e_w: {
-                let (x, v, o) = r.f64("theory.e_w")?;
+                let x = c.number("theory.e_w", h.e_w)?;
                 if x >= 1.0 {
-                    return Err(r.bad(
-                        "theory.e_w",
-                        &v,
-                        o,
-                        "must be < 1 (or < 0: from the contact law)",
-                    ));
+                    return Err(c.bad("theory.e_w", "must be < 1 (or < 0: from the contact law)"));
                 }
                 (x >= 0.0).then_some(x)
             },
-            a: r.positive("theory.a")?,
+            a: c.positive("theory.a", h.a)?,
         };
         if theory.gamma == Some(0.0) {
-            let (_, v, o) = r.f64("theory.gamma")?;
-            return Err(r.bad(
+            return Err(c.bad(
                 "theory.gamma",
-                &v,
-                o,
                 "must be > 0 (or < 0: 1 - e^2 from the contact law)",
             ));
         }
@@ -874,11 +1024,8 @@ impl Scene {
         // Cross-key checks: geometry the engine relies on.
         let cell = 2.0 * max + run.skin;
         if geometry.width < 2.0 * cell {
-            let (_, v, o) = r.f64("box.width")?;
-            return Err(r.bad(
+            return Err(c.bad(
                 "box.width",
-                &v,
-                o,
                 format!(
                     "must be at least 2*(2*radius.max + run.skin) = {:.4} cm so each pair has one periodic image",
                     2.0 * cell
@@ -886,20 +1033,14 @@ impl Scene {
             ));
         }
         if run.skin > 2.0 * max {
-            let (_, v, o) = r.f64("run.skin")?;
-            return Err(r.bad(
+            return Err(c.bad(
                 "run.skin",
-                &v,
-                o,
                 format!("must not exceed 2*radius.max = {}", 2.0 * max),
             ));
         }
         if 2.0 * drive.amplitude >= geometry.height {
-            let (_, v, o) = r.f64("drive.amplitude")?;
-            return Err(r.bad(
+            return Err(c.bad(
                 "drive.amplitude",
-                &v,
-                o,
                 format!(
                     "the plates' stroke 2A = {} cm must be smaller than box.height = {} cm",
                     2.0 * drive.amplitude,
@@ -909,11 +1050,8 @@ impl Scene {
         }
         let steps_per_sample = 1.0 / (drive.frequency * run.samples_per_cycle as f64 * run.dt);
         if steps_per_sample < 1.0 {
-            let (v, o) = r.raw("run.samples_per_cycle")?;
-            return Err(r.bad(
+            return Err(c.bad(
                 "run.samples_per_cycle",
-                &v,
-                o,
                 format!(
                     "one sample every {:.3} steps: needs at least one step per sample (lower it or run.dt)",
                     steps_per_sample
@@ -922,11 +1060,8 @@ impl Scene {
         }
         let band = insertion_band_height(count, &radius, geometry.width);
         if band + 4.0 * max + drive.amplitude >= geometry.height {
-            let (_, v, o) = r.f64("box.height")?;
-            return Err(r.bad(
+            return Err(c.bad(
                 "box.height",
-                &v,
-                o,
                 format!(
                     "the bed cannot be inserted: the insertion band needs {:.4} cm of height",
                     band + 4.0 * max + drive.amplitude
@@ -936,8 +1071,7 @@ impl Scene {
 
         let limit = DtLimit::of(density, &radius, &contact, run.integrator);
         if !ran && (limit.dt_max.is_nan() || run.dt > limit.dt_max) {
-            let (_, v, o) = r.f64("run.dt")?;
-            return Err(r.bad("run.dt", &v, o, limit.refusal(run.dt)));
+            return Err(c.bad("run.dt", limit.refusal(run.dt)));
         }
         let steps_per_cycle = 1.0 / (drive.frequency * run.dt);
         let cycles = (run.warmup_cycles + run.measure_cycles) as f64;
@@ -948,11 +1082,8 @@ impl Scene {
             } else {
                 "run.measure_cycles"
             };
-            let (v, o) = r.raw(key)?;
-            return Err(r.bad(
+            return Err(c.bad(
                 key,
-                &v,
-                o,
                 format!(
                     "the protocol would take {total_steps:.3e} steps ({steps_per_cycle:.3e} per cycle at run.dt = {:e} s), more than 2^53 (step counts and times stop being exact)",
                     run.dt
