@@ -108,6 +108,10 @@ fn reference() -> &'static [(String, Vec<u64>)] {
 /// runs change do not enter the fingerprint.
 fn interrupt_after(dir: &Path, out: &Path, ckpt: &Path, extra: &[&str], step: u64) {
     let scene = scene(&[]);
+    // A checkpoint left by the previous stop may already be past `step` (a stop lands at the
+    // next batch boundary after the signal): wait for one this child wrote, later than that, or
+    // the signal may come before the child has installed its handler.
+    let before = checkpoint::load(&scene, ckpt).map_or(0, |(st, _)| st.sim.steps);
     let mut child = grainbox_run(dir, out, extra).spawn().unwrap();
     let t = Instant::now();
     loop {
@@ -116,7 +120,7 @@ fn interrupt_after(dir: &Path, out: &Path, ckpt: &Path, extra: &[&str], step: u6
             panic!("the run ended ({status}) before its checkpoint reached step {step}: {err}");
         }
         if let Ok((st, _)) = checkpoint::load(&scene, ckpt) {
-            if st.sim.steps >= step {
+            if st.sim.steps >= step && st.sim.steps > before {
                 break;
             }
         }
