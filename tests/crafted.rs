@@ -573,7 +573,7 @@ fn file_of_a_live_swmr_writer_is_read_as_incomplete() {
     );
     run.wait_for_swmr_rows(200);
     let part = run.part.clone();
-    // Both library readers open it in SWMR mode, as incomplete.
+    // The reader opens it in SWMR mode, as incomplete.
     let r = grainbox::io::runfile::RunFile::open(&part).unwrap();
     assert!(!r.complete && r.being_written, "{:?}", r.notes());
     assert!(
@@ -582,9 +582,6 @@ fn file_of_a_live_swmr_writer_is_read_as_incomplete() {
         r.notes()
     );
     drop(r);
-    let f = grainbox::io::runfile::RunFile::open(&part).unwrap();
-    assert!(!f.complete && f.being_written);
-    drop(f);
 
     let o = grainbox_locking(&["analyze", s(&part)]);
     let (err, out) = (text(&o.stderr), text(&o.stdout));

@@ -165,34 +165,25 @@ pub(crate) fn open_hdf5(path: &Path) -> Result<Opened, String> {
              reads it without the lock"
         ));
     }
-    let held = locked(&low)
-        || low.contains("already open for write")
-        || low.contains("file is already open")
-        || low.contains("swmr");
-    if held {
-        let retry = match File::with_options().open_as(path, OpenMode::ReadSWMR) {
-            Ok(file) => return Ok(Opened { file, swmr: true }),
-            Err(e) => one_line(&e).to_lowercase(),
-        };
-        if locked(&low) || locked(&retry) {
-            return Err(BEING_WRITTEN.to_string());
-        }
-        return Err(
-            "marked as open for writing (by a process that has it open, or had it and was \
-             killed), and not readable in SWMR mode; if no process writes it, `h5clear -s` \
-             clears the mark"
-                .to_string(),
-        );
-    }
     if low.contains("signature") {
         return Err("not an HDF5 file".to_string());
     }
-    // A live SWMR writer's file can look truncated to a plain open (its end of allocation runs
-    // ahead of the bytes on disk between two flushes); SWMR read mode retries such reads.
-    if let Ok(file) = File::with_options().open_as(path, OpenMode::ReadSWMR) {
-        return Ok(Opened { file, swmr: true });
+    // Whatever else refused the plain open — a live writer's lock or its open-for-write mark, a
+    // killed SWMR writer's mark, or a live SWMR file that looks truncated between two flushes
+    // (its end of allocation runs ahead of the bytes on disk) — SWMR read mode may still read it.
+    let retry = match File::with_options().open_as(path, OpenMode::ReadSWMR) {
+        Ok(file) => return Ok(Opened { file, swmr: true }),
+        Err(e) => one_line(&e).to_lowercase(),
+    };
+    if locked(&low) || locked(&retry) {
+        return Err(BEING_WRITTEN.to_string());
     }
-    Err(if low.contains("truncated") || low.contains("eof") {
+    let marked = ["already open for write", "file is already open", "swmr"];
+    Err(if marked.iter().any(|m| low.contains(m)) {
+        "marked as open for writing (by a process that has it open, or had it and was killed), \
+         and not readable in SWMR mode; if no process writes it, `h5clear -s` clears the mark"
+            .to_string()
+    } else if low.contains("truncated") || low.contains("eof") {
         "truncated HDF5 file".to_string()
     } else {
         format!("cannot be opened as HDF5 (truncated or damaged?): {first}")
