@@ -399,9 +399,7 @@ fn guarded_output(file: &Path) -> PathBuf {
 fn open_rw_clearing(path: &Path) -> hdf5::Result<File> {
     fn access(p: &mut FileAccessBuilder) -> &mut FileAccessBuilder {
         // Earliest..V110: a file of the older 1.8 layout stays readable by what read it before.
-        p.libver_bounds(LibraryVersion::Earliest, LibraryVersion::V110)
-            .sieve_buf_size(0)
-            .fclose_degree(FileCloseDegree::Semi)
+        write_access(p).libver_bounds(LibraryVersion::Earliest, LibraryVersion::V110)
     }
     match File::with_options().with_fapl(access).open_rw(path) {
         Ok(f) => Ok(f),
