@@ -506,7 +506,7 @@ fn main() {
     // The packing: its smallest disks have the shortest contacts.
     let a_min = protocol::build(&base)
         .expect("insertion")
-        .p
+        .particles()
         .radius
         .iter()
         .cloned()

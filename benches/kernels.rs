@@ -39,8 +39,8 @@ fn bed(n: usize) -> Simulation {
     }
     let base = BASE.get_or_init(|| settled(1_000));
     let copies = n / 1_000;
-    let w = base.width;
-    let p = &base.p;
+    let w = base.width();
+    let p = base.particles();
     let (mut r, mut x, mut y) = (Vec::new(), Vec::new(), Vec::new());
     for c in 0..copies {
         for i in 0..p.len() {
@@ -49,7 +49,7 @@ fn bed(n: usize) -> Simulation {
             y.push(p.y.value(i));
         }
     }
-    let dt = base.dt;
+    let dt = base.dt();
     let mut tiled = Particles::disks(0.1, r, &x, &y, dt);
     for c in 0..copies {
         for i in 0..p.len() {
@@ -59,14 +59,14 @@ fn bed(n: usize) -> Simulation {
     }
     let mut sim = Simulation::new(
         tiled,
-        base.plates,
-        base.law,
+        *base.plates(),
+        *base.law(),
         w * copies as f64,
-        base.gravity,
+        base.gravity(),
         dt,
-        base.nb.skin,
+        base.neighbors().skin,
     );
-    sim.sort_every = 16;
+    sim.set_sort_every(16);
     // Let the tiles' Gear histories and shear springs settle into each other.
     for _ in 0..2_000 {
         sim.step();
@@ -131,11 +131,11 @@ fn bed_kernels(c: &mut Criterion) {
         let mut sim = bed(n);
         eprintln!(
             "N = {n}: {} Verlet pairs, {} in contact",
-            sim.nb.nbr().len(),
-            sim.nb.contacts().len()
+            sim.neighbors().nbr().len(),
+            sim.neighbors().contacts().len()
         );
         g.throughput(Throughput::Elements(n as u64));
-        let t = sim.time;
+        let t = sim.time();
         g.bench_with_input(BenchmarkId::new("forces", n), &n, |b, _| {
             b.iter(|| sim.forces(t))
         });

@@ -24,13 +24,13 @@ use common::{median, number, paper_scene};
 
 /// Median ns per particle of `forces` over `reps` evaluations, the states taken in turn.
 fn per_particle(states: &mut [Simulation], reps: usize, rounds: usize) -> f64 {
-    let n = states[0].p.len();
+    let n = states[0].particles().len();
     let mut t: Vec<f64> = (0..rounds)
         .map(|_| {
             let start = Instant::now();
             for r in 0..reps {
                 let s = &mut states[r % states.len()];
-                let time = s.time;
+                let time = s.time();
                 s.forces(time);
             }
             start.elapsed().as_secs_f64() * 1e9 / (reps * n) as f64
@@ -71,7 +71,7 @@ fn main() {
             .collect();
         println!(
             "N = {n}, {} listed pairs, K = {k}, one thread; ns per particle (median of {rounds}):",
-            sim.nb.nbr().len()
+            sim.neighbors().nbr().len()
         );
         println!(
             "  one state            {:6.1}",

@@ -29,7 +29,7 @@ fn settled(n: usize, relax: usize) -> Simulation {
     for _ in 0..2_000 {
         sim.step(); // one drive cycle at f = 100 Hz, dt = 5e-6 s
     }
-    sim.parallel_min = 0; // the pool's size alone decides
+    sim.set_parallel_min(0); // the pool's size alone decides
     sim
 }
 
@@ -72,7 +72,9 @@ fn main() {
             tb.push(per(t2));
             ratio.push(t1 / t2);
         }
-        let same = a.p == b.p && a.nb == b.nb && a.time == b.time;
+        let same = a.particles() == b.particles()
+            && a.neighbors() == b.neighbors()
+            && a.time() == b.time();
         let (lo, hi) = ratio
             .iter()
             .fold((f64::INFINITY, 0.0f64), |(l, h), &r| (l.min(r), h.max(r)));

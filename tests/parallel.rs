@@ -19,21 +19,21 @@ fn bed(n: usize) -> Simulation {
     let mut rng = grainbox::model::rng::Rng::new(scene.run.seed);
     let p = protocol::insert(&scene, &mut rng).expect("insertion");
     let mut sim = protocol::assemble(&scene, p);
-    sim.sort_every = 0;
+    sim.set_sort_every(0);
     // The plan's visits (the order of large beds, the only one that runs on several threads),
     // also at these test sizes.
-    sim.touching_first_from = 0;
+    sim.set_touching_first_from(0);
     sim
 }
 
 fn state_bits(sim: &Simulation) -> Vec<u64> {
-    let p = &sim.p;
+    let p = &sim.particles();
     [&p.x, &p.y, &p.theta]
         .iter()
         .flat_map(|g| g.r.iter().flatten().map(|v| v.to_bits()))
-        .chain(sim.nb.shear.iter().map(|v| v.to_bits()))
-        .chain(sim.nb.bottom_shear.iter().map(|v| v.to_bits()))
-        .chain(sim.nb.top_shear.iter().map(|v| v.to_bits()))
+        .chain(sim.neighbors().shear.iter().map(|v| v.to_bits()))
+        .chain(sim.neighbors().bottom_shear.iter().map(|v| v.to_bits()))
+        .chain(sim.neighbors().top_shear.iter().map(|v| v.to_bits()))
         .collect()
 }
 
@@ -43,7 +43,7 @@ fn state_bits(sim: &Simulation) -> Vec<u64> {
 fn parallel_pair_loop_is_bit_identical_to_serial() {
     let steps = 25_000; // long enough for the bed to land: pairs in contact, δs in play
     let mut serial = bed(1000);
-    serial.parallel_min = usize::MAX;
+    serial.set_parallel_min(usize::MAX);
     for _ in 0..steps {
         serial.step();
     }
@@ -54,21 +54,24 @@ fn parallel_pair_loop_is_bit_identical_to_serial() {
             .unwrap();
         let par = pool.install(|| {
             let mut sim = bed(1000);
-            sim.parallel_min = 0;
+            sim.set_parallel_min(0);
             for _ in 0..steps {
                 sim.step();
             }
             sim
         });
         assert!(
-            par.nb.contacts().len() > 100,
+            par.neighbors().contacts().len() > 100,
             "the bed should be in contact"
         );
         assert_eq!(state_bits(&serial), state_bits(&par), "{threads} threads");
-        assert_eq!(serial.bottom_force.to_bits(), par.bottom_force.to_bits());
+        assert_eq!(
+            serial.bottom_force().to_bits(),
+            par.bottom_force().to_bits()
+        );
         // (The blocks take their own plate contacts: the deepest one is still the serial one.)
-        assert!(par.bottom_force > 0.0, "the bed should rest on the plate");
-        let (a, b) = (serial.worst_overlap, par.worst_overlap);
+        assert!(par.bottom_force() > 0.0, "the bed should rest on the plate");
+        let (a, b) = (serial.worst_overlap(), par.worst_overlap());
         assert_eq!(
             (a.0.to_bits(), a.1),
             (b.0.to_bits(), b.1),
@@ -86,7 +89,7 @@ fn parallel_batches_are_bit_identical_alone_and_side_by_side() {
     let batches = 1_250; // 25,000 steps: the bed has landed
     let run = |parallel_min: usize| {
         let mut sim = bed(1000);
-        sim.parallel_min = parallel_min;
+        sim.set_parallel_min(parallel_min);
         for _ in 0..batches {
             sim.advance(20);
         }
@@ -94,7 +97,7 @@ fn parallel_batches_are_bit_identical_alone_and_side_by_side() {
     };
     let serial = run(usize::MAX);
     assert!(
-        serial.nb.contacts().len() > 100,
+        serial.neighbors().contacts().len() > 100,
         "the bed should be in contact"
     );
     let pool = rayon::ThreadPoolBuilder::new()
@@ -128,27 +131,40 @@ fn spatial_renumbering_keeps_forces_and_contacts() {
     for _ in 0..20_000 {
         sim.step();
     }
-    let t = sim.time;
+    let t = sim.time();
     let mut sorted = sim.clone();
     sorted.sort_spatially();
     sim.forces(t);
     sorted.forces(t);
-    let key = |s: &Simulation, i: usize| (s.p.x.value(i).to_bits(), s.p.y.value(i).to_bits());
+    let key = |s: &Simulation, i: usize| {
+        (
+            s.particles().x.value(i).to_bits(),
+            s.particles().y.value(i).to_bits(),
+        )
+    };
     let table = |s: &Simulation| {
-        let mut c: Vec<_> =
-            s.nb.contacts()
-                .iter()
-                .map(|c| {
-                    let (a, b) = (key(s, c.i as usize), key(s, c.j as usize));
-                    (a.min(b), a.max(b), c.shear)
-                })
-                .collect();
+        let mut c: Vec<_> = s
+            .neighbors()
+            .contacts()
+            .iter()
+            .map(|c| {
+                let (a, b) = (key(s, c.i as usize), key(s, c.j as usize));
+                (a.min(b), a.max(b), c.shear)
+            })
+            .collect();
         c.sort_by_key(|x| (x.0, x.1));
         c
     };
     let forces = |s: &Simulation| {
-        let mut f: Vec<_> = (0..s.p.len())
-            .map(|i| (key(s, i), s.p.fx[i], s.p.fy[i], s.p.torque[i]))
+        let mut f: Vec<_> = (0..s.particles().len())
+            .map(|i| {
+                (
+                    key(s, i),
+                    s.particles().fx[i],
+                    s.particles().fy[i],
+                    s.particles().torque[i],
+                )
+            })
             .collect();
         f.sort_by_key(|e| e.0);
         f
@@ -166,7 +182,7 @@ fn spatial_renumbering_keeps_forces_and_contacts() {
         );
     }
     let (fa, fb) = (forces(&sim), forces(&sorted));
-    let scale = sim.p.mass.iter().cloned().fold(0.0, f64::max) * 981.0;
+    let scale = sim.particles().mass.iter().cloned().fold(0.0, f64::max) * 981.0;
     for (a, b) in fa.iter().zip(&fb) {
         assert_eq!(a.0, b.0, "renumbering moved a particle");
         for (x, y) in [(a.1, b.1), (a.2, b.2), (a.3, b.3)] {
@@ -175,7 +191,9 @@ fn spatial_renumbering_keeps_forces_and_contacts() {
     }
     let sim = sorted;
     // Columns of cells left to right: x never steps back by more than a cell (< 0.5 cm).
-    let order: Vec<f64> = (0..sim.p.len()).map(|i| sim.p.x.value(i)).collect();
+    let order: Vec<f64> = (0..sim.particles().len())
+        .map(|i| sim.particles().x.value(i))
+        .collect();
     let back = order.windows(2).filter(|w| w[1] + 0.5 < w[0]).count();
     assert_eq!(back, 0, "particles are not in left-to-right column order");
 }

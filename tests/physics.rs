@@ -132,17 +132,17 @@ fn pp_impact(ai: f64, aj: f64, v0: f64, dt: f64, phase: f64) -> Impact {
     let law = paper_law();
     let mut sim = Simulation::new(p, fixed_plates(), law, 10.0, 0.0, dt, SKIN);
     let mut clock = ContactClock::default();
-    let overlap = |s: &Simulation| ai + aj - (s.p.x.value(1) - s.p.x.value(0));
+    let overlap = |s: &Simulation| ai + aj - (s.particles().x.value(1) - s.particles().x.value(0));
     clock.record(0.0, overlap(&sim), false);
     let mut after = 0;
     // After separation keep going until the Gear history has decayed and the velocities are free.
     while after < 200 {
         sim.step();
-        clock.record(sim.time, overlap(&sim), sim.p.fx[0] != 0.0);
+        clock.record(sim.time(), overlap(&sim), sim.particles().fx[0] != 0.0);
         if clock.end.is_some() {
             after += 1;
         }
-        assert!(sim.steps < 1_000_000, "no collision");
+        assert!(sim.steps() < 1_000_000, "no collision");
     }
     let (vi, _) = sim.velocity(0);
     let (vj, _) = sim.velocity(1);
@@ -174,20 +174,20 @@ fn pw_impact(a: f64, v0: f64, dt: f64, phase: f64, drive: Option<(f64, f64)>) ->
     if drive.is_some() {
         sim.start_drive();
     }
-    let overlap = |s: &Simulation| a - (s.p.y.value(0) - s.plates.bottom(s.time).0);
+    let overlap = |s: &Simulation| a - (s.particles().y.value(0) - s.plates().bottom(s.time()).0);
     let mut clock = ContactClock::default();
     clock.record(0.0, overlap(&sim), false);
     let mut after = 0;
     while after < 200 {
         sim.step();
-        clock.record(sim.time, overlap(&sim), sim.bottom_force != 0.0);
+        clock.record(sim.time(), overlap(&sim), sim.bottom_force() != 0.0);
         if clock.end.is_some() {
             after += 1;
         }
-        assert!(sim.steps < 1_000_000, "no collision");
+        assert!(sim.steps() < 1_000_000, "no collision");
     }
-    let (_, vb_on) = sim.plates.bottom(clock.start.unwrap());
-    let (_, vb_off) = sim.plates.bottom(clock.end.unwrap());
+    let (_, vb_on) = sim.plates().bottom(clock.start.unwrap());
+    let (_, vb_off) = sim.plates().bottom(clock.end.unwrap());
     let (_, vy) = sim.velocity(0);
     let imp = Impact {
         e: -(vy - vb_off) / (-v0 - vb_on),
@@ -382,9 +382,9 @@ fn oblique_wall_impact(top: bool, vx: f64, vy: f64) -> (f64, f64, f64, Collision
     let truth = Collision::of(&paper_law(), p.mass[0]);
     let mut sim = Simulation::new(p, plates, paper_law(), 10.0, 0.0, DT, SKIN);
     let overlap = |s: &Simulation| {
-        let y = s.p.y.value(0);
+        let y = s.particles().y.value(0);
         if top {
-            A - (s.plates.height - y)
+            A - (s.plates().height - y)
         } else {
             A - y
         }
@@ -394,11 +394,11 @@ fn oblique_wall_impact(top: bool, vx: f64, vy: f64) -> (f64, f64, f64, Collision
     let mut after = 0;
     while after < 100 {
         sim.step();
-        clock.record(sim.time, overlap(&sim), false);
+        clock.record(sim.time(), overlap(&sim), false);
         if clock.end.is_some() {
             after += 1;
         }
-        assert!(sim.steps < 100_000, "no collision");
+        assert!(sim.steps() < 100_000, "no collision");
     }
     let (vx1, vy1) = sim.velocity(0);
     (-vy1 / vy0, vx1 - vx, A * sim.spin(0), truth)
@@ -444,18 +444,18 @@ fn oblique_wall_impact_friction() {
 /// Overlaps of every pair (minimum image in x) and of every disk with the bottom plate, in a
 /// fixed order: pairs (i < j) first, then plates.
 fn overlaps(sim: &Simulation) -> Vec<f64> {
-    let p = &sim.p;
+    let p = &sim.particles();
     let n = p.len();
     let mut out = Vec::new();
     for i in 0..n {
         for j in i + 1..n {
             let mut dx = p.x.value(i) - p.x.value(j);
-            dx -= sim.width * (dx / sim.width).round();
+            dx -= sim.width() * (dx / sim.width()).round();
             let dy = p.y.value(i) - p.y.value(j);
             out.push(p.radius[i] + p.radius[j] - (dx * dx + dy * dy).sqrt());
         }
     }
-    let (yb, _) = sim.plates.bottom(sim.time);
+    let (yb, _) = sim.plates().bottom(sim.time());
     for i in 0..n {
         out.push(p.radius[i] - (p.y.value(i) - yb));
     }
@@ -582,7 +582,7 @@ fn sliding_disk(v0: f64, truncation: bool, t_end: f64) -> Vec<(f64, f64, f64)> {
     let mut trace = Vec::with_capacity(steps);
     for _ in 0..steps {
         sim.step();
-        trace.push((sim.time, sim.velocity(0).0, A * sim.spin(0)));
+        trace.push((sim.time(), sim.velocity(0).0, A * sim.spin(0)));
     }
     trace
 }
@@ -698,7 +698,7 @@ fn free_fall_is_exact() {
         sim.step();
         let t = n as f64 * DT;
         let y = y0 + vy * t - 0.5 * G * t * t;
-        worst = worst.max((sim.p.y.value(0) - y).abs());
+        worst = worst.max((sim.particles().y.value(0) - y).abs());
     }
     let t = steps as f64 * DT;
     let y = y0 + vy * t - 0.5 * G * t * t;
@@ -706,9 +706,9 @@ fn free_fall_is_exact() {
     eprintln!(
         "free fall: t = {t} s: y − exact = {:+.2e} cm (worst over the run {worst:.2e}), \
          v_y − exact = {:+.2e} cm/s, x − exact = {:+.2e}, ω − 7 = {:+.2e}",
-        sim.p.y.value(0) - y,
+        sim.particles().y.value(0) - y,
         vyn - (vy - G * t),
-        sim.p.x.value(0) - (x0 + vx * t),
+        sim.particles().x.value(0) - (x0 + vx * t),
         sim.spin(0) - 7.0
     );
     assert!(
@@ -719,10 +719,10 @@ fn free_fall_is_exact() {
         (vyn - (vy - G * t)).abs() < 1e-12 * vy.abs().max(G * t),
         "v_y = {vyn}"
     );
-    assert!((sim.p.x.value(0) - (x0 + vx * t)).abs() < 1e-12 * 10.0);
+    assert!((sim.particles().x.value(0) - (x0 + vx * t)).abs() < 1e-12 * 10.0);
     assert!((vxn - vx).abs() < 1e-12 * vx);
     assert!((sim.spin(0) - 7.0).abs() < 1e-12 * 7.0);
-    assert!((sim.time - t).abs() < 1e-12 * t);
+    assert!((sim.time() - t).abs() < 1e-12 * t);
 }
 
 /// Forces [fx, fy, torque] on both disks of an overlapping pair after one force evaluation. Disk 0
@@ -736,10 +736,10 @@ fn pair_forces(width: f64, x0: f64, angle: f64, shear: f64) -> [f64; 6] {
     p.set_motion(0, 3.0, -1.0, 40.0, 0.0, 0.0, DT);
     p.set_motion(1, -2.0, 0.5, -25.0, 0.0, 0.0, DT);
     let mut sim = Simulation::new(p, fixed_plates(), paper_law(), width, 0.0, DT, SKIN);
-    assert_eq!(sim.nb.nbr(), [1], "the pair must be listed");
-    sim.nb.shear[0] = shear;
-    sim.forces(sim.time);
-    let p = &sim.p;
+    assert_eq!(sim.neighbors().nbr(), [1], "the pair must be listed");
+    sim.pair_shear_mut()[0] = shear;
+    sim.forces(sim.time());
+    let p = &sim.particles();
     [p.fx[0], p.fy[0], p.torque[0], p.fx[1], p.fy[1], p.torque[1]]
 }
 
@@ -798,11 +798,11 @@ fn drifting_collision(x_start: f64) -> (Vec<[f64; 8]>, u64) {
     p.set_motion(0, 100.0 + 4.0, 3.0, 30.0, 0.0, 0.0, DT);
     p.set_motion(1, 100.0 - 4.0, -3.0, -10.0, 0.0, 0.0, DT);
     let mut sim = Simulation::new(p, fixed_plates(), paper_law(), w, 0.0, DT, SKIN);
-    let builds = sim.nb.builds;
+    let builds = sim.neighbors().builds;
     let mut out = Vec::new();
     for _ in 0..400 {
         sim.step();
-        let p = &sim.p;
+        let p = &sim.particles();
         let mut dx = p.x.value(1) - p.x.value(0);
         dx -= w * (dx / w).round();
         let (v0, v1) = (sim.velocity(0), sim.velocity(1));
@@ -817,8 +817,8 @@ fn drifting_collision(x_start: f64) -> (Vec<[f64; 8]>, u64) {
             sim.spin(1),
         ]);
     }
-    assert!(sim.trouble.is_none(), "{:?}", sim.trouble);
-    (out, sim.nb.builds - builds)
+    assert!(sim.trouble().is_none(), "{:?}", sim.trouble());
+    (out, sim.neighbors().builds - builds)
 }
 
 /// Truth: periodic in x, so a collision is a function of the relative motion only — the same
@@ -864,7 +864,7 @@ fn collision_across_the_boundary_follows_the_mid_box_one() {
 
 /// Full state (x, y, θ and their rates) of every particle.
 fn snapshot(sim: &Simulation) -> Vec<f64> {
-    let p = &sim.p;
+    let p = &sim.particles();
     let mut out = Vec::new();
     for g in [&p.x, &p.y, &p.theta] {
         out.extend_from_slice(&g.r[0]);
@@ -896,22 +896,23 @@ fn shear_history_survives_rebuild() {
     let mut plain = stacked_pair(SKIN);
     let mut forced = stacked_pair(SKIN);
     let mut small_skin = stacked_pair(1e-4);
-    let builds0 = small_skin.nb.builds;
+    let builds0 = small_skin.neighbors().builds;
     let mut checked = 0;
     for n in 0..steps {
         plain.step();
         forced.step();
         small_skin.step();
-        let before = forced.nb.contacts();
-        let plate_before = forced.nb.bottom_shear.clone();
+        let before = forced.neighbors().contacts();
+        let plate_before = forced.neighbors().bottom_shear.clone();
         forced.rebuild();
         assert_eq!(
-            forced.nb.contacts(),
+            forced.neighbors().contacts(),
             before,
             "step {n}: rebuild changed the contact table"
         );
         assert_eq!(
-            forced.nb.bottom_shear, plate_before,
+            forced.neighbors().bottom_shear,
+            plate_before,
             "step {n}: rebuild changed plate δs"
         );
         let s = snapshot(&plain);
@@ -925,15 +926,18 @@ fn shear_history_survives_rebuild() {
             s,
             "step {n}: a small skin changed the trajectory"
         );
-        assert_eq!(small_skin.nb.contacts(), plain.nb.contacts());
+        assert_eq!(
+            small_skin.neighbors().contacts(),
+            plain.neighbors().contacts()
+        );
         if n % 100 == 99 {
             // The pair (0, 1) is in contact with a non-zero, elastic (uncapped) δs, and so is the
             // lower disk with the plate.
             assert_eq!(before.len(), 1, "step {n}: contacts {before:?}");
             let c = before[0];
             assert_eq!((c.i, c.j), (0, 1));
-            let dy = forced.p.y.value(1) - forced.p.y.value(0);
-            let dx = forced.p.x.value(1) - forced.p.x.value(0);
+            let dy = forced.particles().y.value(1) - forced.particles().y.value(0);
+            let dx = forced.particles().x.value(1) - forced.particles().x.value(0);
             let f_n = K_N * (2.0 * A - dx.hypot(dy)); // normal velocity is ~0: dashpot negligible
             assert!(
                 c.shear != 0.0 && K_S * c.shear.abs() < 0.9 * MU * f_n,
@@ -944,12 +948,13 @@ fn shear_history_survives_rebuild() {
             checked += 1;
         }
     }
-    let auto_builds = small_skin.nb.builds - builds0;
-    let c = plain.nb.contacts()[0];
+    let auto_builds = small_skin.neighbors().builds - builds0;
+    let c = plain.neighbors().contacts()[0];
     eprintln!(
         "rebuild: {steps} steps bit-identical with {steps} forced rebuilds and with {auto_builds} \
          automatic rebuilds (skin 1e-4); final pair δs = {:.3e} cm, plate δs = {:.3e} cm",
-        c.shear, plain.nb.bottom_shear[0]
+        c.shear,
+        plain.neighbors().bottom_shear[0]
     );
     assert_eq!(checked, steps / 100);
     assert!(
@@ -960,8 +965,8 @@ fn shear_history_survives_rebuild() {
 
 /// Vertical momentum of all particles, g cm/s.
 fn momentum_y(sim: &Simulation) -> f64 {
-    (0..sim.p.len())
-        .map(|i| sim.p.mass[i] * sim.velocity(i).1)
+    (0..sim.particles().len())
+        .map(|i| sim.particles().mass[i] * sim.velocity(i).1)
         .sum()
 }
 
@@ -981,7 +986,7 @@ fn static_bed_pressure_equals_weight() {
     assert!(scene.drive.amplitude > 0.0 && scene.geometry.gravity == G);
     let mut sim = grainbox::run::protocol::build(&scene).expect("insertion");
     let speed = |sim: &Simulation| {
-        (0..sim.p.len())
+        (0..sim.particles().len())
             .map(|i| sim.velocity(i).0.hypot(sim.velocity(i).1))
             .fold(0.0, f64::max)
     };
@@ -992,29 +997,32 @@ fn static_bed_pressure_equals_weight() {
         }
         relax += 10_000;
     }
-    assert!(sim.plates.drive_start.is_none(), "plates must stay fixed");
+    assert!(sim.plates().drive_start.is_none(), "plates must stay fixed");
     let v_max = speed(&sim);
     let p0 = momentum_y(&sim);
     let mut sum = 0.0;
     for _ in 0..avg {
         sim.step();
-        sum += sim.bottom_force;
+        sum += sim.bottom_force();
     }
     let dp = momentum_y(&sim) - p0;
     let w = scene.geometry.width;
-    let weight = sim.p.total_mass() * G / w;
+    let weight = sim.particles().total_mass() * G / w;
     let pressure = sum / avg as f64 / w;
-    let t_avg = avg as f64 * sim.dt;
+    let t_avg = avg as f64 * sim.dt();
     let inertial = dp / (t_avg * weight * w);
     eprintln!(
         "static bed: N = {}, relaxed {relax} steps (max speed {v_max:.2e} cm/s), averaged over \
          {avg} steps: p_o = {pressure:.4} dyn/cm, M g/W = {weight:.4} dyn/cm, ratio {:.7}; \
          ΔP/(T M g) = {inertial:+.2e}, momentum-balance residual {:+.1e}",
-        sim.p.len(),
+        sim.particles().len(),
         pressure / weight,
         pressure / weight - 1.0 - inertial
     );
-    assert!(sim.nb.top.is_empty(), "the top plate must be out of reach");
+    assert!(
+        sim.neighbors().top.is_empty(),
+        "the top plate must be out of reach"
+    );
     assert!(
         v_max < 0.5,
         "the bed is not at rest: max speed {v_max} cm/s"

@@ -22,13 +22,13 @@ fn a_large_bed_starts_in_spatial_order() {
     for (n, w, sorted) in [("2000", "20.0", true), ("500", "5.0", false)] {
         let scene = quick(&[&format!("particles.count={n}"), &format!("box.width={w}")]);
         let sim = protocol::build(&scene).unwrap();
-        let p = &sim.p;
+        let p = &sim.particles();
         let a_max = p.radius.iter().cloned().fold(0.0, f64::max);
         let order = grainbox::engine::neighbor::spatial_order(
             &p.x.r[0],
             &p.y.r[0],
-            sim.width,
-            2.0 * a_max + sim.nb.skin,
+            sim.width(),
+            2.0 * a_max + sim.neighbors().skin,
         );
         let in_order = order.iter().enumerate().all(|(k, &i)| i as usize == k);
         assert_eq!(in_order, sorted, "N = {n}");
@@ -41,7 +41,7 @@ fn insertion_scales_with_n_over_w_and_never_overlaps() {
     for (n, w) in [("100", "1.0"), ("10000", "100.0")] {
         let scene = quick(&[&format!("particles.count={n}"), &format!("box.width={w}")]);
         let sim = protocol::build(&scene).unwrap();
-        let p = &sim.p;
+        let p = &sim.particles();
         let w = scene.geometry.width;
         assert_eq!(p.len(), scene.particles.count);
         // Every listed pair (the Verlet table is checked against brute force in its unit test),
@@ -53,8 +53,8 @@ fn insertion_scales_with_n_over_w_and_never_overlaps() {
             assert!(a >= scene.particles.radius.min && a <= scene.particles.radius.max);
         }
         for i in 0..p.len() {
-            for k in sim.nb.start()[i] as usize..sim.nb.start()[i + 1] as usize {
-                let j = sim.nb.nbr()[k] as usize;
+            for k in sim.neighbors().start()[i] as usize..sim.neighbors().start()[i + 1] as usize {
+                let j = sim.neighbors().nbr()[k] as usize;
                 let dx = min_image(p.x.value(i) - p.x.value(j), w);
                 let dy = p.y.value(i) - p.y.value(j);
                 assert!(
@@ -109,7 +109,7 @@ fn top_plate_is_free_when_far_and_stops_particles_when_near() {
     for _ in 0..2000 {
         sim.step();
     }
-    assert!(sim.nb.top.is_empty());
+    assert!(sim.neighbors().top.is_empty());
 
     // Strong shaking (Γ ≈ 40) in a 3 cm box with a thin bed of 20 disks.
     let scene = quick(&[
@@ -123,12 +123,12 @@ fn top_plate_is_free_when_far_and_stops_particles_when_near() {
     let mut touched = 0;
     for _ in 0..100_000 {
         sim.step();
-        if sim.top_force < 0.0 {
+        if sim.top_force() < 0.0 {
             touched += 1;
         }
-        let (yb, _) = sim.plates.bottom(sim.time);
-        for i in 0..sim.p.len() {
-            let y = sim.p.y.value(i);
+        let (yb, _) = sim.plates().bottom(sim.time());
+        for i in 0..sim.particles().len() {
+            let y = sim.particles().y.value(i);
             assert!(
                 y < scene.geometry.height + yb,
                 "disk {i} passed through the top plate"

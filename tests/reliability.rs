@@ -163,8 +163,8 @@ fn resume_is_bit_identical(scene: &Scene) {
     assert_eq!(bits(&done.samples), bits(&reference.samples));
     assert_eq!(bits(&sink.samples), bits(&reference.samples));
     assert_eq!(field_bits(&done), field_bits(&reference));
-    assert_eq!(done.sim.p, reference.sim.p);
-    assert_eq!(done.sim.nb, reference.sim.nb);
+    assert_eq!(done.sim.particles(), reference.sim.particles());
+    assert_eq!(done.sim.neighbors(), reference.sim.neighbors());
     assert_eq!(done.summary, reference.summary);
 }
 
@@ -174,14 +174,14 @@ fn resume_is_bit_identical(scene: &Scene) {
 fn checkpoint_round_trip_is_byte_identical() {
     let scene = short_scene();
     let mut sim = protocol::build(&scene).unwrap();
-    sim.ledger = Some(Default::default());
+    sim.keep_ledger();
     let bytes = interrupt(&scene, RunState::fresh(sim), Phase::Measure, 2);
     let (st, wall) = checkpoint::decode(&scene, &bytes, Path::new("x")).unwrap();
     assert!(
-        st.sim.nb.shear.iter().any(|&s| s != 0.0),
+        st.sim.neighbors().shear.iter().any(|&s| s != 0.0),
         "contacts carry δs"
     );
-    assert!(st.sim.ledger.is_some() && st.observer.is_some());
+    assert!(st.sim.ledger().is_some() && st.observer.is_some());
     assert_eq!(checkpoint::encode(&scene, &st, wall), bytes);
 }
 
@@ -227,8 +227,8 @@ fn output_is_bit_identical_on_one_and_two_threads() {
             .unwrap();
         pool.install(|| {
             let mut sim = protocol::build(&scene).unwrap();
-            sim.parallel_min = 0;
-            sim.touching_first_from = 0; // the order that runs on several threads
+            sim.set_parallel_min(0);
+            sim.set_touching_first_from(0); // the order that runs on several threads
             protocol::run(&scene, sim, &mut Memory::default(), &mut Silent).unwrap()
         })
     };
@@ -400,7 +400,7 @@ fn wait_for_step(child: &mut Child, out: &Path, step: u64) -> bool {
             return false;
         }
         if let Ok((st, _)) = checkpoint::load(&scene, &ckpt) {
-            if st.sim.steps >= step {
+            if st.sim.steps() >= step {
                 return true;
             }
         }
@@ -644,14 +644,14 @@ fn fused_batches_equal_plain_steps() {
             &format!("contact.mu={mu}"),
         ]);
         let mut a = protocol::build(&scene).unwrap();
-        a.touching_first_from = 0; // the order that runs on several threads
+        a.set_touching_first_from(0); // the order that runs on several threads
         for _ in 0..3000 {
             a.step(); // the bed still falls: many rebuilds below
         }
         a.start_drive();
         let mut b = a.clone();
-        b.parallel_min = 0;
-        let builds = a.nb.builds;
+        b.set_parallel_min(0);
+        let builds = a.neighbors().builds;
         for _ in 0..5000 {
             a.step();
         }
@@ -666,12 +666,15 @@ fn fused_batches_equal_plain_steps() {
             two.install(|| batches(&mut b));
         }
         let case = format!("mu = {mu}, {threads} thread(s)");
-        assert!(a.nb.builds > builds + 10, "too few rebuilds to test");
-        assert_eq!(a.steps, b.steps);
-        assert_eq!(a.time.to_bits(), b.time.to_bits());
-        assert_eq!(a.bottom_impulse.to_bits(), b.bottom_impulse.to_bits());
-        assert_eq!(a.p, b.p, "{case}");
-        assert_eq!(a.nb, b.nb, "{case}");
-        assert!(a.trouble.is_none() && b.trouble.is_none());
+        assert!(
+            a.neighbors().builds > builds + 10,
+            "too few rebuilds to test"
+        );
+        assert_eq!(a.steps(), b.steps());
+        assert_eq!(a.time().to_bits(), b.time().to_bits());
+        assert_eq!(a.bottom_impulse().to_bits(), b.bottom_impulse().to_bits());
+        assert_eq!(a.particles(), b.particles(), "{case}");
+        assert_eq!(a.neighbors(), b.neighbors(), "{case}");
+        assert!(a.trouble().is_none() && b.trouble().is_none());
     }
 }

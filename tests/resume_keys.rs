@@ -111,7 +111,7 @@ fn interrupt_after(dir: &Path, out: &Path, ckpt: &Path, extra: &[&str], step: u6
     // A checkpoint left by the previous stop may already be past `step` (a stop lands at the
     // next batch boundary after the signal): wait for one this child wrote, later than that, or
     // the signal may come before the child has installed its handler.
-    let before = checkpoint::load(&scene, ckpt).map_or(0, |(st, _)| st.sim.steps);
+    let before = checkpoint::load(&scene, ckpt).map_or(0, |(st, _)| st.sim.steps());
     let mut child = grainbox_run(dir, out, extra).spawn().unwrap();
     let t = Instant::now();
     loop {
@@ -120,7 +120,7 @@ fn interrupt_after(dir: &Path, out: &Path, ckpt: &Path, extra: &[&str], step: u6
             panic!("the run ended ({status}) before its checkpoint reached step {step}: {err}");
         }
         if let Ok((st, _)) = checkpoint::load(&scene, ckpt) {
-            if st.sim.steps >= step && st.sim.steps > before {
+            if st.sim.steps() >= step && st.sim.steps() > before {
                 break;
             }
         }
@@ -137,7 +137,11 @@ fn interrupt_after(dir: &Path, out: &Path, ckpt: &Path, extra: &[&str], step: u6
     );
     assert!(err.contains("interrupted at step"), "{err}");
     let (st, _) = checkpoint::load(&scene, ckpt).unwrap();
-    assert!(st.sim.steps >= step, "checkpoint at step {}", st.sim.steps);
+    assert!(
+        st.sim.steps() >= step,
+        "checkpoint at step {}",
+        st.sim.steps()
+    );
 }
 
 /// One run stopped three times and resumed three times, each leg naming the same output file

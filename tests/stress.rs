@@ -24,7 +24,7 @@
 
 use std::f64::consts::{PI, TAU};
 
-use grainbox::engine::step::{Ledger, Simulation, TroubleKind};
+use grainbox::engine::step::{Simulation, TroubleKind};
 use grainbox::model::contact::Collision;
 use grainbox::model::integrate::Integrator;
 use grainbox::run::protocol::{self, Memory, RunError, Silent};
@@ -161,16 +161,16 @@ impl Case {
 /// F dt²/(2m) per step whatever the state: Q changes by exactly Σ F_y dt per step (up to
 /// round-off). Q ≈ Σ m v_y at half a step ahead (r₂/dt = a dt/2).
 fn gear_momentum(sim: &Simulation) -> f64 {
-    let r = &sim.p.y.r;
-    (0..sim.p.len())
-        .map(|i| sim.p.mass[i] * (r[1][i] + r[2][i] + 0.5 * r[3][i] - r[5][i] / 6.0))
+    let r = &sim.particles().y.r;
+    (0..sim.particles().len())
+        .map(|i| sim.particles().mass[i] * (r[1][i] + r[2][i] + 0.5 * r[3][i] - r[5][i] / 6.0))
         .sum::<f64>()
-        / sim.dt
+        / sim.dt()
 }
 
 /// Centre-of-mass height (cm) and mass-weighted mean vertical velocity V_y (cm/s).
 fn com(sim: &Simulation) -> (f64, f64) {
-    let p = &sim.p;
+    let p = &sim.particles();
     let (mut m, mut my, mut mv) = (0.0, 0.0, 0.0);
     for i in 0..p.len() {
         m += p.mass[i];
@@ -219,18 +219,18 @@ struct Run {
 /// Step once and check the step: no trouble, every disk between the plates.
 fn step_checked(scene: &Scene, sim: &mut Simulation, label: &str, worst: &mut f64) {
     sim.step();
-    if let Some(t) = &sim.trouble {
+    if let Some(t) = &sim.trouble() {
         panic!("{label}: {}", protocol::describe(scene, t));
     }
-    *worst = worst.max(sim.worst_overlap.0);
-    let (yb, _) = sim.plates.bottom(sim.time);
-    let top = yb + sim.plates.height;
-    for i in 0..sim.p.len() {
-        let y = sim.p.y.value(i);
+    *worst = worst.max(sim.worst_overlap().0);
+    let (yb, _) = sim.plates().bottom(sim.time());
+    let top = yb + sim.plates().height;
+    for i in 0..sim.particles().len() {
+        let y = sim.particles().y.value(i);
         assert!(
             y > yb && y < top,
             "{label}: disk {i} at y = {y} cm is outside the plates [{yb}, {top}] at step {}",
-            sim.steps
+            sim.steps()
         );
     }
 }
@@ -256,28 +256,28 @@ fn drive(label: &str, scene: &Scene) -> Run {
     }
     let (y0, v0) = com(&sim);
     let q0 = gear_momentum(&sim);
-    let dt = sim.dt;
+    let dt = sim.dt();
     let mut r = Run {
         label: label.to_string(),
-        n: sim.p.len(),
-        mass: sim.p.total_mass(),
-        width: sim.width,
+        n: sim.particles().len(),
+        mass: sim.particles().total_mass(),
+        width: sim.width(),
         dt,
         cycles: (end - warm) as f64 / period,
         t_meas: (end - warm) as f64 * dt,
         v_end: v0,
         y_min: y0,
         y_max: y0,
-        max_overlap: sim.max_overlap,
+        max_overlap: sim.max_overlap(),
         v_w: TAU * scene.drive.frequency * scene.drive.amplitude,
         ..Default::default()
     };
-    let window_start_impulse = sim.bottom_impulse;
+    let window_start_impulse = sim.bottom_impulse();
     for _ in warm..end {
         step_checked(scene, &mut sim, label, &mut worst_drive);
-        r.impulse += (sim.bottom_force + sim.top_force) * dt;
-        r.top_impulse += sim.top_force * dt;
-        r.top_steps += u64::from(sim.top_force != 0.0);
+        r.impulse += (sim.bottom_force() + sim.top_force()) * dt;
+        r.top_impulse += sim.top_force() * dt;
+        r.top_steps += u64::from(sim.top_force() != 0.0);
         let (y, v) = com(&sim);
         r.v_max = r.v_max.max(v.abs());
         r.v_dt_sum += v * dt;
@@ -293,7 +293,7 @@ fn drive(label: &str, scene: &Scene) -> Run {
             .all(|x| x.is_finite()),
         "{label}: energy not finite: {e:?}"
     );
-    (r.steps, r.worst_relax, r.worst_drive) = (sim.steps, worst_relax, worst_drive);
+    (r.steps, r.worst_relax, r.worst_drive) = (sim.steps(), worst_relax, worst_drive);
 
     // The protocol itself: Ok, same trajectory (same build, same steps: bit-identical), and its
     // bottom pressure p_o (impulse per sampling interval) adds up to the driver's bottom impulse.
@@ -305,19 +305,20 @@ fn drive(label: &str, scene: &Scene) -> Run {
         &mut Silent,
     )
     .unwrap_or_else(|e| panic!("{label}: protocol::run failed: {e}"));
-    assert_eq!(out.steps, sim.steps, "{label}: protocol step count");
+    assert_eq!(out.steps, sim.steps(), "{label}: protocol step count");
     assert!(
-        out.sim.p.y.r[0] == sim.p.y.r[0] && out.sim.p.x.r[0] == sim.p.x.r[0],
+        out.sim.particles().y.r[0] == sim.particles().y.r[0]
+            && out.sim.particles().x.r[0] == sim.particles().x.r[0],
         "{label}: protocol::run and the checked driver diverged"
     );
     let mut t_prev = warm as f64 * dt;
     let mut p_o_impulse = 0.0;
     for s in &out.samples {
         assert!(s.values().iter().all(|v| v.is_finite()), "{label}: {s:?}");
-        p_o_impulse += s.p_o * (s.t - t_prev) * sim.width;
+        p_o_impulse += s.p_o * (s.t - t_prev) * sim.width();
         t_prev = s.t;
     }
-    let bottom = sim.bottom_impulse - window_start_impulse;
+    let bottom = sim.bottom_impulse() - window_start_impulse;
     assert!(
         (p_o_impulse - bottom).abs() <= 1e-9 * (r.mass * G * r.t_meas),
         "{label}: Σ p_o Δt W = {p_o_impulse} but the bottom impulse is {bottom}"
@@ -469,11 +470,16 @@ fn radius_sweep(s: Schedule) {
     let case = wide("std = 0.04 in [0.02, 0.2]");
     let sc = case.scene();
     let sim = protocol::build(&sc).unwrap();
-    let law = sim.law;
-    let a_min = sim.p.radius.iter().cloned().fold(f64::INFINITY, f64::min);
-    let a_max = sim.p.radius.iter().cloned().fold(0.0, f64::max);
+    let law = sim.law();
+    let a_min = sim
+        .particles()
+        .radius
+        .iter()
+        .cloned()
+        .fold(f64::INFINITY, f64::min);
+    let a_max = sim.particles().radius.iter().cloned().fold(0.0, f64::max);
     let m_min = sc.particles.density * PI * a_min * a_min;
-    let smallest = Collision::of(&law, m_min / 2.0).contact_time / sc.run.dt;
+    let smallest = Collision::of(law, m_min / 2.0).contact_time / sc.run.dt;
     eprintln!(
         "{}: drawn radii {a_min:.4} … {a_max:.4} cm; t_c/dt = {:.1} for mean disks (grainbox \
          check), {smallest:.1} for two of the smallest",
@@ -656,20 +662,20 @@ fn many_particles_1e4_and_1e5() {
     let out = protocol::run(&sc, sim, &mut Memory::default(), &mut Silent)
         .unwrap_or_else(|e| panic!("N = 1e5: {e}"));
     let sim = &out.sim;
-    assert!(sim.trouble.is_none());
-    assert_eq!(sim.p.len(), n);
-    let (yb, _) = sim.plates.bottom(sim.time);
+    assert!(sim.trouble().is_none());
+    assert_eq!(sim.particles().len(), n);
+    let (yb, _) = sim.plates().bottom(sim.time());
     for i in 0..n {
-        let y = sim.p.y.value(i);
-        assert!(y > yb && y < yb + sim.plates.height, "disk {i} at {y}");
+        let y = sim.particles().y.value(i);
+        assert!(y > yb && y < yb + sim.plates().height, "disk {i} at {y}");
     }
     let e = sim.energy();
     assert!(e.total().is_finite(), "{e:?}");
-    assert!(sim.nb.top.is_empty());
-    let m = sim.p.total_mass();
-    let t = sim.steps as f64 * sim.dt;
-    let gear = (sim.bottom_impulse - m * G * t - gear_momentum(sim)) / (m * G * t);
-    let contacts = sim.nb.contacts().len();
+    assert!(sim.neighbors().top.is_empty());
+    let m = sim.particles().total_mass();
+    let t = sim.steps() as f64 * sim.dt();
+    let gear = (sim.bottom_impulse() - m * G * t - gear_momentum(sim)) / (m * G * t);
+    let contacts = sim.neighbors().contacts().len();
     eprintln!(
         "N = 1e5, W = 1000: {} steps in {:.1} s; {contacts} contacts at the end; discrete \
          momentum balance {gear:+.1e} M g t",
@@ -689,13 +695,13 @@ fn many_particles_1e4_and_1e5() {
 /// The first trouble of a scene when stepped as `protocol::run` steps it (relax, then drive).
 fn first_trouble(scene: &Scene, max_steps: u64) -> Option<grainbox::engine::step::Trouble> {
     let mut sim = protocol::build(scene).unwrap();
-    while sim.trouble.is_none() && sim.steps < max_steps {
-        if sim.steps == scene.run.relax_steps {
+    while sim.trouble().is_none() && sim.steps() < max_steps {
+        if sim.steps() == scene.run.relax_steps {
             sim.start_drive();
         }
         sim.step();
     }
-    sim.trouble
+    sim.trouble()
 }
 
 fn trouble_message(scene: &Scene, sink: &mut Memory) -> String {
@@ -771,10 +777,10 @@ fn nan_is_caught_in_the_step_it_appears() {
     for _ in 0..100 {
         sim.step();
     }
-    assert!(sim.trouble.is_none());
-    sim.p.y.r[1][0] = f64::NAN;
+    assert!(sim.trouble().is_none());
+    sim.edit_particles(|p| p.y.r[1][0] = f64::NAN);
     sim.step();
-    let t = sim.trouble.expect("NaN not caught");
+    let t = sim.trouble().expect("NaN not caught");
     assert_eq!(
         (t.kind, t.step, t.particle),
         (TroubleKind::NotFinite, 101, 0)
@@ -856,14 +862,14 @@ impl Balance {
 /// top), sorted.
 fn springs(sim: &Simulation) -> Vec<(u32, u32, f64)> {
     let mut v: Vec<(u32, u32, f64)> = sim
-        .nb
+        .neighbors()
         .contacts()
         .iter()
         .map(|c| (c.i, c.j, c.shear))
         .collect();
     for (tag, s) in [
-        (u32::MAX - 1, &sim.nb.bottom_shear),
-        (u32::MAX, &sim.nb.top_shear),
+        (u32::MAX - 1, &sim.neighbors().bottom_shear),
+        (u32::MAX, &sim.neighbors().top_shear),
     ] {
         v.extend(
             s.iter()
@@ -894,9 +900,9 @@ fn balance(dt: f64, steps: u64, seed: u64) -> Balance {
     for _ in 0..(0.05 / dt).round() as u64 {
         sim.step();
     }
-    sim.ledger = Some(Ledger::default());
+    sim.keep_ledger();
     let e0 = sim.energy().total();
-    let k_s = sim.law.k_s;
+    let k_s = sim.law().k_s;
     let (mut dropped, mut openings) = (0.0, 0);
     let mut before = springs(&sim);
     for _ in 0..steps {
@@ -915,8 +921,8 @@ fn balance(dt: f64, steps: u64, seed: u64) -> Balance {
         }
         before = after;
     }
-    assert!(sim.trouble.is_none(), "{:?}", sim.trouble);
-    let l = sim.ledger.unwrap();
+    assert!(sim.trouble().is_none(), "{:?}", sim.trouble());
+    let l = sim.ledger().copied().unwrap();
     let b = Balance {
         steps,
         dt,

@@ -4,7 +4,6 @@
 
 use super::energy::Ledger;
 use super::frame::{PairK, PairView};
-use super::health::checked_table;
 use super::lanes::{touching_lanes, LANES};
 use super::plan::{Plan, Touching, CROSSING};
 use super::plates::{plate_rows, sum_in_order, PlateJob, PlateRows};
@@ -15,7 +14,7 @@ use crate::model::law::ContactLaw;
 
 impl<L: ContactLaw> Simulation<L> {
     /// Gravity and the pair forces, into `p.fx`, `p.fy`, `p.torque` (overwritten). Below
-    /// [`Simulation::touching_first_from`] particles the rows run in table order on this thread
+    /// [`Simulation::set_touching_first_from`] particles the rows run in table order on this thread
     /// ([`row_pairs`]). From there on the pairs are visited in the [`Plan`]'s order — those
     /// touching at the build first, then the others — and the rows cut into one block per
     /// thread (one block when serial); a block's task owns its particles' forces and its rows'
@@ -41,16 +40,9 @@ impl<L: ContactLaw> Simulation<L> {
         } else {
             1
         };
+        // The table is the engine's own (a build, or a restore that checked it: `access`), for
+        // these n particles, which is what lets the loops below index by it unchecked.
         let nb = &mut self.nb;
-        // Once per build (O(N) at every step cost ≈ 3 % of a two-thread step at N = 10⁴); the
-        // particle count is compared every time, since `p` is public. The plan is made from the
-        // table just verified (`verified` is reset whenever the table changes), which is what
-        // lets the loops below index by it unchecked.
-        let fresh = nb.verified.0 != Some(n);
-        if fresh {
-            checked_table(&nb.start, &nb.nbr, n);
-            nb.verified.0 = Some(n);
-        }
         if n < self.touching_first_from {
             let m = nb.nbr.len();
             let p = &mut self.p;
@@ -78,10 +70,7 @@ impl<L: ContactLaw> Simulation<L> {
             }
             return None;
         }
-        if fresh
-            || self.plan.builds != nb.builds
-            || self.plan.len() != blocks
-            || self.plan.rows[blocks] != n
+        if self.plan.builds != nb.builds || self.plan.len() != blocks || self.plan.rows[blocks] != n
         {
             let at_build = Touching {
                 x: &nb.x_ref,
@@ -497,7 +486,7 @@ fn visit<const FRICTION: bool, const LEDGER: bool, const ONSET: bool, const CROS
 ) {
     let plan = t.plan;
     // SAFETY: q lies in the block's visits (asserted by the caller). The plan was made from the
-    // table `checked_table` verified for this n (see `pair_forces`): every i and j is a particle
+    // engine's own table for these n particles (see `pair_forces`): every i and j is a particle
     // of the block (j < the block's end, i at least its start), and k a pair of the block's rows
     // (k − k0 < shear.len()) or, for a crossing pair, a place in `ext`.
     let (i, j, k) = unsafe {

@@ -93,8 +93,8 @@ impl<'a> PairView<'a> {
         ledger: &mut Ledger,
     ) -> Option<(f64, f64, f64)> {
         debug_assert!(j < self.rad.len());
-        // SAFETY: every caller passes a j from the Verlet table, which `checked_table` has
-        // verified to be < n = the length of every slice of the view.
+        // SAFETY: every caller passes a j from the engine's Verlet table (`access`: built by the
+        // engine or checked at a restore), so j < n = the length of every slice of the view.
         let at = |s: &[f64]| unsafe { *s.get_unchecked(j) };
         let m_e = pair.m_e;
         let dx = (pi.x - at(self.x0)) + pair.shift;

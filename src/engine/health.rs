@@ -1,5 +1,5 @@
 //! The health check of every step: non-finite coordinates, overlaps beyond the accepted
-//! fraction of a radius, runaway kinetic energy ([`Trouble`]); and the check of the Verlet
+//! fraction of a radius, runaway kinetic energy ([`Trouble`]); and the check of a restored Verlet
 //! table's form that lets the pair loops index without bounds checks.
 
 use super::frame::{Frame, PairView};
@@ -121,53 +121,16 @@ impl<L: ContactLaw> Simulation<L> {
     }
 }
 
-compiled_for! {
-    /// Panic unless the Verlet table is well formed for `n` particles: n + 1 row starts,
-    /// ordered, from 0 to the table's length, and every partner index below `n`. The pair kernel
-    /// then reads and writes the per-pair and per-particle arrays without bounds checks. The
-    /// table is public, so this is checked on every force evaluation (vectorised passes over the
-    /// table: ~1 % of the loop).
-    #[inline]
-    pub(super) fn checked_table(start: &[u32], nbr: &[u32], n: usize) = checked_table_lanes;
-    // The same checks compiled for AVX2, chosen at run time (integer comparisons: the same
-    // verdict).
-    unsafe fn checked_table_avx2 for "avx2"
-}
-
-/// [`checked_table`]'s passes written in eight lanes (a maximum by selects, an OR of
-/// comparisons), so that they vectorise: as folds over the slices they ran one element at a
-/// time and cost 7 % of a step's instructions at N = 1,000.
-#[inline(always)]
-fn checked_table_lanes(start: &[u32], nbr: &[u32], n: usize) {
-    let mut max = [0u32; 8];
-    let mut it = nbr.chunks_exact(8);
-    for c in &mut it {
-        for l in 0..8 {
-            max[l] = if c[l] > max[l] { c[l] } else { max[l] };
-        }
-    }
-    let max = it.remainder().iter().chain(&max).fold(0, |m, &j| m.max(j));
-    let (lo, hi) = (
-        &start[..start.len().saturating_sub(1)],
-        start.get(1..).unwrap_or(&[]),
-    );
-    let mut disorder = [0u32; 8];
-    let (mut a, mut b) = (lo.chunks_exact(8), hi.chunks_exact(8));
-    for (x, y) in (&mut a).zip(&mut b) {
-        for l in 0..8 {
-            disorder[l] |= (x[l] > y[l]) as u32;
-        }
-    }
-    let tail = a.remainder().iter().zip(b.remainder()).any(|(x, y)| x > y);
-    let ordered = !tail && disorder.iter().all(|&d| d == 0);
-    assert!(
-        start.len() == n + 1
-            && start[0] == 0
-            && start[n] as usize == nbr.len()
-            && ordered
-            && (nbr.is_empty() || (max as usize) < n),
-        "malformed Verlet table for {n} particles"
-    );
+/// True when the Verlet table is well formed for `n` particles: n + 1 row starts, ordered, from 0
+/// to the table's length, and every partner index below `n`. The pair kernels read and write
+/// the per-pair and per-particle arrays by it without bounds checks; the engine's own builds
+/// make such tables, so this runs only on a table from outside ([`Simulation::restore`]).
+pub(super) fn well_formed_table(start: &[u32], nbr: &[u32], n: usize) -> bool {
+    start.len() == n + 1
+        && start[0] == 0
+        && start[n] as usize == nbr.len()
+        && start.windows(2).all(|w| w[0] <= w[1])
+        && nbr.iter().all(|&j| (j as usize) < n)
 }
 
 compiled_for! {
@@ -196,7 +159,7 @@ fn finite_lanes(v: &[f64]) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use super::checked_table;
+    use super::well_formed_table;
 
     /// The pair loop keeps only the largest overlap ratio; beyond `max_overlap` the particle is
     /// looked up afterwards. Two disks pushed 0.6 of the smaller radius into each other (a
@@ -205,14 +168,8 @@ mod tests {
     /// is named.
     #[test]
     fn the_deepest_overlap_is_found_with_its_particle() {
-        let scene = crate::scene::config::Scene::from_toml(
-            include_str!("../../configs/lee_A0.01_f100.toml"),
-            crate::scene::config::Origin::Default,
-            &["particles.count=300".into(), "box.width=3".into()],
-        )
-        .unwrap();
         for (first_from, threads) in [(usize::MAX, 1), (0, 1), (0, 2)] {
-            let mut sim = crate::run::protocol::build(&scene).unwrap();
+            let mut sim = crate::engine::test_bed::lattice_bed(300, 3.0, 1);
             sim.touching_first_from = first_from;
             sim.parallel_min = 0;
             let (a, b) = (17, 230);
@@ -239,8 +196,8 @@ mod tests {
         }
     }
 
-    /// A well-formed table of 30 rows passes; a partner ≥ n or a row start out of order (in the
-    /// vector part or in the tail of the passes) is refused.
+    /// A well-formed table of 30 rows passes; a partner ≥ n, a row start out of order or a
+    /// missing row start is refused.
     #[test]
     fn verlet_table_check_refuses_malformed_tables() {
         let n = 30;
@@ -248,18 +205,26 @@ mod tests {
         let nbr: Vec<u32> = (0..2 * n as u32)
             .map(|k| (k / 2 + 1).min(n as u32 - 1))
             .collect();
-        checked_table(&start, &nbr, n);
+        assert!(well_formed_table(&start, &nbr, n));
         for bad in [3, 2 * n - 1] {
             let mut b = nbr.clone();
             b[bad] = n as u32;
-            let r = std::panic::catch_unwind(|| checked_table(&start, &b, n));
-            assert!(r.is_err(), "partner n at {bad} accepted");
+            assert!(
+                !well_formed_table(&start, &b, n),
+                "partner n at {bad} accepted"
+            );
         }
         for bad in [5, n - 1] {
             let mut s = start.clone();
             s[bad] = s[bad + 1] + 1;
-            let r = std::panic::catch_unwind(|| checked_table(&s, &nbr, n));
-            assert!(r.is_err(), "row start {bad} out of order accepted");
+            assert!(
+                !well_formed_table(&s, &nbr, n),
+                "row start {bad} out of order accepted"
+            );
         }
+        assert!(
+            !well_formed_table(&start[..n], &nbr, n),
+            "a row start missing"
+        );
     }
 }

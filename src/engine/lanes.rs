@@ -130,21 +130,7 @@ mod tests {
     /// bed (pairs touching and apart, contacts sticking and sliding).
     #[test]
     fn laned_visits_equal_the_visits_one_by_one() {
-        let scene = crate::scene::config::Scene::from_toml(
-            include_str!("../../configs/lee_A0.01_f100.toml"),
-            crate::scene::config::Origin::Default,
-            &["particles.count=200".into(), "box.width=2".into()],
-        )
-        .unwrap();
-        let mut sim = crate::run::protocol::build(&scene).unwrap();
-        // Long enough for the inserted disks to land (a fall of ≈ 0.15 s).
-        for _ in 0..30_000 {
-            sim.step();
-        }
-        sim.start_drive();
-        for _ in 0..500 {
-            sim.step();
-        }
+        let sim = crate::engine::test_bed::vibrating_bed(200, 4.0, 1);
         let n = sim.p.radius.len();
         let nb = &sim.nb;
         let at = Touching {

@@ -27,12 +27,12 @@ pub struct Contact {
 pub struct Neighbors {
     /// Skin thickness, cm.
     pub skin: f64,
-    /// Row starts: pairs of i are `nbr[start[i]..start[i+1]]` ([`Neighbors::start`]). Not
-    /// public: the force loop reads the table unchecked once it has verified it, so only this
-    /// crate may change it (and must reset `verified` when it does).
-    pub(crate) start: Vec<u32>,
+    /// Row starts: pairs of i are `nbr[start[i]..start[i+1]]` ([`Neighbors::start`]). Only the
+    /// engine writes them (its builds, or a restore that checks them): the pair loops index by
+    /// the table unchecked.
+    pub(super) start: Vec<u32>,
     /// Partner indices j > i ([`Neighbors::nbr`]).
-    pub(crate) nbr: Vec<u32>,
+    pub(super) nbr: Vec<u32>,
     /// δs of each listed pair (0 when not in contact), cm.
     pub shear: Vec<f64>,
     /// Positions at the last build, cm (the displacement test's reference).
@@ -49,19 +49,6 @@ pub struct Neighbors {
     pub top_shear: Vec<f64>,
     /// Number of builds so far.
     pub builds: u64,
-    /// The particle count the force loop last verified this table for.
-    pub(crate) verified: Verified,
-}
-
-/// A cache, not state: equal in every comparison, so that a restored or cloned simulation
-/// compares equal to the original before its first force evaluation.
-#[derive(Debug, Clone, Copy, Default)]
-pub(crate) struct Verified(pub(crate) Option<usize>);
-
-impl PartialEq for Verified {
-    fn eq(&self, _: &Verified) -> bool {
-        true
-    }
 }
 
 /// Geometry the search needs.
@@ -273,6 +260,37 @@ impl Neighbors {
         }
     }
 
+    /// The table a checkpoint stored ([`crate::engine::access::Saved`]), taken as it is: the
+    /// caller ([`crate::engine::step::Simulation::restore`]) has checked its form.
+    pub(super) fn restored(t: super::access::SavedTable) -> Neighbors {
+        let super::access::SavedTable {
+            skin,
+            start,
+            nbr,
+            shear,
+            x_ref,
+            y_ref,
+            bottom,
+            top,
+            bottom_shear,
+            top_shear,
+            builds,
+        } = t;
+        Neighbors {
+            skin,
+            start,
+            nbr,
+            shear,
+            x_ref,
+            y_ref,
+            bottom,
+            top,
+            bottom_shear,
+            top_shear,
+            builds,
+        }
+    }
+
     /// True when two particles may have closed the skin since the last build: when the two
     /// largest displacements d₁ ≥ d₂ add up to more than the skin. A pair not listed was at
     /// least a_i + a_j + skin apart and has closed by at most d_i + d_j ≤ d₁ + d₂, so no contact
@@ -349,7 +367,6 @@ impl Neighbors {
     /// table (both sorted by partner): no contact list in between.
     pub fn rebuild(&mut self, x: &[f64], y: &[f64], a: &[f64], dom: &Domain, parallel: bool) {
         let n = x.len();
-        self.verified = Verified(None); // (also if a panic leaves the table half built)
         let old_start = std::mem::take(&mut self.start);
         let old_nbr = std::mem::take(&mut self.nbr);
         let old_shear = std::mem::take(&mut self.shear);
@@ -519,7 +536,6 @@ impl Neighbors {
                 ends.push(nbr.len() as u32);
             }
         };
-        self.verified = Verified(None);
         self.start.clear();
         self.nbr.clear();
         self.start.push(0);
@@ -571,7 +587,6 @@ impl Neighbors {
         self.y_ref.clear();
         self.y_ref.extend_from_slice(y);
         self.builds += 1;
-        self.verified = Verified(None);
     }
 }
 

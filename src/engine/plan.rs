@@ -66,8 +66,8 @@ impl Touching<'_> {
 }
 
 impl Plan {
-    /// The plan of a table (`start`, `nbr`) that `checked_table` has verified for `n`
-    /// particles, in `blocks` blocks.
+    /// The plan of a well-formed table (`start`, `nbr`) for `n` particles (the engine's own:
+    /// `access`), in `blocks` blocks.
     pub(super) fn new(
         start: &[u32],
         nbr: &[u32],
@@ -229,7 +229,7 @@ fn fill_block(
 #[cfg(test)]
 mod tests {
     use super::{Plan, Touching, CROSSING};
-    use crate::engine::health::checked_table;
+    use crate::engine::health::well_formed_table;
     use crate::model::rng::Rng;
 
     /// The plan visits every pair of the table exactly once, each block its own rows' pairs,
@@ -253,7 +253,7 @@ mod tests {
             }
             start.push(nbr.len() as u32);
         }
-        checked_table(&start, &nbr, n);
+        assert!(well_formed_table(&start, &nbr, n));
         let at = Touching {
             x: &x,
             y: &y,

@@ -21,7 +21,7 @@ pub(super) struct Rows<'a> {
 compiled_for! {
     /// The pair loop of a small bed, one thread: gravity, then the rows in table order, each
     /// row's own terms summed aside and added at its end. Below
-    /// [`Simulation::touching_first_from`](super::step::Simulation::touching_first_from)
+    /// [`Simulation::set_touching_first_from`](super::step::Simulation::set_touching_first_from)
     /// particles the CPU learns the whole table's touch pattern, and this loop beats the plan's
     /// visits (BENCHMARKS.md, row "Touching pairs first"). Compiled for AVX2 where the CPU has it
     /// ([`row_pairs_avx2`]).
@@ -71,8 +71,8 @@ fn row_pairs_kernel<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>
         let (mut fxi, mut fyi, mut ti) = (0.0, 0.0, 0.0);
         let pi = v.particle(i);
         for k in start[i] as usize..start[i + 1] as usize {
-            // SAFETY: `checked_table` verified that the rows are ordered and end at m (the
-            // length of nbr, pair_me, pair_shift and shear, asserted above), and every j < n.
+            // SAFETY: the engine's tables (`access`) have ordered rows ending at m (the length
+            // of nbr, pair_me, pair_shift and shear, asserted above), and every j < n.
             let (j, shear, pair) = unsafe {
                 let pair = PairK {
                     m_e: *pair_me.get_unchecked(k),
@@ -100,7 +100,7 @@ fn row_pairs_kernel<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>
             if FRICTION {
                 ti += pi.a * f_s;
             }
-            // SAFETY: j < n (`checked_table`), the length of rad and of the force arrays.
+            // SAFETY: j < n (the engine's table, `access`), the length of rad and the forces.
             unsafe {
                 let torque = v.rad.get_unchecked(j) * f_s;
                 f.react_unchecked::<FRICTION>(j, f_x, f_y, torque);

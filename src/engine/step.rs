@@ -21,41 +21,41 @@ pub use super::profile::Profile;
 #[derive(Debug, Clone, PartialEq)]
 pub struct Simulation<L: ContactLaw = CundallStrack> {
     /// Particle state.
-    pub p: Particles,
+    pub(super) p: Particles,
     /// Plate motion.
-    pub plates: Plates,
+    pub(super) plates: Plates,
     /// Contact law (Cundall–Strack unless another [`ContactLaw`] is named).
-    pub law: L,
+    pub(super) law: L,
     /// Verlet and contact tables.
-    pub nb: Neighbors,
+    pub(super) nb: Neighbors,
     /// Periodic width W, cm.
-    pub width: f64,
+    pub(super) width: f64,
     /// Gravity g (acting in −y), cm/s².
-    pub gravity: f64,
+    pub(super) gravity: f64,
     /// Time step, s.
-    pub dt: f64,
+    pub(super) dt: f64,
     /// Simulation time, s.
-    pub time: f64,
+    pub(super) time: f64,
     /// Steps taken.
-    pub steps: u64,
+    pub(super) steps: u64,
     /// Vertical force of the bottom plate on the particles in the last step, dyn.
-    pub bottom_force: f64,
+    pub(super) bottom_force: f64,
     /// Vertical force of the top plate on the particles in the last step, dyn (≤ 0).
-    pub top_force: f64,
+    pub(super) top_force: f64,
     /// Σ over steps of `bottom_force · dt` since the start, dyn·s (observers difference it).
-    pub bottom_impulse: f64,
+    pub(super) bottom_impulse: f64,
     /// From this many particles on, the step runs on all rayon threads (same result). Step from
     /// a thread of the pool (`ThreadPool::install`, as `grainbox run` does): from any other
     /// thread each of a step's parallel loops waits for the pool's threads to wake, and at
     /// N = 10⁴ two threads then gained nothing (BENCHMARKS.md, row "Busy-waiting pool").
-    pub parallel_min: usize,
+    pub(super) parallel_min: usize,
     /// From this many particles the pair loop visits the pairs that touched at the last build
     /// first (the parallel loop's plan) and may run on several threads; below, it runs the rows
     /// in table order on one thread, which is faster while the CPU can learn which listed pairs
     /// touch. The order of summation follows this choice (not the thread count): results are
     /// bit-identical for any number of threads either way, but not between the two orders. Not
     /// kept in checkpoints (a restored run takes the default, as `grainbox run` always does).
-    pub touching_first_from: usize,
+    pub(super) touching_first_from: usize,
     /// How the parallel pair loop splits the current Verlet table between tasks.
     pub(super) plan: Plan,
     /// The parallel loop's forces of the pairs that cross a block boundary: (F_x, F_y, F_s) on
@@ -66,44 +66,43 @@ pub struct Simulation<L: ContactLaw = CundallStrack> {
     pub(super) plate_fy: Vec<f64>,
     /// Renumber the particles spatially every this many Verlet builds (0 = never). Particle
     /// indices then change during the run: code that follows one particle must leave it at 0.
-    pub sort_every: u64,
+    pub(super) sort_every: u64,
     /// Effective mass m_i m_j/(m_i + m_j) of each Verlet pair, in the table's order, g.
-    pub pair_me: Vec<f64>,
+    pub(super) pair_me: Vec<f64>,
     /// Each Verlet pair's periodic image in x, in the table's order: −W, 0 or +W (cm), added to
     /// x_i − x_j in the pair loop. Set at each build from the build's positions; x is wrapped
     /// into [0, W) only at a build, so between builds every pair keeps its image and the loop
     /// needs no minimum-image test (a particle leaves [0, W) by less than the skin meanwhile;
     /// the test cost ≈ 2.5 % of a step at N = 1,000, BENCHMARKS.md, row "Fixed periodic images
-    /// between builds"). Moving a particle by a period by hand between builds (wrapping x
-    /// yourself) leaves its pairs' images wrong, and the displacement test does not see it:
-    /// call [`Simulation::rebuild`].
-    pub pair_shift: Vec<f64>,
+    /// between builds"). Edits from outside ([`Simulation::edit_particles`]) rebuild the
+    /// table, so every image matches its positions.
+    pub(super) pair_shift: Vec<f64>,
     /// Where step time goes, when profiling is switched on (`grainbox run --profile`).
-    pub profile: Option<Profile>,
+    pub(super) profile: Option<Profile>,
     /// Time integrator.
-    pub integrator: Integrator,
+    pub(super) integrator: Integrator,
     /// Energy bookkeeping (plate work, dissipation), when switched on (`Some`), erg.
-    pub ledger: Option<Ledger>,
+    pub(super) ledger: Option<Ledger>,
     /// Largest overlap accepted, as a fraction of the smaller radius, before the step is flagged.
-    pub max_overlap: f64,
+    pub(super) max_overlap: f64,
     /// Largest overlap / smaller radius of the last force evaluation, and — when that exceeds
     /// `max_overlap` — a particle of the contact (for a pair, the smallest first partner at
     /// that ratio), else 0.
-    pub worst_overlap: (f64, usize),
+    pub(super) worst_overlap: (f64, usize),
     /// Kinetic energy per unit mass (cm²/s²) above which the run counts as blowing up; checked
     /// every 1024 steps.
-    pub max_specific_ke: f64,
+    pub(super) max_specific_ke: f64,
     /// The first problem found, if any; the simulation keeps stepping, the caller decides.
-    pub trouble: Option<Trouble>,
+    pub(super) trouble: Option<Trouble>,
 }
 
-/// Default [`Simulation::parallel_min`]: from this many particles a step uses every rayon thread.
+/// Default [`Simulation::set_parallel_min`]: from this many particles a step uses every rayon thread.
 /// Measured on the 2-core VM, 1 against 2 threads alternating in one process on the same settled,
 /// vibrating bed (BENCHMARKS.md, "Two cores"): N = 1,000 0.97×, 2,000 1.2×, 5,000 1.45×,
 /// 10,000 1.4–1.5×.
 pub const PARALLEL_MIN: usize = 2_000;
 
-/// Default [`Simulation::touching_first_from`]. Measured on the 2-core VM, whole `grainbox run`
+/// Default [`Simulation::set_touching_first_from`]. Measured on the 2-core VM, whole `grainbox run`
 /// measure phases of the row loop against the plan's visits (with the four lanes), one thread
 /// (BENCHMARKS.md, row "Touching pairs first"): N = 100 0.81×, 1,000 0.91×, 3,000 1.21×,
 /// 10⁴ ≈ 1.3×.
@@ -169,11 +168,16 @@ impl<L: ContactLaw> Simulation<L> {
         // The one place x is wrapped into [0, W): each pair's image is then fixed until the next
         // build (`pair_shift`).
         self.wrap_x();
-        let dom = self.domain();
         if self.sort_every > 0 && self.nb.builds % self.sort_every == 0 {
             self.sort_spatially(); // builds the table too
             return;
         }
+        self.build_table();
+    }
+
+    /// Build the tables from x (already in [0, W)) and y without renumbering the particles.
+    pub(super) fn build_table(&mut self) {
+        let dom = self.domain();
         let parallel = self.parallel();
         let p = &self.p;
         self.nb
@@ -272,7 +276,7 @@ impl<L: ContactLaw> Simulation<L> {
         crate::engine::neighbor::each_row_piece(&mut self.pair_shift, start, parallel, shifts);
     }
 
-    fn wrap_x(&mut self) {
+    pub(super) fn wrap_x(&mut self) {
         if wrap_block(&mut self.p.x.r[0], self.width) {
             self.wrap_far();
         }
@@ -357,7 +361,7 @@ impl<L: ContactLaw> Simulation<L> {
                     self.p.theta.predict();
                 }
             }
-            self.neighbors();
+            self.refresh_table();
             let t_new = self.time + dt;
             self.forces(t_new);
             let look = self.looked_at(s, k);
@@ -533,7 +537,7 @@ impl<L: ContactLaw> Simulation<L> {
         }
         // No wrap here: x is wrapped at the Verlet builds only (see `pair_shift`).
         self.lap(&mut clock, 0);
-        self.neighbors();
+        self.refresh_table();
         self.lap(&mut clock, 1);
         let t_new = self.time + dt;
         self.forces(t_new);
@@ -567,7 +571,7 @@ impl<L: ContactLaw> Simulation<L> {
             }
         }
         self.lap(&mut clock, 0);
-        self.neighbors();
+        self.refresh_table();
         self.lap(&mut clock, 1);
         let t_new = self.time + dt;
         self.forces(t_new);
@@ -590,7 +594,7 @@ impl<L: ContactLaw> Simulation<L> {
         self.time = t_new;
     }
 
-    fn neighbors(&mut self) {
+    fn refresh_table(&mut self) {
         if self
             .nb
             .needs_rebuild(&self.p.x.r[0], &self.p.y.r[0], self.width)

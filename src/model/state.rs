@@ -93,6 +93,23 @@ impl Particles {
         self.radius.len()
     }
 
+    /// True when every per-particle array (radius, masses, the six orders of x, y and θ, the
+    /// forces) holds exactly `n` values.
+    pub fn is_consistent(&self, n: usize) -> bool {
+        let scalars = [
+            &self.radius,
+            &self.mass,
+            &self.inv_mass,
+            &self.inv_inertia,
+            &self.fx,
+            &self.fy,
+            &self.torque,
+        ];
+        let orders = [&self.x, &self.y, &self.theta];
+        scalars.iter().all(|v| v.len() == n)
+            && orders.iter().all(|g| g.r.iter().all(|r| r.len() == n))
+    }
+
     /// True when empty.
     pub fn is_empty(&self) -> bool {
         self.radius.is_empty()

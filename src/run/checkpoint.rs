@@ -17,6 +17,7 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use crate::engine::access::{Saved, SavedTable};
 use crate::engine::step::Ledger;
 use crate::model::integrate::Gear;
 use crate::run::observe::{Bins, Fields, Observer, Sample};
@@ -372,8 +373,20 @@ pub fn encode(scene: &Scene, st: &RunState, wall_seconds: f64) -> Vec<u8> {
     e.u64(scene_fingerprint(scene));
     e.f64(wall_seconds);
 
-    let sim = &st.sim;
-    let p = &sim.p;
+    // Destructured without `..`: a field the engine adds to its saved state must be written.
+    let Saved {
+        particles: p,
+        table: nb,
+        pair_me,
+        drive_start,
+        time,
+        steps,
+        bottom_force,
+        top_force,
+        bottom_impulse,
+        worst_overlap,
+        ledger,
+    } = st.sim.saved();
     e.u64(p.len() as u64);
     for v in [&p.radius, &p.mass, &p.inv_mass, &p.inv_inertia] {
         e.f64s(v);
@@ -384,29 +397,41 @@ pub fn encode(scene: &Scene, st: &RunState, wall_seconds: f64) -> Vec<u8> {
     for v in [&p.fx, &p.fy, &p.torque] {
         e.f64s(v);
     }
-    let nb = &sim.nb;
-    e.f64(nb.skin);
-    e.u32s(&nb.start);
-    e.u32s(&nb.nbr);
-    e.f64s(&nb.shear);
-    e.f64s(&nb.x_ref);
-    e.f64s(&nb.y_ref);
-    e.u32s(&nb.bottom);
-    e.u32s(&nb.top);
-    e.f64s(&nb.bottom_shear);
-    e.f64s(&nb.top_shear);
-    e.u64(nb.builds);
-    e.f64s(&sim.pair_me);
-    e.opt_f64(sim.plates.drive_start);
-    e.f64(sim.time);
-    e.u64(sim.steps);
-    e.f64(sim.bottom_force);
-    e.f64(sim.top_force);
-    e.f64(sim.bottom_impulse);
-    e.f64(sim.worst_overlap.0);
-    e.u64(sim.worst_overlap.1 as u64);
-    e.bool(sim.ledger.is_some());
-    let l = sim.ledger.unwrap_or_default();
+    let SavedTable {
+        skin,
+        start,
+        nbr,
+        shear,
+        x_ref,
+        y_ref,
+        bottom,
+        top,
+        bottom_shear,
+        top_shear,
+        builds,
+    } = nb;
+    e.f64(skin);
+    e.u32s(&start);
+    e.u32s(&nbr);
+    e.f64s(&shear);
+    e.f64s(&x_ref);
+    e.f64s(&y_ref);
+    e.u32s(&bottom);
+    e.u32s(&top);
+    e.f64s(&bottom_shear);
+    e.f64s(&top_shear);
+    e.u64(builds);
+    e.f64s(&pair_me);
+    e.opt_f64(drive_start);
+    e.f64(time);
+    e.u64(steps);
+    e.f64(bottom_force);
+    e.f64(top_force);
+    e.f64(bottom_impulse);
+    e.f64(worst_overlap.0);
+    e.u64(worst_overlap.1 as u64);
+    e.bool(ledger.is_some());
+    let l = ledger.unwrap_or_default();
     for v in [l.plate_work, l.damping, l.friction] {
         e.f64(v);
     }
@@ -527,58 +552,46 @@ fn read_state(scene: &Scene, d: &mut Dec) -> DecResult<RunState> {
         fy,
         torque,
     };
-    // The scene's settings (law, geometry, limits) come from the same path as a fresh run.
     let mut sim = protocol::assemble(scene, particles.clone());
-    sim.p = particles;
-    let nb = &mut sim.nb;
-    nb.skin = d.f64()?;
-    nb.start = d.u32s()?;
-    nb.nbr = d.u32s()?;
-    nb.shear = d.f64s()?;
-    nb.x_ref = d.f64s()?;
-    nb.y_ref = d.f64s()?;
-    nb.bottom = d.u32s()?;
-    nb.top = d.u32s()?;
-    nb.bottom_shear = d.f64s()?;
-    nb.top_shear = d.f64s()?;
-    nb.builds = d.u64()?;
-    nb.verified = crate::engine::neighbor::Verified(None);
-    sim.pair_me = d.f64s()?;
-    let pairs = nb.nbr.len();
-    let rows_ok = nb.start.len() == n + 1
-        && nb.start.windows(2).all(|w| w[0] <= w[1])
-        && nb.start.last().is_some_and(|&e| e as usize == pairs);
-    if !rows_ok
-        || nb.shear.len() != pairs
-        || sim.pair_me.len() != pairs
-        || nb
-            .nbr
-            .iter()
-            .chain(&nb.bottom)
-            .chain(&nb.top)
-            .any(|&j| j as usize >= n)
-        || [&nb.x_ref, &nb.y_ref, &nb.bottom_shear, &nb.top_shear]
-            .iter()
-            .any(|v| v.len() != n)
-    {
-        return Err("inconsistent neighbour tables".into());
-    }
-    // The images follow from the build's positions (`x_ref`), so they are not stored.
-    sim.update_pair_shifts();
-    sim.plates.drive_start = d.opt_f64()?;
-    sim.time = d.f64()?;
-    sim.steps = d.u64()?;
-    sim.bottom_force = d.f64()?;
-    sim.top_force = d.f64()?;
-    sim.bottom_impulse = d.f64()?;
-    sim.worst_overlap = (d.f64()?, d.u64()? as usize);
+    let table = SavedTable {
+        skin: d.f64()?,
+        start: d.u32s()?,
+        nbr: d.u32s()?,
+        shear: d.f64s()?,
+        x_ref: d.f64s()?,
+        y_ref: d.f64s()?,
+        bottom: d.u32s()?,
+        top: d.u32s()?,
+        bottom_shear: d.f64s()?,
+        top_shear: d.f64s()?,
+        builds: d.u64()?,
+    };
+    let pair_me = d.f64s()?;
+    let drive_start = d.opt_f64()?;
+    let (time, steps) = (d.f64()?, d.u64()?);
+    let (bottom_force, top_force, bottom_impulse) = (d.f64()?, d.f64()?, d.f64()?);
+    let worst_overlap = (d.f64()?, d.u64()? as usize);
     let has_ledger = d.bool()?;
     let ledger = Ledger {
         plate_work: d.f64()?,
         damping: d.f64()?,
         friction: d.f64()?,
     };
-    sim.ledger = has_ledger.then_some(ledger);
+    // The scene's settings (law, geometry, limits) come from the same path as a fresh run; the
+    // engine checks the tables' form as it takes them.
+    sim.restore(Saved {
+        particles,
+        table,
+        pair_me,
+        drive_start,
+        time,
+        steps,
+        bottom_force,
+        top_force,
+        bottom_impulse,
+        worst_overlap,
+        ledger: has_ledger.then_some(ledger),
+    })?;
 
     let rest = if d.bool()? {
         Some((d.f64()?, d.bins()?))

@@ -108,7 +108,7 @@ pub fn drive(
         ),
     };
     if profile {
-        state.sim.profile = Some(Default::default());
+        state.sim.keep_profile();
     }
     let mut save = |st: &RunState| {
         let wall = wall_before + t0.elapsed().as_secs_f64();

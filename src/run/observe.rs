@@ -57,7 +57,7 @@ impl Sample {
 
 /// Centre-of-mass height of the particles, cm.
 pub fn center_of_mass_y(sim: &Simulation) -> f64 {
-    let p = &sim.p;
+    let p = &sim.particles();
     let m: f64 = p.total_mass();
     p.mass
         .iter()
@@ -69,7 +69,7 @@ pub fn center_of_mass_y(sim: &Simulation) -> f64 {
 
 /// Height of the highest disk top, cm.
 pub fn bed_top(sim: &Simulation) -> f64 {
-    let p = &sim.p;
+    let p = &sim.particles();
     (0..p.len())
         .map(|i| p.y.value(i) + p.radius[i])
         .fold(f64::NEG_INFINITY, f64::max)
@@ -223,8 +223,8 @@ impl Observer {
         Observer {
             y_rest,
             fields: Fields::new(bins, phase_bins),
-            last_time: sim.time,
-            last_impulse: sim.bottom_impulse,
+            last_time: sim.time(),
+            last_impulse: sim.bottom_impulse(),
             scratch: vec![[0.0; 3]; slabs],
             particles: Vec::new(),
         }
@@ -232,7 +232,7 @@ impl Observer {
 
     /// Take one sample at the simulation's current time and add it to the fields.
     pub fn sample(&mut self, sim: &Simulation) -> Sample {
-        let p = &sim.p;
+        let p = &sim.particles();
         let n = p.len();
         let bins = &self.fields.bins;
         for s in self.scratch.iter_mut() {
@@ -257,7 +257,7 @@ impl Observer {
         for s in self.scratch.iter_mut() {
             (s[1], s[2]) = (s[1] / s[0], s[2] / s[0]);
         }
-        let phase = sim.plates.phase(sim.time);
+        let phase = sim.plates().phase(sim.time());
         let ph = ((phase / std::f64::consts::TAU * self.fields.phase_bins as f64) as usize)
             .min(self.fields.phase_bins - 1);
         self.fields.samples[ph] += 1;
@@ -278,23 +278,23 @@ impl Observer {
                 self.fields.area[c] += std::f64::consts::PI * p.radius[i] * p.radius[i];
             }
         }
-        let interval = sim.time - self.last_time;
-        let impulse = sim.bottom_impulse - self.last_impulse;
-        self.last_time = sim.time;
-        self.last_impulse = sim.bottom_impulse;
-        let t0 = sim.plates.drive_start.unwrap_or(0.0);
+        let interval = sim.time() - self.last_time;
+        let impulse = sim.bottom_impulse() - self.last_impulse;
+        self.last_time = sim.time();
+        self.last_impulse = sim.bottom_impulse();
+        let t0 = sim.plates().drive_start.unwrap_or(0.0);
         Sample {
-            t: sim.time - t0,
-            wall_y: sim.plates.bottom(sim.time).0,
+            t: sim.time() - t0,
+            wall_y: sim.plates().bottom(sim.time()).0,
             y_exp: my / m_tot - self.y_rest,
             v_y: mvy / m_tot,
             tau: fluct_tot / m_tot,
             p_o: if interval > 0.0 {
-                impulse / interval / sim.width
+                impulse / interval / sim.width()
             } else {
-                sim.bottom_force / sim.width
+                sim.bottom_force() / sim.width()
             },
-            p_o_inst: sim.bottom_force / sim.width,
+            p_o_inst: sim.bottom_force() / sim.width(),
         }
     }
 }

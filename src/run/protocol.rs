@@ -74,7 +74,7 @@ pub enum RunError {
 
 /// The error for the engine's health check, with a suggestion for the user.
 fn healthy(scene: &Scene, sim: &Simulation) -> Result<(), RunError> {
-    match &sim.trouble {
+    match &sim.trouble() {
         None => Ok(()),
         Some(t) => Err(RunError::Trouble(describe(scene, t))),
     }
@@ -198,7 +198,7 @@ pub fn build(scene: &Scene) -> Result<Simulation, RunError> {
     // at N = 10⁴ on two threads, ≈ 1,450 pairs per build crossed the blocks' boundary, ≈ 10
     // after it, and those 16 builds span 24 % of a 20,000-step relaxation: BENCHMARKS.md,
     // row "Spatial renumbering".)
-    if sim.sort_every > 0 {
+    if sim.sort_every() > 0 {
         sim.sort_spatially();
     }
     Ok(sim)
@@ -216,12 +216,12 @@ pub fn assemble(scene: &Scene, p: Particles) -> Simulation {
         scene.run.dt,
         scene.run.skin,
     );
-    sim.integrator = scene.run.integrator;
+    sim.set_integrator(scene.run.integrator);
     // Large beds: keep memory order close to spatial order (measured: see BENCHMARKS.md).
     if scene.particles.count >= SORT_MIN_PARTICLES {
-        sim.sort_every = 16;
+        sim.set_sort_every(16);
     }
-    sim.max_overlap = scene.run.max_overlap;
+    sim.set_max_overlap(scene.run.max_overlap);
     // Runaway bound: a disk launched at 10× the plate speed from the bed's top, with a wide
     // margin; healthy runs stay orders of magnitude below.
     let v_w = std::f64::consts::TAU * scene.drive.amplitude * scene.drive.frequency;
@@ -230,9 +230,11 @@ pub fn assemble(scene: &Scene, p: Particles) -> Simulation {
         &scene.particles.radius,
         scene.geometry.width,
     );
-    sim.max_specific_ke = 100.0
-        * (100.0 * v_w * v_w
-            + 2.0 * scene.geometry.gravity * (band + scene.geometry.height.min(1e3)));
+    sim.set_max_specific_ke(
+        100.0
+            * (100.0 * v_w * v_w
+                + 2.0 * scene.geometry.gravity * (band + scene.geometry.height.min(1e3))),
+    );
     sim
 }
 
@@ -349,7 +351,7 @@ impl Outcome {
     /// Where a profiled run's time went (`--profile`): each section of the step, then the
     /// observers and output, with its seconds; `None` when the run was not profiled.
     pub fn time_by_section(&self) -> Option<Vec<(&'static str, f64)>> {
-        let p = self.sim.profile.as_ref()?;
+        let p = self.sim.profile()?;
         let mut parts: Vec<(&'static str, f64)> = crate::engine::step::Profile::SECTIONS
             .iter()
             .copied()
@@ -383,7 +385,7 @@ pub fn summarize(scene: &Scene, sim: &Simulation, y_rest: f64, samples: &[Sample
         let (m, sd) = mean_std(&col(f));
         stats.push((name, m, sd));
     }
-    let total_mass = sim.p.total_mass();
+    let total_mass = sim.particles().total_mass();
     Summary {
         stats,
         y_rest,
@@ -447,9 +449,9 @@ impl RunState {
 
     /// The protocol phase the next step belongs to.
     pub fn phase(&self, scene: &Scene) -> Phase {
-        if self.sim.steps < scene.run.relax_steps {
+        if self.sim.steps() < scene.run.relax_steps {
             Phase::Relax
-        } else if self.observer.is_none() && self.sim.steps < warmup_end(scene) {
+        } else if self.observer.is_none() && self.sim.steps() < warmup_end(scene) {
             Phase::Warmup
         } else {
             Phase::Measure
@@ -537,7 +539,7 @@ impl Gate<'_, '_> {
     /// After each batch of steps of phase `k`: checkpoint if due, stop if asked.
     #[inline]
     fn between(&mut self, st: &mut RunState, k: usize) -> Result<(), RunError> {
-        let steps = st.sim.steps;
+        let steps = st.sim.steps();
         let stop = self.ctl.stop.is_some_and(|s| s.load(Ordering::Relaxed));
         let due = self.ctl.checkpoint.is_some()
             && match self.ctl.every_steps {
@@ -556,7 +558,7 @@ impl Gate<'_, '_> {
             if stop {
                 return Err(RunError::Interrupted {
                     step: steps,
-                    time: st.sim.time,
+                    time: st.sim.time(),
                     phase: PHASES[k],
                     checkpointed: self.ctl.checkpoint.is_some(),
                 });
@@ -618,12 +620,12 @@ pub fn run_from(
         }
     }
 
-    if st.sim.steps < relax {
+    if st.sim.steps() < relax {
         progress.phase(Phase::Relax, relax);
-        while st.sim.steps < relax {
-            st.sim.advance(gate.batch(st.sim.steps, relax));
+        while st.sim.steps() < relax {
+            st.sim.advance(gate.batch(st.sim.steps(), relax));
             healthy(scene, &st.sim)?;
-            progress.advance(st.sim.steps);
+            progress.advance(st.sim.steps());
             gate.between(&mut st, 0)?;
         }
         progress.advance(relax);
@@ -640,18 +642,18 @@ pub fn run_from(
             .map_err(RunError::Output)?;
         st.rest = Some((y_rest, bins));
     }
-    if st.sim.plates.drive_start.is_none() {
+    if st.sim.plates().drive_start.is_none() {
         st.sim.start_drive();
     }
 
     if st.observer.is_none() {
         progress.phase(Phase::Warmup, scene.run.warmup_cycles);
         let cycles = |steps: u64| ((steps - relax) as f64 / steps_per_cycle) as u64;
-        progress.advance(cycles(st.sim.steps));
-        while st.sim.steps < warm_end {
-            st.sim.advance(gate.batch(st.sim.steps, warm_end));
+        progress.advance(cycles(st.sim.steps()));
+        while st.sim.steps() < warm_end {
+            st.sim.advance(gate.batch(st.sim.steps(), warm_end));
             healthy(scene, &st.sim)?;
-            progress.advance(cycles(st.sim.steps));
+            progress.advance(cycles(st.sim.steps()));
             gate.between(&mut st, 1)?;
         }
         gate.account(&mut st, 1);
@@ -672,8 +674,8 @@ pub fn run_from(
     let mut flushed = st.samples.len();
     while st.samples.len() < targets.len() {
         let target = targets[st.samples.len()];
-        while st.sim.steps < target {
-            st.sim.advance(gate.batch(st.sim.steps, target));
+        while st.sim.steps() < target {
+            st.sim.advance(gate.batch(st.sim.steps(), target));
             if let Err(e) = healthy(scene, &st.sim).and_then(|_| gate.between(&mut st, 2)) {
                 // Keep what was measured up to here; the sink marks nothing complete.
                 if flushed < st.samples.len() {
@@ -701,7 +703,7 @@ pub fn run_from(
     let fields = st.observer.expect("created after the warm-up").fields;
     let summary = summarize(scene, &sim, y_rest, &st.samples);
     let field_values = fields.values(scene.geometry.width);
-    let phase_steps = [relax, warm_end - relax, sim.steps - warm_end];
+    let phase_steps = [relax, warm_end - relax, sim.steps() - warm_end];
     let phases = std::array::from_fn(|k| PhaseTime {
         steps: phase_steps[k],
         seconds: st.phase_seconds[k],
@@ -711,7 +713,7 @@ pub fn run_from(
         fields,
         field_values,
         summary,
-        steps: sim.steps,
+        steps: sim.steps(),
         phases,
         observe_seconds: st.observe_seconds,
         sim,

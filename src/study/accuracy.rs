@@ -164,7 +164,7 @@ fn through_contact(
     while after.is_none_or(|n| n < AFTER_STEPS) {
         sim.step();
         let d = overlap(sim);
-        if sim.trouble.is_some() || !d.is_finite() || sim.steps > budget {
+        if sim.trouble().is_some() || !d.is_finite() || sim.steps() > budget {
             return false;
         }
         if d > 0.0 {
@@ -204,8 +204,9 @@ pub fn collision_restitution(
             p.set_motion(0, v0, 0.0, 0.0, 0.0, 0.0, dt);
             p.set_motion(1, -v0, 0.0, 0.0, 0.0, 0.0, dt);
             let mut sim = Simulation::new(p, far_plates(), *law, 10.0, 0.0, dt, SKIN);
-            sim.integrator = integrator;
-            let overlap = |s: &Simulation| 2.0 * a - (s.p.x.value(1) - s.p.x.value(0));
+            sim.set_integrator(integrator);
+            let overlap =
+                |s: &Simulation| 2.0 * a - (s.particles().x.value(1) - s.particles().x.value(0));
             if !through_contact(&mut sim, overlap, budget) {
                 return None;
             }
@@ -217,8 +218,8 @@ pub fn collision_restitution(
             let mut p = Particles::disks(disk.density, vec![a], &[5.0], &[a + gap], dt);
             p.set_motion(0, 0.0, -v0, 0.0, 0.0, 0.0, dt);
             let mut sim = Simulation::new(p, far_plates(), *law, 10.0, 0.0, dt, SKIN);
-            sim.integrator = integrator;
-            let overlap = |s: &Simulation| a - s.p.y.value(0);
+            sim.set_integrator(integrator);
+            let overlap = |s: &Simulation| a - s.particles().y.value(0);
             if !through_contact(&mut sim, overlap, budget) {
                 return None;
             }
@@ -476,9 +477,9 @@ pub fn energy_drift(dt: f64, integrator: Integrator) -> EnergyDrift {
         p.set_motion(i, v, 0.0, 0.0, 0.0, -g, dt);
     }
     let mut sim = Simulation::new(p, far_plates(), law, 0.6, g, dt, SKIN);
-    sim.integrator = integrator;
+    sim.set_integrator(integrator);
     let e0 = sim.energy().total();
-    let n = sim.p.len();
+    let n = sim.particles().len();
     let mut touching = vec![false; n * (n - 1) / 2 + n];
     let (mut collisions, mut pending, mut free_steps) = (0usize, 0usize, 0usize);
     let (mut e_ref, mut abs_jumps, mut max_dev) = (e0, 0.0, 0.0f64);
@@ -489,7 +490,7 @@ pub fn energy_drift(dt: f64, integrator: Integrator) -> EnergyDrift {
     for _ in 0..steps {
         sim.step();
         let e = sim.energy().total();
-        if !e.is_finite() || sim.trouble.is_some() {
+        if !e.is_finite() || sim.trouble().is_some() {
             return EnergyDrift {
                 collisions,
                 per_collision: f64::NAN,
@@ -528,17 +529,17 @@ pub fn energy_drift(dt: f64, integrator: Integrator) -> EnergyDrift {
 
 /// Overlaps (cm) of every pair (minimum image in x) and of every disk with the bottom plate.
 fn overlaps(sim: &Simulation, out: &mut Vec<f64>) {
-    let p = &sim.p;
+    let p = &sim.particles();
     let n = p.len();
     out.clear();
     for i in 0..n {
         for j in i + 1..n {
-            let dx = crate::engine::neighbor::min_image(p.x.value(i) - p.x.value(j), sim.width);
+            let dx = crate::engine::neighbor::min_image(p.x.value(i) - p.x.value(j), sim.width());
             let dy = p.y.value(i) - p.y.value(j);
             out.push(p.radius[i] + p.radius[j] - (dx * dx + dy * dy).sqrt());
         }
     }
-    let (yb, _) = sim.plates.bottom(sim.time);
+    let (yb, _) = sim.plates().bottom(sim.time());
     for i in 0..n {
         out.push(p.radius[i] - (p.y.value(i) - yb));
     }
@@ -609,7 +610,7 @@ fn repeated_run(
                 sim,
                 |s| s.velocity(0).1.abs(),
                 Box::new(move |s: &Simulation| {
-                    let y = s.p.y.value(0);
+                    let y = s.particles().y.value(0);
                     (a - y).max(a - (h - y))
                 }),
                 2.0 * LEAD_STEPS,
@@ -629,14 +630,17 @@ fn repeated_run(
                 sim,
                 |s| (s.velocity(1).0 - s.velocity(0).0).abs(),
                 Box::new(move |s: &Simulation| {
-                    let dx = crate::engine::neighbor::min_image(s.p.x.value(1) - s.p.x.value(0), w);
+                    let dx = crate::engine::neighbor::min_image(
+                        s.particles().x.value(1) - s.particles().x.value(0),
+                        w,
+                    );
                     2.0 * a - dx.abs()
                 }),
                 (w - 4.0 * a) / (2.0 * v0 * dt),
             )
         }
     };
-    sim.integrator = integrator;
+    sim.set_integrator(integrator);
     let v_start = speed(&sim);
     // Generous: the flights lengthen as the speed decays (e^REPEATS ≥ 0.28 for e ≥ 0.9).
     let budget = (REPEATS as f64 * (4.0 * flight + 20.0 * t_c / dt)) as u64 + 1000;
@@ -647,7 +651,7 @@ fn repeated_run(
         sim.step();
         let d = overlap(&sim);
         let v = speed(&sim);
-        if sim.trouble.is_some() || !d.is_finite() || !v.is_finite() || sim.steps > budget {
+        if sim.trouble().is_some() || !d.is_finite() || !v.is_finite() || sim.steps() > budget {
             return false;
         }
         if d > 0.0 && !in_contact {
@@ -760,8 +764,8 @@ pub fn resting_contact_bounded(
     let mut p = Particles::disks(disk.density, vec![a], &[0.5], &[a - d_eq], dt);
     p.set_motion(0, 0.0, v, 0.0, 0.0, 0.0, dt);
     let mut sim = Simulation::new(p, far_plates(), *law, 1.0, g, dt, SKIN);
-    sim.integrator = integrator;
-    let excursion = |s: &Simulation| (a - s.p.y.value(0) - d_eq).abs();
+    sim.set_integrator(integrator);
+    let excursion = |s: &Simulation| (a - s.particles().y.value(0) - d_eq).abs();
     let t_c = if truth.contact_time.is_finite() {
         truth.contact_time
     } else {
@@ -772,7 +776,7 @@ pub fn resting_contact_bounded(
     for n in 0..steps {
         sim.step();
         let e = excursion(&sim);
-        if sim.trouble.is_some() || !e.is_finite() {
+        if sim.trouble().is_some() || !e.is_finite() {
             return false;
         }
         if n < steps / 3 {
