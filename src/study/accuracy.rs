@@ -16,15 +16,13 @@
 //! * [`block_estimate`], [`loglog_slope`]: the statistics the benchmark (`cargo bench --bench
 //!   accuracy`) needs.
 //!
-//! All collision functions step the engine itself ([`Simulation`]) on tiny scenes, except
+//! All collision functions step the engine on tiny scenes ([`Experiment`]), except
 //! [`restitution_1d`]. CGS units throughout: cm, g, s, dyn, erg.
 
-use crate::engine::step::Simulation;
 use crate::model::contact::{Collision, CundallStrack};
 use crate::model::integrate::Gear;
 use crate::model::integrate::Integrator;
-use crate::model::state::Particles;
-use crate::model::wall::Plates;
+use crate::run::experiment::{Body, Experiment, Setup, FAR};
 
 /// Normal impact speed of the test collisions, cm/s. The law is linear, so the restitution does
 /// not depend on it (up to round-off); 5 cm/s is typical of the vibrated bed.
@@ -37,9 +35,6 @@ const LEAD_STEPS: f64 = 40.0;
 /// Steps after the contact has ended before the outgoing velocity is read: the Gear history needs
 /// a few steps to relax to free flight (physics tests: 200 is ample).
 const AFTER_STEPS: usize = 200;
-
-/// Verlet skin of the test scenes, cm.
-const SKIN: f64 = 0.02;
 
 /// Default number of onset phases: (k + ½)/20, k = 0..19.
 pub const DEFAULT_PHASES: usize = 20;
@@ -143,28 +138,19 @@ pub fn onset_phase(k: usize, n: usize) -> f64 {
     (k as f64 + 0.5) / n as f64
 }
 
-fn far_plates() -> Plates {
-    Plates {
-        amplitude: 0.0,
-        omega: 0.0,
-        height: 1e4,
-        drive_start: None,
-    }
-}
-
 /// Step `sim` through one contact (overlap from `overlap`, cm) and [`AFTER_STEPS`] beyond; false
 /// if the engine flagged trouble, a value became non-finite or the contact did not end within
 /// `budget` steps.
 fn through_contact(
-    sim: &mut Simulation,
-    overlap: impl Fn(&Simulation) -> f64,
+    sim: &mut Experiment,
+    overlap: impl Fn(&Experiment) -> f64,
     budget: u64,
 ) -> bool {
     let (mut started, mut after) = (false, None);
     while after.is_none_or(|n| n < AFTER_STEPS) {
         sim.step();
         let d = overlap(sim);
-        if sim.trouble().is_some() || !d.is_finite() || sim.steps() > budget {
+        if sim.failed() || !d.is_finite() || sim.steps() > budget {
             return false;
         }
         if d > 0.0 {
@@ -195,18 +181,30 @@ pub fn collision_restitution(
     let (a, v0) = (disk.radius, IMPACT_SPEED);
     let truth = Collision::of(law, partner.effective_mass(disk.mass()));
     let budget = budget(truth.contact_time.min(1.0), dt);
+    let setup = Setup {
+        density: disk.density,
+        width: 10.0,
+        plate_gap: FAR,
+        gravity: 0.0,
+        dt,
+        integrator,
+    };
+    let body = |x: f64, y: f64, vx: f64, vy: f64| Body {
+        x,
+        y,
+        radius: a,
+        v: [vx, vy],
+        omega: 0.0,
+        ay: 0.0,
+    };
     match partner {
         Partner::Disk => {
             // Approach at ±v0 along x: relative speed 2 v0.
             let gap = 2.0 * v0 * (LEAD_STEPS + phase) * dt;
             let xs = [5.0 - a - 0.5 * gap, 5.0 + a + 0.5 * gap];
-            let mut p = Particles::disks(disk.density, vec![a, a], &xs, &[50.0, 50.0], dt);
-            p.set_motion(0, v0, 0.0, 0.0, 0.0, 0.0, dt);
-            p.set_motion(1, -v0, 0.0, 0.0, 0.0, 0.0, dt);
-            let mut sim = Simulation::new(p, far_plates(), *law, 10.0, 0.0, dt, SKIN);
-            sim.set_integrator(integrator);
-            let overlap =
-                |s: &Simulation| 2.0 * a - (s.particles().x.value(1) - s.particles().x.value(0));
+            let bodies = [body(xs[0], 50.0, v0, 0.0), body(xs[1], 50.0, -v0, 0.0)];
+            let mut sim = Experiment::new(*law, &bodies, setup);
+            let overlap = |s: &Experiment| 2.0 * a - (s.x(1) - s.x(0));
             if !through_contact(&mut sim, overlap, budget) {
                 return None;
             }
@@ -215,11 +213,8 @@ pub fn collision_restitution(
         }
         Partner::Plate => {
             let gap = v0 * (LEAD_STEPS + phase) * dt;
-            let mut p = Particles::disks(disk.density, vec![a], &[5.0], &[a + gap], dt);
-            p.set_motion(0, 0.0, -v0, 0.0, 0.0, 0.0, dt);
-            let mut sim = Simulation::new(p, far_plates(), *law, 10.0, 0.0, dt, SKIN);
-            sim.set_integrator(integrator);
-            let overlap = |s: &Simulation| a - s.particles().y.value(0);
+            let mut sim = Experiment::new(*law, &[body(5.0, a + gap, 0.0, -v0)], setup);
+            let overlap = |s: &Experiment| a - s.y(0);
             if !through_contact(&mut sim, overlap, budget) {
                 return None;
             }
@@ -326,25 +321,28 @@ pub enum Onset {
 }
 
 /// Normal force of the 1D collision loop, dyn: overlap `overlap` (cm), normal velocity `v_n`
-/// (cm/s), effective mass `m_e` (g).
+/// (cm/s), effective mass `m_e` (g). The law's own normal force, with its onset correction off
+/// ([`Onset::Engine`]) or on ([`Onset::PartialStep`]); [`Onset::PartialStepDashpot`] is the
+/// law's correction without its spring term.
 fn force_1d(law: &CundallStrack, onset: Onset, overlap: f64, v_n: f64, m_e: f64, dt: f64) -> f64 {
     if overlap <= 0.0 {
         return 0.0;
     }
+    let with = |onset_correction| CundallStrack {
+        onset_correction,
+        ..*law
+    };
     match onset {
-        Onset::Engine => law.force(overlap, v_n, 0.0, m_e, 0.0, dt).f_n,
-        Onset::PartialStepDashpot | Onset::PartialStep => {
-            let reach = v_n.abs() * dt;
+        Onset::Engine => with(false).normal_force(overlap, v_n, m_e, dt),
+        Onset::PartialStep => with(true).normal_force(overlap, v_n, m_e, dt),
+        Onset::PartialStepDashpot => {
+            let f = with(true).normal_force(overlap, v_n, m_e, dt);
+            let reach = (v_n * dt).abs();
             if overlap >= reach {
-                return law.k_n * overlap - law.gamma_n * m_e * v_n;
+                return f;
             }
             let tau = overlap / reach;
-            let kink = if onset == Onset::PartialStep {
-                0.5 * law.k_n * reach * (tau - 0.5).powi(2)
-            } else {
-                0.0
-            };
-            law.k_n * overlap + kink - (0.5 + tau) * law.gamma_n * m_e * v_n
+            f - 0.5 * law.k_n * reach * (tau - 0.5) * (tau - 0.5)
         }
     }
 }
@@ -468,18 +466,31 @@ pub fn energy_drift(dt: f64, integrator: Integrator) -> EnergyDrift {
         onset_correction: false,
     };
     let g = 981.0;
-    let radii = vec![0.1, 0.09, 0.11, 0.1];
+    let radii = [0.1, 0.09, 0.11, 0.1];
     let xs = [0.1, 0.3, 0.45, 0.2];
     let ys = [0.3, 0.6, 0.9, 1.2];
     let vx = [15.0, -10.0, 5.0, -12.0];
-    let mut p = Particles::disks(0.1, radii, &xs, &ys, dt);
-    for (i, &v) in vx.iter().enumerate() {
-        p.set_motion(i, v, 0.0, 0.0, 0.0, -g, dt);
-    }
-    let mut sim = Simulation::new(p, far_plates(), law, 0.6, g, dt, SKIN);
-    sim.set_integrator(integrator);
-    let e0 = sim.energy().total();
-    let n = sim.particles().len();
+    let bodies: Vec<Body> = (0..4)
+        .map(|i| Body {
+            x: xs[i],
+            y: ys[i],
+            radius: radii[i],
+            v: [vx[i], 0.0],
+            omega: 0.0,
+            ay: -g,
+        })
+        .collect();
+    let setup = Setup {
+        density: 0.1,
+        width: 0.6,
+        plate_gap: FAR,
+        gravity: g,
+        dt,
+        integrator,
+    };
+    let mut sim = Experiment::new(law, &bodies, setup);
+    let e0 = sim.energy();
+    let n = sim.len();
     let mut touching = vec![false; n * (n - 1) / 2 + n];
     let (mut collisions, mut pending, mut free_steps) = (0usize, 0usize, 0usize);
     let (mut e_ref, mut abs_jumps, mut max_dev) = (e0, 0.0, 0.0f64);
@@ -489,8 +500,8 @@ pub fn energy_drift(dt: f64, integrator: Integrator) -> EnergyDrift {
     let mut ov = Vec::with_capacity(touching.len());
     for _ in 0..steps {
         sim.step();
-        let e = sim.energy().total();
-        if !e.is_finite() || sim.trouble().is_some() {
+        let e = sim.energy();
+        if !e.is_finite() || sim.failed() {
             return EnergyDrift {
                 collisions,
                 per_collision: f64::NAN,
@@ -500,7 +511,7 @@ pub fn energy_drift(dt: f64, integrator: Integrator) -> EnergyDrift {
             };
         }
         max_dev = max_dev.max((e - e0).abs());
-        overlaps(&sim, &mut ov);
+        sim.overlaps(&mut ov);
         let mut any = false;
         for (t, &o) in touching.iter_mut().zip(&ov) {
             if o > 0.0 && !*t {
@@ -524,24 +535,6 @@ pub fn energy_drift(dt: f64, integrator: Integrator) -> EnergyDrift {
         net_per_collision: (e_ref - e0) / e0 / c,
         max_deviation: max_dev / e0,
         e0,
-    }
-}
-
-/// Overlaps (cm) of every pair (minimum image in x) and of every disk with the bottom plate.
-fn overlaps(sim: &Simulation, out: &mut Vec<f64>) {
-    let p = &sim.particles();
-    let n = p.len();
-    out.clear();
-    for i in 0..n {
-        for j in i + 1..n {
-            let dx = crate::engine::neighbor::min_image(p.x.value(i) - p.x.value(j), sim.width());
-            let dy = p.y.value(i) - p.y.value(j);
-            out.push(p.radius[i] + p.radius[j] - (dx * dx + dy * dy).sqrt());
-        }
-    }
-    let (yb, _) = sim.plates().bottom(sim.time());
-    for i in 0..n {
-        out.push(p.radius[i] - (p.y.value(i) - yb));
     }
 }
 
@@ -574,9 +567,9 @@ pub fn repeated_collision_bounded(
 /// A repeated-collision scene: the simulation, its normal speed (cm/s), its overlap (cm) and the
 /// free-flight steps between two collisions at the start speed.
 type RepeatedScene = (
-    Simulation,
-    fn(&Simulation) -> f64,
-    Box<dyn Fn(&Simulation) -> f64>,
+    Experiment,
+    fn(&Experiment) -> f64,
+    Box<dyn Fn(&Experiment) -> f64>,
     f64,
 );
 
@@ -594,23 +587,35 @@ fn repeated_run(
     let t_c = Collision::of(law, partner.effective_mass(m))
         .contact_time
         .min(1.0);
+    let setup = |width: f64, plate_gap: f64| Setup {
+        density: disk.density,
+        width,
+        plate_gap,
+        gravity: 0.0,
+        dt,
+        integrator,
+    };
+    let body = |x: f64, y: f64, vx: f64, vy: f64| Body {
+        x,
+        y,
+        radius: a,
+        v: [vx, vy],
+        omega: 0.0,
+        ay: 0.0,
+    };
     // (simulation, normal speed, overlap, flight steps at the start speed)
     let (mut sim, speed, overlap, flight): RepeatedScene = match partner {
         Partner::Plate => {
             // Bottom plate at 0, top plate at H; LEAD_STEPS of flight at v0 to each plate.
             let gap = v0 * LEAD_STEPS * dt;
             let h = 2.0 * a + 2.0 * gap;
-            let mut plates = far_plates();
-            plates.height = h;
             let y0 = a + v0 * (LEAD_STEPS + phase) * dt;
-            let mut p = Particles::disks(disk.density, vec![a], &[0.5], &[y0], dt);
-            p.set_motion(0, 0.0, -v0, 0.0, 0.0, 0.0, dt);
-            let sim = Simulation::new(p, plates, *law, 1.0, 0.0, dt, SKIN);
+            let sim = Experiment::new(*law, &[body(0.5, y0, 0.0, -v0)], setup(1.0, h));
             (
                 sim,
                 |s| s.velocity(0).1.abs(),
-                Box::new(move |s: &Simulation| {
-                    let y = s.particles().y.value(0);
+                Box::new(move |s: &Experiment| {
+                    let y = s.y(0);
                     (a - y).max(a - (h - y))
                 }),
                 2.0 * LEAD_STEPS,
@@ -622,25 +627,16 @@ fn repeated_run(
             let w = (4.0 * a + 2.0 * gap).max(0.5);
             let g0 = 2.0 * v0 * (LEAD_STEPS + phase) * dt;
             let xs = [0.5 * w - a - 0.5 * g0, 0.5 * w + a + 0.5 * g0];
-            let mut p = Particles::disks(disk.density, vec![a, a], &xs, &[0.5, 0.5], dt);
-            p.set_motion(0, v0, 0.0, 0.0, 0.0, 0.0, dt);
-            p.set_motion(1, -v0, 0.0, 0.0, 0.0, 0.0, dt);
-            let sim = Simulation::new(p, far_plates(), *law, w, 0.0, dt, SKIN);
+            let bodies = [body(xs[0], 0.5, v0, 0.0), body(xs[1], 0.5, -v0, 0.0)];
+            let sim = Experiment::new(*law, &bodies, setup(w, FAR));
             (
                 sim,
                 |s| (s.velocity(1).0 - s.velocity(0).0).abs(),
-                Box::new(move |s: &Simulation| {
-                    let dx = crate::engine::neighbor::min_image(
-                        s.particles().x.value(1) - s.particles().x.value(0),
-                        w,
-                    );
-                    2.0 * a - dx.abs()
-                }),
+                Box::new(move |s: &Experiment| 2.0 * a - s.dx(1, 0).abs()),
                 (w - 4.0 * a) / (2.0 * v0 * dt),
             )
         }
     };
-    sim.set_integrator(integrator);
     let v_start = speed(&sim);
     // Generous: the flights lengthen as the speed decays (e^REPEATS ≥ 0.28 for e ≥ 0.9).
     let budget = (REPEATS as f64 * (4.0 * flight + 20.0 * t_c / dt)) as u64 + 1000;
@@ -651,7 +647,7 @@ fn repeated_run(
         sim.step();
         let d = overlap(&sim);
         let v = speed(&sim);
-        if sim.trouble().is_some() || !d.is_finite() || !v.is_finite() || sim.steps() > budget {
+        if sim.failed() || !d.is_finite() || !v.is_finite() || sim.steps() > budget {
             return false;
         }
         if d > 0.0 && !in_contact {
@@ -761,11 +757,24 @@ pub fn resting_contact_bounded(
     let d_eq = m_e * g / law.k_n;
     let v = 0.02 * d_eq * truth.omega0;
     let disk = Disk::with_mass(a, m_e);
-    let mut p = Particles::disks(disk.density, vec![a], &[0.5], &[a - d_eq], dt);
-    p.set_motion(0, 0.0, v, 0.0, 0.0, 0.0, dt);
-    let mut sim = Simulation::new(p, far_plates(), *law, 1.0, g, dt, SKIN);
-    sim.set_integrator(integrator);
-    let excursion = |s: &Simulation| (a - s.particles().y.value(0) - d_eq).abs();
+    let body = Body {
+        x: 0.5,
+        y: a - d_eq,
+        radius: a,
+        v: [0.0, v],
+        omega: 0.0,
+        ay: 0.0,
+    };
+    let setup = Setup {
+        density: disk.density,
+        width: 1.0,
+        plate_gap: FAR,
+        gravity: g,
+        dt,
+        integrator,
+    };
+    let mut sim = Experiment::new(*law, &[body], setup);
+    let excursion = |s: &Experiment| (a - s.y(0) - d_eq).abs();
     let t_c = if truth.contact_time.is_finite() {
         truth.contact_time
     } else {
@@ -776,7 +785,7 @@ pub fn resting_contact_bounded(
     for n in 0..steps {
         sim.step();
         let e = excursion(&sim);
-        if sim.trouble().is_some() || !e.is_finite() {
+        if sim.failed() || !e.is_finite() {
             return false;
         }
         if n < steps / 3 {
