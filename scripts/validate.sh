@@ -3,7 +3,7 @@
 # (configs/lee_A0.01_f100.toml) at the (A, f) the checks need, `grainbox analyze` on each, and a
 # table of mean ± standard deviation over seeds of the /analysis values (read with h5dump).
 #
-#   scripts/validate.sh [OUT_DIR]        (default out/validate; about 15 min on 2 free cores)
+#   scripts/validate.sh [OUT_DIR]        (default out/validate; about 5 min on 2 free cores)
 #
 # Runs that already exist complete are not redone. JOBS=2 runs two at a time.
 set -euo pipefail
@@ -60,7 +60,9 @@ echo "| f (Hz) | A (cm) | quantity | grainbox (mean ± sd over seeds) |"
 echo "|---|---|---|---|"
 for cond in $(runs | awk '{print $1"_"$2}' | sort -u -t_ -k1,1nr -k2,2n); do
   f=${cond%_*}; a=${cond#*_}
-  files=$(for x in "$OUT"/f${f}_A${a}_s*.h5; do h5dump -a complete "$x" 2>/dev/null | grep -q "(0): TRUE" && h5dump -a /analysis/samples "$x" >/dev/null 2>&1 && echo "$x"; done)
+  # (`|| true`: under `set -e` a condition whose last seed has no complete file must not end
+  # the script.)
+  files=$(for x in "$OUT"/f${f}_A${a}_s*.h5; do h5dump -a complete "$x" 2>/dev/null | grep -q "(0): TRUE" && h5dump -a /analysis/samples "$x" >/dev/null 2>&1 && echo "$x"; done || true)
   [ -n "$files" ] || { echo "| $f | $a | (no completed run) | |"; continue; }
   for k in $keys; do
     vals=$(for x in $files; do attr "$x" "$k"; done | grep -v '^$' || true)
