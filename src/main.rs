@@ -440,6 +440,23 @@ fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
     let _ = std::fs::remove_file(&ckpt);
     let s = &outcome.summary;
     println!("wrote {}", path.display());
+    if let Some(dest) = &scene.output.final_state {
+        let comment = format!(
+            "final state of {} at t = {} s, step {} (cm, cm/s, rad/s)",
+            path.display(),
+            outcome.sim.time(),
+            outcome.sim.steps()
+        );
+        let text = grainbox::scene::initial::to_csv(&protocol::final_state(&outcome.sim), &comment);
+        if let Err(e) = grainbox::io::publish::write_whole(dest, text.as_bytes()) {
+            eprintln!(
+                "grainbox: output.final_state: {e} ({} is complete)",
+                path.display()
+            );
+            return ExitCode::from(EXIT_RUNTIME);
+        }
+        println!("wrote {}", dest.display());
+    }
     println!(
         "steps {}  wall {:.2} s  ({:.3e} particle-steps/s)",
         outcome.steps,

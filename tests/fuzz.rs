@@ -407,6 +407,14 @@ fn set_value() -> impl Strategy<Value = String> {
     ]
 }
 
+/// The schema's keys whose values are strings.
+const STRING_KEYS: [&str; 4] = [
+    "output.path",
+    "run.integrator",
+    "particles.initial",
+    "output.final_state",
+];
+
 #[test]
 fn fuzz_set_overrides() {
     let dog = Watchdog::start("fuzz_set_overrides");
@@ -428,10 +436,7 @@ fn fuzz_set_overrides() {
             // (types are checked before any range or cross check).
             let single_string = sets.len() == 1
                 && sets[0].split_once('=').is_some_and(|(k, v)| {
-                    v == "\"str\""
-                        && schema_keys().any(|s| s == k)
-                        && k != "output.path"
-                        && k != "run.integrator"
+                    v == "\"str\"" && schema_keys().any(|s| s == k) && !STRING_KEYS.contains(&k)
                 });
             if single_string {
                 if let Ok(Err(e)) = &result {
@@ -535,7 +540,7 @@ fn assert_message(e: &ConfigError, origin: &str, key: &str, value: &str, reason:
 fn a_value_for_a_table_is_refused_as_expected_a_table() {
     for (set, key, value, reason) in [
         ("box=3", "box", "3", "expected a table (keys width, height, gravity)"),
-        ("particles=3", "particles", "3", "expected a table (keys count, density, radius)"),
+        ("particles=3", "particles", "3", "expected a table (keys count, density, radius, initial)"),
         ("particles.radius=3", "particles.radius", "3", "expected a table (keys mean, std, min, max)"),
         ("particles.radius=[1]", "particles.radius", "[1]", "expected a table (keys mean, std, min, max)"),
         (
@@ -546,7 +551,7 @@ fn a_value_for_a_table_is_refused_as_expected_a_table() {
         ),
         ("drive=true", "drive", "true", "expected a table (keys amplitude, frequency)"),
         ("run=\"x\"", "run", "\"x\"", "expected a table (keys dt, seed, relax_steps, warmup_cycles, measure_cycles, samples_per_cycle, skin, integrator, max_overlap, checkpoint_every, checkpoint_minutes)"),
-        ("output=[1]", "output", "[1]", "expected a table (keys path, y_bins, phase_bins, y_max)"),
+        ("output=[1]", "output", "[1]", "expected a table (keys path, y_bins, phase_bins, y_max, final_state)"),
         ("theory=1.5", "theory", "1.5", "expected a table (keys t, q, r, gamma, e_w, a)"),
     ] {
         let e = set_error(&[set]);
@@ -685,7 +690,7 @@ fn a_table_for_a_value_is_refused_by_its_key_and_type() {
 fn unknown_keys_name_the_known_keys_and_tables_there() {
     let sections = "(the sections are particles, contact, box, drive, run, output, theory)";
     let particles =
-        "known keys here: particles.count, particles.density, particles.radius (a table)";
+        "known keys here: particles.count, particles.density, particles.radius (a table), particles.initial";
     for (set, key, value, reason) in [
         ("particles.colour=1", "particles.colour", "1", format!("unknown key; {particles}")),
         (
@@ -891,7 +896,7 @@ fn wrongly_shaped_input_exits_2_with_one_line() {
         (
             "particles.x=1",
             "--set: particles.x = 1: unknown key; known keys here: particles.count, \
-             particles.density, particles.radius (a table)"
+             particles.density, particles.radius (a table), particles.initial"
                 .to_string(),
         ),
     ] {

@@ -381,10 +381,11 @@ impl RunFile {
                 )
             })?
             && !swmr;
-        let scene = Scene::from_toml(
+        let initial = str_attr(&file, "initial_state");
+        let scene = Scene::from_stored(
             &text,
             Origin::Stored(format!("{}:/config", path.display())),
-            &[],
+            initial.as_deref(),
         )
         .map_err(|e| bad(format!("stored config is not valid for this grainbox: {e}")))?;
         let layout = |what: &str| {

@@ -136,6 +136,12 @@ impl H5Writer {
     fn init(&mut self, scene: &Scene) -> hdf5::Result<()> {
         let f = self.file()?;
         str_attr(f, "config", &scene.effective_toml)?;
+        if let Some(state) = &scene.particles.initial {
+            // The state the run started from, beside the config that names its file: the file
+            // may move or change, the run file still describes its run.
+            let text = crate::scene::initial::to_csv(state, "particles.initial of this run");
+            str_attr(f, "initial_state", &text)?;
+        }
         scalar_attr(f, "seed", scene.run.seed)?;
         str_attr(f, "version", crate::VERSION)?;
         str_attr(f, "git_rev", crate::GIT_REV.unwrap_or("unknown"))?;

@@ -6,6 +6,9 @@ use crate::model::integrate::Gear;
 /// velocity of both partners; separate flat arrays keep each stream contiguous).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Particles {
+    /// Each particle's number as given (0..N in the order of creation), carried through every
+    /// renumbering ([`Particles::permute`]), so that a state is written in the order it was read.
+    pub id: Vec<u32>,
     /// Radius a_i, cm.
     pub radius: Vec<f64>,
     /// Mass m_i = ρ π a_i², g.
@@ -46,6 +49,7 @@ impl Particles {
             .map(|(m, a)| 2.0 / (m * a * a))
             .collect();
         let mut p = Particles {
+            id: (0..n as u32).collect(),
             radius,
             mass,
             inv_mass,
@@ -70,6 +74,8 @@ impl Particles {
             let old = std::mem::take(v);
             *v = order.iter().map(|&i| old[i as usize]).collect();
         }
+        let old = std::mem::take(&mut self.id);
+        self.id = order.iter().map(|&i| old[i as usize]).collect();
         for v in [
             &mut self.radius,
             &mut self.mass,
@@ -106,7 +112,8 @@ impl Particles {
             &self.torque,
         ];
         let orders = [&self.x, &self.y, &self.theta];
-        scalars.iter().all(|v| v.len() == n)
+        self.id.len() == n
+            && scalars.iter().all(|v| v.len() == n)
             && orders.iter().all(|g| g.r.iter().all(|r| r.len() == n))
     }
 

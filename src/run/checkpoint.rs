@@ -29,7 +29,8 @@ const MAGIC: &[u8; 16] = b"grainbox-ckpt\0\0\0";
 /// Version of the layout below; bump on any change. 2: the scene fingerprint hashes the
 /// trajectory's keys by name and bits ([`scene_fingerprint`]; 1 hashed the whole scene's debug
 /// text, output path and checkpoint cadence included).
-const FORMAT: u32 = 2;
+/// 3: the particles' numbers as created (`Particles::id`) after N.
+const FORMAT: u32 = 3;
 
 /// The checkpoint file belonging to an output file: `<output>.ckpt`.
 pub fn path_for(output: &Path) -> PathBuf {
@@ -98,6 +99,7 @@ pub fn scene_fingerprint(scene: &Scene) -> u64 {
         count,
         density,
         radius,
+        initial,
     } = particles;
     let RadiusDist {
         mean,
@@ -140,6 +142,7 @@ pub fn scene_fingerprint(scene: &Scene) -> u64 {
         y_bins,
         phase_bins,
         y_max,
+        final_state: _, // written after the run: not part of it
     } = output;
     // The analysis' constants: the simulation never reads them.
     let TheoryParams {
@@ -194,6 +197,12 @@ pub fn scene_fingerprint(scene: &Scene) -> u64 {
     });
     e.bytes(b"output.y_max");
     e.opt_f64(*y_max);
+    if let Some(state) = initial {
+        e.bytes(b"particles.initial");
+        for bits in state.bits() {
+            e.u64(bits);
+        }
+    }
     fnv1a(&e.0)
 }
 
@@ -388,6 +397,7 @@ pub fn encode(scene: &Scene, st: &RunState, wall_seconds: f64) -> Vec<u8> {
         ledger,
     } = st.sim.saved();
     e.u64(p.len() as u64);
+    e.u32s(&p.id);
     for v in [&p.radius, &p.mass, &p.inv_mass, &p.inv_inertia] {
         e.f64s(v);
     }
@@ -536,11 +546,16 @@ fn read_state(scene: &Scene, d: &mut Dec) -> DecResult<RunState> {
             scene.particles.count
         ));
     }
+    let id = d.u32s()?;
+    if id.len() != n || id.iter().any(|&i| i as usize >= n) {
+        return Err("particle numbers do not match the particle count".into());
+    }
     let (radius, mass) = (d.sized(n)?, d.sized(n)?);
     let (inv_mass, inv_inertia) = (d.sized(n)?, d.sized(n)?);
     let (x, y, theta) = (d.gear(n)?, d.gear(n)?, d.gear(n)?);
     let (fx, fy, torque) = (d.sized(n)?, d.sized(n)?, d.sized(n)?);
     let particles = crate::model::state::Particles {
+        id,
         radius,
         mass,
         inv_mass,
@@ -724,6 +739,7 @@ mod tests {
             ("particles.radius.std", "0.021", true),
             ("particles.radius.min", "0.051", true),
             ("particles.radius.max", "0.151", true),
+            ("particles.initial", "(below)", true),
             ("contact.k_n", "1.1e5", true),
             ("contact.k_s", "0.9e5", true),
             ("contact.gamma_n", "201", true),
@@ -750,6 +766,7 @@ mod tests {
             ("output.y_bins", "20", true),
             ("output.phase_bins", "50", true),
             ("output.y_max", "3.0", true),
+            ("output.final_state", "\"/tmp/final.csv\"", false),
             ("theory.t", "2", false),
             ("theory.q", "2", false),
             ("theory.r", "2", false),
@@ -761,6 +778,9 @@ mod tests {
         let listed: Vec<&str> = cases.iter().map(|c| c.0).collect();
         assert_eq!(listed, keys, "every schema key, in schema order");
         for (key, value, changes) in cases {
+            if *key == "particles.initial" {
+                continue;
+            }
             let fp = scene_fingerprint(&scene(&[&format!("{key}={value}")]));
             assert_eq!(fp != fp0, *changes, "{key} = {value}");
         }
@@ -769,6 +789,29 @@ mod tests {
         assert_eq!(scene_fingerprint(&same), fp0);
         let moved = scene(&[]).with_output_path("/tmp/other/run.h5".into());
         assert_eq!(scene_fingerprint(&moved), fp0);
+
+        // particles.initial: the state's values count, not the file's name.
+        let dir = std::env::temp_dir().join(format!("grainbox-fp-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let from = |name: &str, vx: &str| {
+            let file = dir.join(name);
+            let text = format!("x,y,radius,vx\n0.2,0.5,0.1,{vx}\n0.6,0.5,0.1,0\n");
+            std::fs::write(&file, text).unwrap();
+            let mut t: toml::Table = base.parse().unwrap();
+            let mut particles = toml::Table::new();
+            particles.insert("density".into(), 0.1.into());
+            particles.insert("initial".into(), file.display().to_string().into());
+            t.insert("particles".into(), particles.into());
+            let toml = toml::to_string(&t).unwrap();
+            scene_fingerprint(
+                &Scene::from_toml(&toml, Origin::File("initial.toml".into()), &[])
+                    .unwrap_or_else(|e| panic!("{e}")),
+            )
+        };
+        let (a, same, b) = (from("a.csv", "1"), from("c.csv", "1"), from("b.csv", "2"));
+        assert_eq!(a, same, "the same state from another file");
+        assert_ne!(a, b, "a different state");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// A checkpoint from another build (here: its program string altered, checksum recomputed so

@@ -188,11 +188,47 @@ pub fn insert(scene: &Scene, rng: &mut Rng) -> Result<Particles, RunError> {
     ))
 }
 
-/// Build the simulation of a scene: insertion with the scene's seed, plates fixed; from
+/// The disks of an initial state (`particles.initial`), with their velocities and spins; the
+/// accelerations start at 0, as after an insertion.
+pub fn from_state(scene: &Scene, s: &crate::scene::initial::State) -> Particles {
+    let dt = scene.run.dt;
+    let mut p = Particles::disks(scene.particles.density, s.radius.clone(), &s.x, &s.y, dt);
+    for i in 0..s.len() {
+        p.set_motion(i, s.vx[i], s.vy[i], s.omega[i], 0.0, 0.0, dt);
+    }
+    p
+}
+
+/// The state of `sim` as CSV rows in the particles' original order (`Particles::id`), x wrapped
+/// into [0, W): the columns of `particles.initial`.
+pub fn final_state(sim: &Simulation) -> crate::scene::initial::State {
+    let p = sim.particles();
+    let w = sim.width();
+    let mut order: Vec<usize> = (0..p.len()).collect();
+    order.sort_by_key(|&i| p.id[i]);
+    let mut s = crate::scene::initial::State::default();
+    for i in order {
+        let (vx, vy) = sim.velocity(i);
+        let x = p.x.value(i).rem_euclid(w);
+        // rem_euclid of a tiny negative x can round to W itself.
+        s.x.push(if x < w { x } else { 0.0 });
+        s.y.push(p.y.value(i));
+        s.radius.push(p.radius[i]);
+        s.vx.push(vx);
+        s.vy.push(vy);
+        s.omega.push(sim.spin(i));
+        s.line.push(0);
+    }
+    s
+}
+
+/// Build the simulation of a scene: insertion with the scene's seed (or the initial state), plates fixed; from
 /// [`SORT_MIN_PARTICLES`] on, the particles numbered in spatial order.
 pub fn build(scene: &Scene) -> Result<Simulation, RunError> {
-    let mut rng = Rng::new(scene.run.seed);
-    let p = insert(scene, &mut rng)?;
+    let p = match &scene.particles.initial {
+        Some(state) => from_state(scene, state),
+        None => insert(scene, &mut Rng::new(scene.run.seed))?,
+    };
     let mut sim = assemble(scene, p);
     // The insertion order is random in space: renumber now, not at the 16th build. (Until then,
     // at N = 10⁴ on two threads, ≈ 1,450 pairs per build crossed the blocks' boundary, ≈ 10
@@ -230,9 +266,16 @@ pub fn assemble(scene: &Scene, p: Particles) -> Simulation {
         &scene.particles.radius,
         scene.geometry.width,
     );
+    // An initial state brings its own kinetic energy: the fastest disk's v² + (aω)², the same
+    // margin.
+    let v0_2 = scene.particles.initial.as_ref().map_or(0.0, |s| {
+        (0..s.len())
+            .map(|i| s.vx[i].powi(2) + s.vy[i].powi(2) + (s.radius[i] * s.omega[i]).powi(2))
+            .fold(0.0, f64::max)
+    });
     sim.set_max_specific_ke(
         100.0
-            * (100.0 * v_w * v_w
+            * (100.0 * (v_w * v_w + v0_2)
                 + 2.0 * scene.geometry.gravity * (band + scene.geometry.height.min(1e3))),
     );
     sim
@@ -784,8 +827,18 @@ pub fn derive(scene: &Scene) -> Derived {
     let w = 2.0 * pi * scene.drive.frequency;
     let v_w = scene.drive.amplitude * w;
     let mean_a2 = r.mean * r.mean + r.std * r.std;
-    let bed = scene.particles.count as f64 * pi * mean_a2 / (0.8 * scene.geometry.width);
-    let rise = if scene.geometry.gravity > 0.0 {
+    // (An initial state's bed is where its disks are: its highest top above the plate.)
+    let bed = scene.particles.initial.as_ref().map_or(
+        scene.particles.count as f64 * pi * mean_a2 / (0.8 * scene.geometry.width),
+        |s| {
+            (0..s.len())
+                .map(|i| s.y[i] + s.radius[i])
+                .fold(0.0, f64::max)
+        },
+    );
+    let rise = if v_w == 0.0 {
+        0.0 // nothing is thrown up
+    } else if scene.geometry.gravity > 0.0 {
         (2.0 * v_w).powi(2) / (2.0 * scene.geometry.gravity)
     } else {
         f64::INFINITY

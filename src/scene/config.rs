@@ -116,6 +116,7 @@ const SCHEMA: &[(&str, Kind, Option<&str>)] = &[
     ("particles.radius.std", Kind::Float, None),
     ("particles.radius.min", Kind::Float, None),
     ("particles.radius.max", Kind::Float, None),
+    ("particles.initial", Kind::Str, Some("\"\"")),
     ("contact.k_n", Kind::Float, None),
     ("contact.k_s", Kind::Float, None),
     ("contact.gamma_n", Kind::Float, None),
@@ -142,6 +143,7 @@ const SCHEMA: &[(&str, Kind, Option<&str>)] = &[
     ("output.y_bins", Kind::Int, Some("40")),
     ("output.phase_bins", Kind::Int, Some("100")),
     ("output.y_max", Kind::Float, Some("0.0")),
+    ("output.final_state", Kind::Str, Some("\"\"")),
     ("theory.t", Kind::Float, Some("1.0")),
     ("theory.q", Kind::Float, Some("1.0")),
     ("theory.r", Kind::Float, Some("1.0")),
@@ -702,6 +704,7 @@ struct RawParticles {
     density: Option<f64>,
     #[serde(default)]
     radius: RawRadius,
+    initial: Option<String>,
 }
 
 /// `[particles.radius]` as given.
@@ -768,6 +771,7 @@ struct RawOutput {
     y_bins: Option<i64>,
     phase_bins: Option<i64>,
     y_max: Option<f64>,
+    final_state: Option<String>,
 }
 
 /// `[theory]` as given.
@@ -894,7 +898,28 @@ impl Scene {
     }
 
     /// Validate TOML text (with `--set` overrides) into a scene. `origin` names the text in errors.
+    /// A `particles.initial` file is read from the path as given (relative: to the current
+    /// directory).
     pub fn from_toml(text: &str, origin: Origin, sets: &[String]) -> Result<Scene, ConfigError> {
+        Scene::from_toml_with(text, origin, sets, None)
+    }
+
+    /// A scene stored in a run file: its TOML text, and the initial state's CSV text stored beside
+    /// it (read instead of the file `particles.initial` named, which may have moved since).
+    pub fn from_stored(
+        text: &str,
+        origin: Origin,
+        initial_csv: Option<&str>,
+    ) -> Result<Scene, ConfigError> {
+        Scene::from_toml_with(text, origin, &[], initial_csv)
+    }
+
+    fn from_toml_with(
+        text: &str,
+        origin: Origin,
+        sets: &[String],
+        initial_csv: Option<&str>,
+    ) -> Result<Scene, ConfigError> {
         let ran = matches!(origin, Origin::Stored(_));
         let mut src = Sourced::from_text(text, origin)?;
         for kv in sets {
@@ -909,25 +934,40 @@ impl Scene {
         let raw = RawScene::of(&src)?;
         let c = Check { src: &src };
         let p = raw.particles;
-        let rd = p.radius;
-        let count = c.int("particles.count", p.count, 1, MAX_PARTICLES)? as usize;
-        let density = c.positive("particles.density", p.density)?;
-        let mean = c.positive("particles.radius.mean", rd.mean)?;
-        let std = c.non_negative("particles.radius.std", rd.std)?;
-        let min = c.positive("particles.radius.min", rd.min)?;
-        let max = c.positive("particles.radius.max", rd.max)?;
-        if min > max {
-            return Err(c.bad(
-                "particles.radius.min",
-                format!("must not exceed particles.radius.max = {max}"),
-            ));
-        }
-        let radius = RadiusDist {
-            mean,
-            std,
-            min,
-            max,
+        let initial_path = p.initial.clone().unwrap_or_default();
+        let (count, density, radius, initial) = if initial_path.is_empty() {
+            let rd = p.radius;
+            let count = c.int("particles.count", p.count, 1, MAX_PARTICLES)? as usize;
+            let density = c.positive("particles.density", p.density)?;
+            let mean = c.positive("particles.radius.mean", rd.mean)?;
+            let std = c.non_negative("particles.radius.std", rd.std)?;
+            let min = c.positive("particles.radius.min", rd.min)?;
+            let max = c.positive("particles.radius.max", rd.max)?;
+            if min > max {
+                return Err(c.bad(
+                    "particles.radius.min",
+                    format!("must not exceed particles.radius.max = {max}"),
+                ));
+            }
+            let radius = RadiusDist {
+                mean,
+                std,
+                min,
+                max,
+            };
+            (count, density, radius, None)
+        } else {
+            let state = read_initial(&c, &initial_path, initial_csv)?;
+            let density = c.positive("particles.density", p.density)?;
+            let radius = state_radii(&state);
+            (
+                state.len(),
+                density,
+                radius,
+                Some(std::sync::Arc::new(state)),
+            )
         };
+        let max = radius.max;
         let k = raw.contact;
         let contact = CundallStrack {
             k_n: c.positive("contact.k_n", k.k_n)?,
@@ -972,6 +1012,7 @@ impl Scene {
             y_bins: c.int("output.y_bins", o.y_bins, 0, 1 << 16)? as usize,
             phase_bins: c.int("output.phase_bins", o.phase_bins, 1, 1 << 16)? as usize,
             y_max: (y_max > 0.0).then_some(y_max),
+            final_state: o.final_state.filter(|f| !f.is_empty()).map(PathBuf::from),
         };
 
         // Memory first: a count the machine cannot hold is the reason, whatever else is wrong.
@@ -980,8 +1021,10 @@ impl Scene {
         if let Err((key, reason)) = mem.check(machine) {
             return Err(c.bad(key, reason));
         }
-        if let Err(reason) = radius.check_mass(count) {
-            return Err(c.bad("particles.radius.mean", reason));
+        if initial.is_none() {
+            if let Err(reason) = radius.check_mass(count) {
+                return Err(c.bad("particles.radius.mean", reason));
+            }
         }
         // The smallest and largest disks must have a usable mass (1/m and 1/I enter the step).
         for (a, which) in [(radius.smallest(), "smallest"), (max, "largest")] {
@@ -1058,8 +1101,11 @@ impl Scene {
                 ),
             ));
         }
+        if let Some(state) = &initial {
+            check_initial_in_box(&c, state, &geometry, run.max_overlap)?;
+        }
         let band = insertion_band_height(count, &radius, geometry.width);
-        if band + 4.0 * max + drive.amplitude >= geometry.height {
+        if initial.is_none() && band + 4.0 * max + drive.amplitude >= geometry.height {
             return Err(c.bad(
                 "box.height",
                 format!(
@@ -1098,6 +1144,7 @@ impl Scene {
                 count,
                 density,
                 radius,
+                initial,
             },
             contact,
             geometry,
@@ -1125,6 +1172,121 @@ impl Scene {
         }
         self
     }
+}
+
+/// Keys an initial state replaces: refused beside `particles.initial`.
+const REPLACED_BY_INITIAL: [&str; 5] = [
+    "particles.count",
+    "particles.radius.mean",
+    "particles.radius.std",
+    "particles.radius.min",
+    "particles.radius.max",
+];
+
+/// The initial state of `particles.initial = path`: the stored text when the scene comes from a
+/// run file, else the file; refused beside the keys it replaces, or when unreadable or malformed
+/// (the message names the file, line and column).
+fn read_initial(
+    c: &Check,
+    path: &str,
+    stored: Option<&str>,
+) -> Result<super::initial::State, ConfigError> {
+    const KEY: &str = "particles.initial";
+    if let Some(key) = REPLACED_BY_INITIAL
+        .iter()
+        .find(|k| c.src.lookup(k).is_some())
+    {
+        return Err(c.bad(
+            key,
+            format!("not used with {KEY} (its file gives the disks and their radii): remove it"),
+        ));
+    }
+    let text = match stored {
+        Some(t) => t.to_string(),
+        None => std::fs::read_to_string(path)
+            .map_err(|e| c.bad(KEY, format!("cannot read the file: {e}")))?,
+    };
+    let state = super::initial::State::parse(&text).map_err(|e| c.bad(KEY, e.to_string()))?;
+    if state.len() as u64 > MAX_PARTICLES {
+        return Err(c.bad(KEY, format!("more than {MAX_PARTICLES} disks")));
+    }
+    Ok(state)
+}
+
+/// The radius distribution an initial state stands for: its radii's mean, population standard
+/// deviation, smallest and largest, cm.
+fn state_radii(s: &super::initial::State) -> RadiusDist {
+    let n = s.len() as f64;
+    let mean = s.radius.iter().sum::<f64>() / n;
+    let var = s
+        .radius
+        .iter()
+        .map(|a| (a - mean) * (a - mean))
+        .sum::<f64>()
+        / n;
+    RadiusDist {
+        mean,
+        std: var.sqrt(),
+        min: s.radius.iter().cloned().fold(f64::INFINITY, f64::min),
+        max: s.radius.iter().cloned().fold(0.0, f64::max),
+    }
+}
+
+/// Every disk of an initial state inside the box (centre in [0, W) × (0, H), plates at rest at
+/// 0 and H) and no overlap, with a plate or another disk, beyond `max_overlap` of a radius.
+fn check_initial_in_box(
+    c: &Check,
+    s: &super::initial::State,
+    g: &BoxGeom,
+    max_overlap: f64,
+) -> Result<(), ConfigError> {
+    let bad = |i: usize, column: &str, reason: String| {
+        c.bad(
+            "particles.initial",
+            format!("line {}, column {column}: {reason}", s.line[i]),
+        )
+    };
+    for i in 0..s.len() {
+        let (x, y, a) = (s.x[i], s.y[i], s.radius[i]);
+        if !(0.0..g.width).contains(&x) {
+            return Err(bad(
+                i,
+                "x",
+                format!("{x} is outside [0, box.width = {})", g.width),
+            ));
+        }
+        if !(y > 0.0 && y < g.height) {
+            return Err(bad(
+                i,
+                "y",
+                format!(
+                    "{y} is outside (0, box.height = {}) between the plates",
+                    g.height
+                ),
+            ));
+        }
+        let plate = (a - y).max(a - (g.height - y)) / a;
+        if plate > max_overlap {
+            return Err(bad(
+                i,
+                "y",
+                format!(
+                    "the disk overlaps a plate by {plate:.3} of its radius, more than run.max_overlap = {max_overlap}"
+                ),
+            ));
+        }
+    }
+    if let Some((i, j, ratio)) = s.worst_overlap_beyond(g.width, max_overlap) {
+        return Err(bad(
+            j,
+            "x",
+            format!(
+                "the disk overlaps the disk of line {} by {ratio:.3} of the smaller radius, more than run.max_overlap = {max_overlap}",
+                s.line[i]
+            ),
+        ));
+    }
+    Ok(())
 }
 
 fn path_string(p: &Path) -> String {

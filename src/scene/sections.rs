@@ -20,14 +20,18 @@ pub struct RadiusDist {
 }
 
 /// `[particles]`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Particles {
     /// Number of disks N.
     pub count: usize,
     /// Areal density, g/cm² (disk mass m = density·π·a²).
     pub density: f64,
-    /// Radius distribution.
+    /// Radius distribution; with an initial state, the state's radii (mean, population standard
+    /// deviation, smallest, largest), which the preflight checks then use.
     pub radius: RadiusDist,
+    /// The state the run starts from instead of the insertion (`particles.initial`): disks,
+    /// radii and velocities as read (shared: a sweep clones its scene per point).
+    pub initial: Option<std::sync::Arc<super::initial::State>>,
 }
 
 /// `[box]`.
@@ -92,6 +96,9 @@ pub struct OutputParams {
     pub phase_bins: usize,
     /// Top of the field grid, cm above y = 0; `None` = twice the bed top at rest.
     pub y_max: Option<f64>,
+    /// CSV file the final state is written to (`output.final_state`; the columns of
+    /// `particles.initial`), `None` = not written.
+    pub final_state: Option<PathBuf>,
 }
 
 /// `[theory]`: the undetermined constants of Haff's kinetic theory as used by L97 §3

@@ -418,6 +418,14 @@ impl Plan {
                 };
                 bad(path, format!("point {index} ({name}): {what}"))
             })?;
+            if scene.output.final_state.is_some() {
+                return Err(bad(
+                    path,
+                    "output.final_state: one file per run, which a sweep's points would share: \
+                     write final states from single runs (grainbox run)"
+                        .to_string(),
+                ));
+            }
             points.push(Point {
                 index,
                 name,
