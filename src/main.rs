@@ -144,6 +144,10 @@ struct SweepArgs {
     /// Output directory (overrides the sweep file's `out`).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Override a scene key for every point (repeatable; not a key the sweep varies), e.g.
+    /// --set run.integrator='"verlet"'. Written into the Slurm script with --emit-slurm.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
     /// Print an sbatch job-array script for the sweep on stdout instead of running.
     #[arg(long, conflicts_with_all = ["summary", "list"])]
     emit_slurm: bool,
@@ -853,7 +857,7 @@ impl SweepBar {
 
 /// `grainbox sweep`: list, emit a Slurm script, summarise, or run.
 fn sweep(args: SweepArgs) -> ExitCode {
-    let plan = match sweep::Plan::load(&args.file, args.out.as_deref()) {
+    let plan = match sweep::Plan::load_with(&args.file, args.out.as_deref(), &args.set) {
         Ok(p) => p,
         Err(e) => {
             eprintln!("grainbox: {e}");

@@ -433,3 +433,66 @@ fn a_stopped_sweep_checkpoints_its_running_point_and_resumes_it_bit_identically(
     }
     assert!(!ckpt.exists(), "a completed point deletes its checkpoint");
 }
+
+/// `sweep --set KEY=VALUE` applies to every point: each point's stored scene has the value, the
+/// points are the same, the Slurm script passes it on to every task, and a key the sweep varies
+/// (or output.path) is refused with exit 2.
+#[test]
+fn set_applies_to_every_point_and_reaches_the_slurm_tasks() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s");
+    let sweep = quick_sweep();
+    let short = [
+        "--set",
+        "run.relax_steps=2000",
+        "--set",
+        "run.warmup_cycles=0",
+        "--set",
+        "run.measure_cycles=1",
+        "--set",
+        "run.integrator=\"verlet\"",
+    ];
+    let mut args = vec![
+        "sweep",
+        sweep.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend(["--quiet", "--shard", "0/6"]);
+    args.extend(short);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", text(&o));
+    let files = completed(&out);
+    assert_eq!(files.len(), 2, "12 points, shard 0 of 6: {files:?}");
+    for name in files.keys() {
+        let f = RunFile::open(&out.join(name)).unwrap();
+        let r = &f.scene.run;
+        assert_eq!((r.relax_steps, r.measure_cycles), (2000, 1), "{name}");
+        assert_eq!(
+            r.integrator,
+            grainbox::model::integrate::Integrator::VelocityVerlet,
+            "{name}"
+        );
+    }
+    let mut emit = vec![
+        "sweep",
+        sweep.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    emit.extend(short);
+    emit.push("--emit-slurm");
+    let o = run(&emit);
+    assert!(o.status.success(), "{}", text(&o));
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        s.contains("--set 'run.integrator=\"verlet\"'")
+            && s.contains("--set 'run.relax_steps=2000'"),
+        "{s}"
+    );
+    for bad in ["drive.amplitude=0.03", "output.path=x.h5"] {
+        let o = run(&["sweep", sweep.to_str().unwrap(), "--list", "--set", bad]);
+        assert_eq!(o.status.code(), Some(2), "{bad}: {}", text(&o));
+        assert!(text(&o).contains(bad), "{bad}: {}", text(&o));
+    }
+}

@@ -129,6 +129,9 @@ pub struct Plan {
     pub points: Vec<Point>,
     /// Cluster settings.
     pub slurm: Slurm,
+    /// `--set KEY=VALUE` overrides applied to every point before the point's own values (the
+    /// same on every shard and in the emitted Slurm script).
+    pub sets: Vec<String>,
 }
 
 /// A key's values: a list, or one value.
@@ -257,6 +260,12 @@ impl Plan {
     /// Read a sweep file, expand its points and validate every point's scene. `out` overrides
     /// the file's `out`. Nothing is run or written.
     pub fn load(path: &Path, out: Option<&Path>) -> Result<Plan, SweepError> {
+        Plan::load_with(path, out, &[])
+    }
+
+    /// [`Plan::load`] with `--set KEY=VALUE` overrides applied to every point (before the point's
+    /// own values). A key the sweep varies cannot also be set for all points.
+    pub fn load_with(path: &Path, out: Option<&Path>, sets: &[String]) -> Result<Plan, SweepError> {
         let text =
             std::fs::read_to_string(path).map_err(|e| bad(path, format!("cannot read: {e}")))?;
         let doc = text.parse::<toml::Table>().map_err(|e| {
@@ -380,6 +389,23 @@ impl Plan {
             .map(|(k, _)| k.clone())
             .collect();
         let short = short_names(&swept);
+        for kv in sets {
+            let key = kv.split_once('=').map_or(kv.as_str(), |(k, _)| k).trim();
+            if seen.contains_key(key) {
+                return Err(bad(
+                    path,
+                    format!(
+                        "--set {kv}: the sweep gives {key} per point; change it in the sweep file"
+                    ),
+                ));
+            }
+            if key == "output.path" {
+                return Err(bad(
+                    path,
+                    format!("--set {kv}: the sweep names its files; use --out for the directory"),
+                ));
+            }
+        }
 
         let mut points = Vec::with_capacity(raw.len());
         let mut names: BTreeMap<String, usize> = BTreeMap::new();
@@ -405,7 +431,9 @@ impl Plan {
                 ));
             }
             let file = out_dir.join(format!("{name}.h5"));
-            let mut sets: Vec<String> = values.iter().map(|(k, v)| format!("{k}={v}")).collect();
+            let mut point_sets: Vec<String> = sets.to_vec();
+            point_sets.extend(values.iter().map(|(k, v)| format!("{k}={v}")));
+            let mut sets = point_sets;
             sets.push(format!(
                 "output.path={}",
                 toml::Value::String(file.display().to_string())
@@ -435,6 +463,7 @@ impl Plan {
         }
         let slurm = parse_slurm(path, doc.get("slurm"), points.len())?;
         Ok(Plan {
+            sets: sets.to_vec(),
             path: path.to_path_buf(),
             base,
             out_dir,
@@ -779,8 +808,13 @@ pub fn slurm_script(plan: &Plan, exe: &Path, cwd: &Path) -> Result<String, Sweep
     ));
     s.push_str("set -euo pipefail\n");
     s.push_str(&format!("cd {}\n", sh_quote(&cwd.display().to_string())));
+    let sets: String = plan
+        .sets
+        .iter()
+        .map(|kv| format!(" --set {}", sh_quote(kv)))
+        .collect();
     s.push_str(&format!(
-        "exec {} sweep {} --out {} --shard \"$SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT\" --jobs \"${{SLURM_CPUS_PER_TASK:-1}}\"\n",
+        "exec {} sweep {} --out {}{sets} --shard \"$SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT\" --jobs \"${{SLURM_CPUS_PER_TASK:-1}}\"\n",
         sh_quote(&exe.display().to_string()),
         sh_quote(&sweep.display().to_string()),
         sh_quote(&out.display().to_string()),
