@@ -34,6 +34,21 @@ pub struct Body {
     pub ay: f64,
 }
 
+impl Body {
+    /// A disk of radius `radius` (cm) at (x, y) moving at (vx, vy) cm/s, not spinning, its
+    /// history starting from zero acceleration.
+    pub fn moving(x: f64, y: f64, radius: f64, vx: f64, vy: f64) -> Body {
+        Body {
+            x,
+            y,
+            radius,
+            v: [vx, vy],
+            omega: 0.0,
+            ay: 0.0,
+        }
+    }
+}
+
 /// The box and the clock of an experiment.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Setup {

@@ -189,14 +189,7 @@ pub fn collision_restitution(
         dt,
         integrator,
     };
-    let body = |x: f64, y: f64, vx: f64, vy: f64| Body {
-        x,
-        y,
-        radius: a,
-        v: [vx, vy],
-        omega: 0.0,
-        ay: 0.0,
-    };
+    let body = |x, y, vx, vy| Body::moving(x, y, a, vx, vy);
     match partner {
         Partner::Disk => {
             // Approach at ±v0 along x: relative speed 2 v0.
@@ -595,14 +588,7 @@ fn repeated_run(
         dt,
         integrator,
     };
-    let body = |x: f64, y: f64, vx: f64, vy: f64| Body {
-        x,
-        y,
-        radius: a,
-        v: [vx, vy],
-        omega: 0.0,
-        ay: 0.0,
-    };
+    let body = |x, y, vx, vy| Body::moving(x, y, a, vx, vy);
     // (simulation, normal speed, overlap, flight steps at the start speed)
     let (mut sim, speed, overlap, flight): RepeatedScene = match partner {
         Partner::Plate => {
@@ -757,14 +743,7 @@ pub fn resting_contact_bounded(
     let d_eq = m_e * g / law.k_n;
     let v = 0.02 * d_eq * truth.omega0;
     let disk = Disk::with_mass(a, m_e);
-    let body = Body {
-        x: 0.5,
-        y: a - d_eq,
-        radius: a,
-        v: [0.0, v],
-        omega: 0.0,
-        ay: 0.0,
-    };
+    let body = Body::moving(0.5, a - d_eq, a, 0.0, v);
     let setup = Setup {
         density: disk.density,
         width: 1.0,
