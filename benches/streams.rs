@@ -50,15 +50,15 @@ fn timed(n: usize, threads: usize, reps: usize, fused: bool) -> f64 {
         for (c, ((mut x, mut y), mut t)) in blocks.into_iter().enumerate() {
             let (barrier, force, inv_mass) = (&barrier, &force, &inv_mass);
             s.spawn(move || {
-                let r = c * b..c * b + x[0].len();
+                let r = c * b..c * b + x.0[0].len();
                 let (f, m) = (&force[r.clone()], &inv_mass[r]);
                 for rep in 0..reps {
-                    for g in [&mut x, &mut y, &mut t] {
+                    for (g, moved) in [&mut x, &mut y, &mut t] {
                         let g = g.each_mut().map(|v| &mut **v);
                         if fused {
-                            correct_predict_block(g, f, m, 5e-6);
+                            correct_predict_block(g, moved, f, m, 5e-6);
                         } else {
-                            predict_block(g);
+                            predict_block(g, moved);
                         }
                     }
                     barrier.fetch_add(1, Ordering::AcqRel);

@@ -12,7 +12,11 @@ pub(super) struct PairView<'a> {
     pub(super) x1: &'a [f64],
     pub(super) y0: &'a [f64],
     pub(super) y1: &'a [f64],
-    pub(super) w1: &'a [f64],
+    /// The step's increments Δx, Δy, Δθ ([`Gear::moved`](crate::model::integrate::Gear::moved)):
+    /// the shear history's slip (docs/physics.md §5.1).
+    pub(super) mx: &'a [f64],
+    pub(super) my: &'a [f64],
+    pub(super) mw: &'a [f64],
     pub(super) rad: &'a [f64],
     pub(super) dt: f64,
     pub(super) inv_dt: f64,
@@ -21,12 +25,14 @@ pub(super) struct PairView<'a> {
 }
 
 /// Particle i's values, read once per row: position (cm), Gear first orders Δx₁, Δy₁ (cm),
-/// a Δθ₁ (cm) and radius a (cm).
+/// the step's increments Δx, Δy (cm) and a Δθ (cm), and radius a (cm).
 pub(super) struct PairI {
     pub(super) x: f64,
     pub(super) y: f64,
     pub(super) x1: f64,
     pub(super) y1: f64,
+    pub(super) mx: f64,
+    pub(super) my: f64,
     pub(super) aw: f64,
     pub(super) a: f64,
 }
@@ -54,7 +60,9 @@ impl<'a> PairView<'a> {
             x1: &x.r[1][..n],
             y0: &y.r[0][..n],
             y1: &y.r[1][..n],
-            w1: &th.r[1][..n],
+            mx: &x.moved[..n],
+            my: &y.moved[..n],
+            mw: &th.moved[..n],
             rad,
             dt,
             inv_dt: 1.0 / dt,
@@ -73,7 +81,9 @@ impl<'a> PairView<'a> {
             y: at(self.y0),
             x1: at(self.x1),
             y1: at(self.y1),
-            aw: at(self.rad) * at(self.w1),
+            mx: at(self.mx),
+            my: at(self.my),
+            aw: at(self.rad) * at(self.mw),
             a: at(self.rad),
         }
     }
@@ -116,8 +126,10 @@ impl<'a> PairView<'a> {
         // The largest ratio, whatever the order of the visits (its particle: `found_overlap`).
         *worst = if c.ratio > *worst { c.ratio } else { *worst };
         let c = c.moving(
-            [pi.x1, pi.y1, pi.aw],
-            [at(self.x1), at(self.y1), aj * at(self.w1)],
+            [pi.x1, pi.y1],
+            [at(self.x1), at(self.y1)],
+            [pi.mx, pi.my, pi.aw],
+            [at(self.mx), at(self.my), aj * at(self.mw)],
         );
         let (v_n, slip) = (c.d_n * self.inv_dt, c.d_s * self.inv_dt); // (the ledger's rates)
         if FRICTION {
@@ -152,7 +164,8 @@ pub(super) struct Frame {
     pub(super) ratio: f64,
     /// This step's normal approach v·n̂ dt, cm.
     pub(super) d_n: f64,
-    /// This step's slip along ŝ (n̂ turned clockwise by π/2), rolling included: (ds/dt) dt, cm.
+    /// This step's slip along ŝ (n̂ turned clockwise by π/2), rolling included, from the
+    /// increments over the step (docs/physics.md §5.1), cm.
     pub(super) d_s: f64,
 }
 
@@ -178,16 +191,22 @@ impl Frame {
         }
     }
 
-    /// With this step's relative motion, from each partner's `[Δx₁, Δy₁, a Δθ₁]` (its Gear first
-    /// orders, rate × dt, the last times its radius; cm).
+    /// With this step's relative motion: the normal approach from each partner's velocity
+    /// `[Δx₁, Δy₁]` (its Gear first orders, rate × dt; cm) — the dashpot's rate at the force's
+    /// instant — and the slip from its increments over the step `[Δx, Δy, a Δθ]` (cm,
+    /// [`Gear::moved`](crate::model::integrate::Gear::moved)): the shear spring's history is an
+    /// integral over the step, which the increments give at the predictor's order, where the
+    /// end-of-step rate × dt is a one-sided (first-order) rule (docs/physics.md §5.1).
     #[inline(always)]
-    pub(super) fn moving(self, i: [f64; 3], j: [f64; 3]) -> Frame {
-        let ([x1i, y1i, awi], [x1j, y1j, awj]) = (i, j);
+    pub(super) fn moving(self, vi: [f64; 2], vj: [f64; 2], i: [f64; 3], j: [f64; 3]) -> Frame {
+        let ([x1i, y1i], [x1j, y1j]) = (vi, vj);
+        let ([mxi, myi, awi], [mxj, myj, awj]) = (i, j);
         let (ux, uy) = (x1i - x1j, y1i - y1j);
+        let (mx, my) = (mxi - mxj, myi - myj);
         let (sx, sy) = (self.ny, -self.nx);
         Frame {
             d_n: ux * self.nx + uy * self.ny,
-            d_s: ux * sx + uy * sy + (awi + awj),
+            d_s: mx * sx + my * sy + (awi + awj),
             ..self
         }
     }

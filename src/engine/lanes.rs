@@ -32,6 +32,7 @@ pub(super) fn touching_lanes<const CROSS: bool>(
         Default::default();
     let (mut xj, mut yj, mut x1j, mut y1j, mut w1j, mut aj): (L, L, L, L, L, L) =
         Default::default();
+    let (mut mxi, mut myi, mut mxj, mut myj): (L, L, L, L) = Default::default();
     let (mut old, mut me, mut shift): (L, L, L) = Default::default();
     for l in 0..LANES {
         // SAFETY: as in `visit`; a crossing visit reads particle i as its partner and the
@@ -58,13 +59,17 @@ pub(super) fn touching_lanes<const CROSS: bool>(
             yi[l] = at(v.y0, i);
             x1i[l] = at(v.x1, i);
             y1i[l] = at(v.y1, i);
-            awi[l] = at(v.rad, i) * at(v.w1, i);
+            mxi[l] = at(v.mx, i);
+            myi[l] = at(v.my, i);
+            awi[l] = at(v.rad, i) * at(v.mw, i);
             ai[l] = at(v.rad, i);
             xj[l] = at(v.x0, jn);
             yj[l] = at(v.y0, jn);
             x1j[l] = at(v.x1, jn);
             y1j[l] = at(v.y1, jn);
-            w1j[l] = at(v.w1, jn);
+            mxj[l] = at(v.mx, jn);
+            myj[l] = at(v.my, jn);
+            w1j[l] = at(v.mw, jn);
             aj[l] = at(v.rad, jn);
             old[l] = *shear.get_unchecked(kn - k0);
             me[l] = *t.pair_me.get_unchecked(kn);
@@ -89,8 +94,12 @@ pub(super) fn touching_lanes<const CROSS: bool>(
         // (Written as `pair`'s test: a NaN distance counts as touching, and the health check
         // then stops the run.)
         touch[l] = !(d2 >= sum * sum);
-        let c = Frame::of([dx, dy, d2, sum], ai[l], aj[l])
-            .moving([x1i[l], y1i[l], awi[l]], [x1j[l], y1j[l], aj[l] * w1j[l]]);
+        let c = Frame::of([dx, dy, d2, sum], ai[l], aj[l]).moving(
+            [x1i[l], y1i[l]],
+            [x1j[l], y1j[l]],
+            [mxi[l], myi[l], awi[l]],
+            [mxj[l], myj[l], aj[l] * w1j[l]],
+        );
         ratio[l] = c.ratio;
         let (f_x, f_y, f) = c.force::<false>(law, me[l], old[l], v.damp);
         (fx[l], fy[l], fs[l], sh[l]) = (f_x, f_y, f.f_s, f.shear);

@@ -47,8 +47,10 @@ pub(super) fn plate_rows(
         let i = i as usize;
         let k = i - f.first;
         let (a, m) = (v.rad[i], mass[i]);
-        let (vx, vy) = (v.x1[i] * inv_dt, v.y1[i] * inv_dt);
-        let w = if friction { v.w1[i] * inv_dt } else { 0.0 };
+        // The normal rate from the velocity (the dashpot), the slip from the increments over the
+        // step, as the pairs (docs/physics.md §5.1).
+        let (vx, vy) = (v.mx[i] * inv_dt, v.y1[i] * inv_dt);
+        let w = if friction { v.mw[i] * inv_dt } else { 0.0 };
         let old = job.shear[k];
         let y = v.y0[i];
         match plate_contact(law, up, y, vx, vy, w, a, m, plate.y, plate.v, old, dt) {

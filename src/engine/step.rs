@@ -463,11 +463,11 @@ impl<L: ContactLaw> Simulation<L> {
         coordinate_blocks(&mut p.x, &mut p.y, &mut p.theta, b, rotates)
             .into_par_iter()
             .enumerate()
-            .map(|(c, (mut x, mut y, t))| {
-                predict_block(x.each_mut().map(|v| &mut **v));
-                predict_block(y.each_mut().map(|v| &mut **v));
-                if let Some(t) = t {
-                    predict_block(t);
+            .map(|(c, ((mut x, mx), (mut y, my), t))| {
+                predict_block(x.each_mut().map(|v| &mut **v), mx);
+                predict_block(y.each_mut().map(|v| &mut **v), my);
+                if let Some((t, mt)) = t {
+                    predict_block(t, mt);
                 }
                 nb.block_shift2(c * b, x[0], y[0], width)
             })
@@ -489,22 +489,22 @@ impl<L: ContactLaw> Simulation<L> {
         let (shift2, finite) = coordinate_blocks(&mut p.x, &mut p.y, &mut p.theta, b, rotates)
             .into_par_iter()
             .enumerate()
-            .map(|(c, (mut x, mut y, t))| {
+            .map(|(c, ((mut x, mx), (mut y, my), t))| {
                 let r = c * b..c * b + x[0].len();
                 let (im, ii) = (&inv_m[r.clone()], &inv_i[r.clone()]);
                 let xs = x.each_mut().map(|v| &mut **v);
                 let ys = y.each_mut().map(|v| &mut **v);
                 let shift2 = if then_predict {
-                    correct_predict_block(xs, &fx[r.clone()], im, dt);
-                    correct_predict_block(ys, &fy[r.clone()], im, dt);
-                    if let Some(t) = t {
-                        correct_predict_block(t, &tq[r], ii, dt);
+                    correct_predict_block(xs, mx, &fx[r.clone()], im, dt);
+                    correct_predict_block(ys, my, &fy[r.clone()], im, dt);
+                    if let Some((t, mt)) = t {
+                        correct_predict_block(t, mt, &tq[r], ii, dt);
                     }
                     nb.block_shift2(c * b, x[0], y[0], width)
                 } else {
                     correct_block(xs, &fx[r.clone()], im, dt);
                     correct_block(ys, &fy[r.clone()], im, dt);
-                    if let Some(t) = t {
+                    if let Some((t, _)) = t {
                         correct_block(t, &tq[r], ii, dt);
                     }
                     0.0
@@ -564,10 +564,15 @@ impl<L: ContactLaw> Simulation<L> {
             &mut [&mut self.p.x, &mut self.p.y]
         };
         for q in coords.iter_mut() {
-            let [r0, r1, r2, ..] = &mut q.r;
+            let crate::model::integrate::Gear { r, moved } = &mut **q;
+            let [r0, r1, r2, ..] = r;
+            moved.resize(r0.len(), 0.0);
             for i in 0..r0.len() {
                 r1[i] += r2[i];
                 r0[i] += r1[i];
+                // The drift is the step's increment (docs/physics.md §5.1): the shear history
+                // adds the same slip as before, r₁ at the half step.
+                moved[i] = r1[i];
             }
         }
         self.lap(&mut clock, 0);
@@ -687,8 +692,8 @@ compiled_for! {
     unsafe fn wrap_avx2 for "avx2"
 }
 
-/// One block of `size` particles' six orders.
-type Block<'a> = [&'a mut [f64]; 6];
+/// One block of `size` particles' six orders and increments ([`Gear::moved`](crate::model::integrate::Gear::moved)).
+type Block<'a> = ([&'a mut [f64]; 6], &'a mut [f64]);
 
 /// The x, y and (when the rotation is integrated) θ orders in consecutive blocks of `size`
 /// particles, one item per block, for the elementwise loops that hand blocks to threads.

@@ -47,11 +47,25 @@ pub fn flush(v: f64) -> f64 {
 /// The six scaled derivative arrays of one coordinate for all particles.
 ///
 /// Structure of arrays: the predictor and corrector stream through each order as a flat slice,
-/// which the compiler vectorises; the force loop reads only `r[0]` and `r[1]`.
-#[derive(Debug, Clone, Default, PartialEq)]
+/// which the compiler vectorises; the force loop reads `r[0]`, `r[1]` and `moved`.
+#[derive(Debug, Clone, Default)]
 pub struct Gear {
     /// `r[k][i]` = dt^k/k! · (d/dt)^k q_i.
     pub r: [Vec<f64>; 6],
+    /// The increment q(t + dt) − q(t) of the last step's drift to the state the force sees, in
+    /// the coordinate's unit: for Gear-5 the predictor's r₁ + r₂ + r₃ + r₄ + r₅ (the exact
+    /// integral over the step of the predicted rate polynomial), for velocity Verlet the drift
+    /// r₁ = v(t + dt/2) dt. The shear history's increment (docs/physics.md §5.1). Scratch of
+    /// the step: not part of the state (a restored run recomputes it at its first predictor),
+    /// so not compared by `==` and zero until the first step.
+    pub moved: Vec<f64>,
+}
+
+/// Equal when the derivative arrays are equal ([`Gear::moved`] is the step's scratch).
+impl PartialEq for Gear {
+    fn eq(&self, other: &Gear) -> bool {
+        self.r == other.r
+    }
 }
 
 impl Gear {
@@ -59,6 +73,7 @@ impl Gear {
     pub fn zeros(n: usize) -> Gear {
         Gear {
             r: std::array::from_fn(|_| vec![0.0; n]),
+            moved: vec![0.0; n],
         }
     }
 
@@ -94,9 +109,20 @@ impl Gear {
         self.r[1][i] / dt
     }
 
-    /// Taylor predictor, all coordinates.
+    /// Taylor predictor, all coordinates (and their increments, [`Gear::moved`]).
     pub fn predict(&mut self) {
-        predict_block(orders(&mut self.r));
+        self.moved_mut();
+        predict_block(orders(&mut self.r), &mut self.moved);
+    }
+
+    /// [`Gear::moved`] at the length of the orders (resized after the arrays were replaced
+    /// or renumbered, e.g. by a restore).
+    fn moved_mut(&mut self) -> &mut [f64] {
+        let n = self.r[0].len();
+        if self.moved.len() != n {
+            self.moved.resize(n, 0.0);
+        }
+        &mut self.moved
     }
 
     /// Corrector, all coordinates: `force[i] * inv_mass[i]` is the acceleration at the predicted
@@ -107,12 +133,14 @@ impl Gear {
 
     /// [`correct_predict_block`] on all coordinates.
     pub fn correct_predict(&mut self, force: &[f64], inv_mass: &[f64], dt: f64) {
-        correct_predict_block(orders(&mut self.r), force, inv_mass, dt);
+        self.moved_mut();
+        correct_predict_block(orders(&mut self.r), &mut self.moved, force, inv_mass, dt);
     }
 
-    /// The six orders cut into consecutive blocks of `size` particles (the last may be shorter),
-    /// for loops that hand the blocks to different threads.
-    pub fn blocks_mut(&mut self, size: usize) -> Vec<[&mut [f64]; 6]> {
+    /// The six orders and [`Gear::moved`] cut into consecutive blocks of `size` particles (the
+    /// last may be shorter), for loops that hand the blocks to different threads.
+    pub fn blocks_mut(&mut self, size: usize) -> Vec<(Orders<'_>, &mut [f64])> {
+        self.moved_mut();
         let [r0, r1, r2, r3, r4, r5] = &mut self.r;
         r0.chunks_mut(size)
             .zip(r1.chunks_mut(size))
@@ -120,20 +148,22 @@ impl Gear {
             .zip(r3.chunks_mut(size))
             .zip(r4.chunks_mut(size))
             .zip(r5.chunks_mut(size))
-            .map(|(((((a, b), c), d), e), f)| [a, b, c, d, e, f])
+            .zip(self.moved.chunks_mut(size))
+            .map(|((((((a, b), c), d), e), f), m)| ([a, b, c, d, e, f], m))
             .collect()
     }
 }
 
-/// Taylor predictor on one block of the six orders (all of the same length).
-pub fn predict_block(r: [&mut [f64]; 6]) {
+/// Taylor predictor on one block of the six orders (all of the same length), with each
+/// coordinate's increment over the step into `moved` ([`Gear::moved`]).
+pub fn predict_block(r: [&mut [f64]; 6], moved: &mut [f64]) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2 (checked just above).
-        unsafe { predict_avx2(r) };
+        unsafe { predict_avx2(r, moved) };
         return;
     }
-    predict_orders(r);
+    predict_orders(r, moved);
 }
 
 /// Corrector on one block of the six orders; `force` and `inv_mass` hold the block's particles.
@@ -149,26 +179,38 @@ pub fn correct_block(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f6
 
 /// The corrector of this step and the predictor of the next in one pass: each order is read and
 /// written once instead of twice. The same operations in the same order as [`correct_block`]
-/// followed by [`predict_block`] (bit-identical).
-pub fn correct_predict_block(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f64) {
+/// followed by [`predict_block`] (bit-identical, `moved` included).
+pub fn correct_predict_block(
+    r: [&mut [f64]; 6],
+    moved: &mut [f64],
+    force: &[f64],
+    inv_mass: &[f64],
+    dt: f64,
+) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx512f") {
         // SAFETY: the CPU supports AVX-512F (checked just above).
-        return unsafe { correct_predict_avx512(r, force, inv_mass, dt) };
+        return unsafe { correct_predict_avx512(r, moved, force, inv_mass, dt) };
     }
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2 (checked just above).
-        return unsafe { correct_predict_avx2(r, force, inv_mass, dt) };
+        return unsafe { correct_predict_avx2(r, moved, force, inv_mass, dt) };
     }
-    correct_predict_kernel(r, force, inv_mass, dt)
+    correct_predict_kernel(r, moved, force, inv_mass, dt)
 }
 
 /// [`correct_predict_block`]'s kernel (inlined into each compiled copy).
 #[inline(always)]
-fn correct_predict_kernel(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f64) {
+fn correct_predict_kernel(
+    r: [&mut [f64]; 6],
+    moved: &mut [f64],
+    force: &[f64],
+    inv_mass: &[f64],
+    dt: f64,
+) {
     let [r0, r1, r2, r3, r4, r5] = r;
-    correct_kernel::<true>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt);
+    correct_kernel::<true>(r0, r1, r2, r3, r4, r5, moved, force, inv_mass, dt);
 }
 
 /// `unsafe fn $name(args) -> ret`: `$kernel` compiled for the CPU feature `$feature` (the caller
@@ -188,28 +230,28 @@ macro_rules! compiled_for {
 // whole step at N = 1,000, neutral at 10⁴; BENCHMARKS.md, row "Row loop and Gear kernels
 // compiled for AVX2"). Only the vector width differs (no FMA contraction), so all give
 // bit-identical results.
-compiled_for!("avx2": fn predict_avx2(r: Orders) = predict_orders);
+compiled_for!("avx2": fn predict_avx2(r: Orders, moved: &mut [f64]) = predict_orders);
 compiled_for!("avx2": fn correct_avx2(r: Orders, f: &[f64], m: &[f64], dt: f64) = correct_orders);
 compiled_for!("avx2": fn correct_predict_avx2(
-    r: Orders, f: &[f64], m: &[f64], dt: f64) = correct_predict_kernel);
+    r: Orders, moved: &mut [f64], f: &[f64], m: &[f64], dt: f64) = correct_predict_kernel);
 compiled_for!("avx512f": fn correct_predict_avx512(
-    r: Orders, f: &[f64], m: &[f64], dt: f64) = correct_predict_kernel);
+    r: Orders, moved: &mut [f64], f: &[f64], m: &[f64], dt: f64) = correct_predict_kernel);
 
 /// One coordinate's six Gear orders (or one block of them), each a slice of one length.
-type Orders<'a> = [&'a mut [f64]; 6];
+pub type Orders<'a> = [&'a mut [f64]; 6];
 
 /// [`predict_kernel`] on the six orders.
 #[inline(always)]
-fn predict_orders(r: [&mut [f64]; 6]) {
+fn predict_orders(r: [&mut [f64]; 6], moved: &mut [f64]) {
     let [r0, r1, r2, r3, r4, r5] = r;
-    predict_kernel(r0, r1, r2, r3, r4, r5)
+    predict_kernel(r0, r1, r2, r3, r4, r5, moved)
 }
 
 /// [`correct_kernel`] (corrector alone) on the six orders.
 #[inline(always)]
 fn correct_orders(r: [&mut [f64]; 6], force: &[f64], inv_mass: &[f64], dt: f64) {
     let [r0, r1, r2, r3, r4, r5] = r;
-    correct_kernel::<false>(r0, r1, r2, r3, r4, r5, force, inv_mass, dt);
+    correct_kernel::<false>(r0, r1, r2, r3, r4, r5, &mut [], force, inv_mass, dt);
 }
 
 /// The six orders as slices of one length: the compiler then drops the bounds checks and
@@ -236,18 +278,23 @@ fn corrected(q: [f64; 6], a_h: f64) -> [f64; 6] {
     ]
 }
 
-/// The Taylor (Pascal-triangle) predictor on one coordinate's six orders.
+/// The Taylor (Pascal-triangle) predictor on one coordinate's six orders, and the increment
+/// it adds to the value, r₁ + r₂ + r₃ + r₄ + r₅: the integral over the step of the predicted
+/// rate polynomial Σ k r_k (t/dt)^(k−1) / dt, the shear history's increment
+/// (docs/physics.md §5.1).
 #[inline(always)]
-fn predicted(b: [f64; 6]) -> [f64; 6] {
+fn predicted(b: [f64; 6]) -> ([f64; 6], f64) {
     let [b0, b1, b2, b3, b4, b5] = b;
-    [
-        b0 + (b1 + b2 + b3 + b4 + b5),
+    let moved = b1 + b2 + b3 + b4 + b5;
+    let p = [
+        b0 + moved,
         b1 + 2.0 * b2 + 3.0 * b3 + 4.0 * b4 + 5.0 * b5,
         b2 + 3.0 * b3 + 6.0 * b4 + 10.0 * b5,
         b3 + 4.0 * b4 + 10.0 * b5,
         b4 + 5.0 * b5,
         b5,
-    ]
+    ];
+    (p, moved)
 }
 
 // The kernels take each order as its own argument: references passed directly are known not to
@@ -260,23 +307,27 @@ fn predict_kernel(
     r3: &mut [f64],
     r4: &mut [f64],
     r5: &mut [f64],
+    moved: &mut [f64],
 ) {
     let n = r0.len();
-    let (r1, r2, r3, r4, r5) = (
+    let (r1, r2, r3, r4, r5, moved) = (
         &mut r1[..n],
         &mut r2[..n],
         &mut r3[..n],
         &mut r4[..n],
         &r5[..n],
+        &mut moved[..n],
     );
     for i in 0..n {
-        let p = predicted([r0[i], r1[i], r2[i], r3[i], r4[i], r5[i]]);
+        let (p, m) = predicted([r0[i], r1[i], r2[i], r3[i], r4[i], r5[i]]);
         (r0[i], r1[i], r2[i], r3[i], r4[i]) = (p[0], p[1], p[2], p[3], p[4]);
+        moved[i] = m;
     }
 }
 
 /// The corrector loop; with `PREDICT` the next step's predictor follows in the same pass (a
-/// constant, so each variant compiles to its own branch-free loop).
+/// constant, so each variant compiles to its own branch-free loop) and writes `moved` (unused
+/// without it, may then be empty).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn correct_kernel<const PREDICT: bool>(
@@ -286,12 +337,14 @@ fn correct_kernel<const PREDICT: bool>(
     r3: &mut [f64],
     r4: &mut [f64],
     r5: &mut [f64],
+    moved: &mut [f64],
     force: &[f64],
     inv_mass: &[f64],
     dt: f64,
 ) {
     let h = 0.5 * dt * dt;
     let n = r0.len();
+    let moved = if PREDICT { &mut moved[..n] } else { moved };
     let (r1, r2, r3, r4, r5) = (
         &mut r1[..n],
         &mut r2[..n],
@@ -305,7 +358,13 @@ fn correct_kernel<const PREDICT: bool>(
             [r0[i], r1[i], r2[i], r3[i], r4[i], r5[i]],
             force[i] * inv_mass[i] * h,
         );
-        let p = if PREDICT { predicted(q) } else { q };
+        let p = if PREDICT {
+            let (p, m) = predicted(q);
+            moved[i] = m;
+            p
+        } else {
+            q
+        };
         (r0[i], r1[i], r2[i], r3[i], r4[i], r5[i]) = (p[0], p[1], p[2], p[3], p[4], p[5]);
     }
 }

@@ -91,6 +91,11 @@ impl Particles {
             for r in g.r.iter_mut() {
                 apply(r, order);
             }
+            // A renumbering at a Verlet build falls between the predictor and the forces, which
+            // read the step's increments (docs/physics.md §5.1): they move with their particles.
+            if g.moved.len() == order.len() {
+                apply(&mut g.moved, order);
+            }
         }
     }
 

@@ -357,7 +357,7 @@ impl<'a> Dec<'a> {
         Ok(v)
     }
     fn gear(&mut self, n: usize) -> DecResult<Gear> {
-        let mut g = Gear::zeros(0);
+        let mut g = Gear::zeros(n);
         for r in g.r.iter_mut() {
             *r = self.sized(n)?;
         }

@@ -1,0 +1,254 @@
+//! Convergence order of the tangential history (docs/physics.md §5.1): stick–slip collisions,
+//! whose slip reverses during the contact, integrated at a ladder of steps and compared with
+//! the dt → 0 limit (velocity Verlet with the onset correction at dt = 10⁻⁸ s, whose error is
+//! second order, ~10⁻⁸ of the scales there). The order is the log–log slope of the error
+//! over dt. Run with `cargo test --release --test shear_order -- --nocapture` to see the
+//! tables.
+
+use grainbox::model::contact::CundallStrack;
+use grainbox::model::integrate::Integrator;
+use grainbox::run::experiment::{Body, Experiment, Setup, FAR};
+
+/// The paper's law (k_n = k_s = 10⁵ dyn/cm, γ_n = 200 1/s, μ = 0.2, truncated history).
+fn law(onset: bool) -> CundallStrack {
+    CundallStrack {
+        k_n: 1e5,
+        k_s: 1e5,
+        gamma_n: 200.0,
+        mu: 0.2,
+        shear_truncation: true,
+        onset_correction: onset,
+    }
+}
+
+/// Duration of every run, s: the contact (≈ 4–6·10⁻⁴ s) and the approach fit well inside, and
+/// it is a whole number of every step of the ladder.
+const T: f64 = 2e-3;
+
+/// The steps of the ladder, s (the paper's 5·10⁻⁶ s in the middle).
+const DTS: [f64; 6] = [2e-5, 1e-5, 5e-6, 2.5e-6, 1.25e-6, 6.25e-7];
+
+/// The dt → 0 reference's step, s.
+const DT_REF: f64 = 1e-8;
+
+/// Speed and spin scales of the cases: 20 cm/s, 50 rad/s.
+const SPEED: f64 = 20.0;
+const SPIN: f64 = 50.0;
+
+/// A collision case: its bodies (no gravity, far from the plates unless it is the plate case).
+#[derive(Clone, Copy)]
+enum Case {
+    /// Issue 22's pair: disks a = 0.1 and 0.08 cm, disk 1 at +20 cm/s spinning at 50 rad/s,
+    /// impact parameter 0.5 (a₁ + a₂) (disk 1 below the line of disk 2's centre), disk 2 at
+    /// rest; disk 2 leaves spinning at 29.89 rad/s.
+    Pair,
+    /// A disk a = 0.1 cm hitting the bottom plate at (10, −20) cm/s spinning at −50 rad/s: the
+    /// contact point slips at +5 cm/s, sticks early and springs back.
+    Plate,
+}
+
+/// The post-collision state: each disk's (v_x, v_y, ω), cm/s and rad/s, after time [`T`];
+/// and how often the contact's slip rate changed sign while touching (≥ 1: stick–slip).
+fn run(case: Case, integrator: Integrator, onset: bool, dt: f64) -> (Vec<[f64; 3]>, usize) {
+    let setup = Setup {
+        density: 0.1,
+        width: 20.0,
+        plate_gap: FAR,
+        gravity: 0.0,
+        dt,
+        integrator,
+    };
+    let body = |x, y, radius, v, omega| Body {
+        x,
+        y,
+        radius,
+        v,
+        omega,
+        ay: 0.0,
+    };
+    let bodies = match case {
+        Case::Pair => {
+            let (a1, a2): (f64, f64) = (0.1, 0.08);
+            let b = 0.5 * (a1 + a2);
+            // Disk 1 starts 0.004 cm (2·10⁻⁴ s) short of the touch along x.
+            let x0 = ((a1 + a2) * (a1 + a2) - b * b).sqrt() + 0.004;
+            vec![
+                body(5.0 - x0, 5.0 - b, a1, [SPEED, 0.0], SPIN),
+                body(5.0, 5.0, a2, [0.0, 0.0], 0.0),
+            ]
+        }
+        Case::Plate => vec![body(5.0, 0.1 + 0.004, 0.1, [10.0, -SPEED], -SPIN)],
+    };
+    let radii: Vec<f64> = bodies.iter().map(|b| b.radius).collect();
+    let mut e = Experiment::new(law(onset), &bodies, setup);
+    let steps = (T / dt).round() as u64;
+    let (mut last, mut reversals) = (0.0, 0);
+    for _ in 0..steps {
+        e.step();
+        // The slip rate at the contact point while touching (docs/physics.md §3, §7).
+        let slip = match case {
+            Case::Pair => {
+                let (dx, dy) = (e.dx(0, 1), e.y(0) - e.y(1));
+                let d = (dx * dx + dy * dy).sqrt();
+                let (sx, sy) = (dy / d, -dx / d);
+                let ((u0, v0), (u1, v1)) = (e.velocity(0), e.velocity(1));
+                let touching = d < radii[0] + radii[1];
+                touching.then(|| {
+                    (u0 - u1) * sx + (v0 - v1) * sy + radii[0] * e.spin(0) + radii[1] * e.spin(1)
+                })
+            }
+            Case::Plate => (e.y(0) < radii[0]).then(|| e.velocity(0).0 + radii[0] * e.spin(0)),
+        };
+        if let Some(s) = slip {
+            if s * last < 0.0 {
+                reversals += 1;
+            }
+            last = s;
+        }
+    }
+    assert!(!e.failed());
+    let state = (0..e.len())
+        .map(|i| {
+            let (vx, vy) = e.velocity(i);
+            [vx, vy, e.spin(i)]
+        })
+        .collect();
+    (state, reversals)
+}
+
+/// Largest errors of the speeds (cm/s) and spins (rad/s) of `got` against `reference`.
+fn errors(got: &[[f64; 3]], reference: &[[f64; 3]]) -> (f64, f64) {
+    let (mut v, mut w) = (0.0f64, 0.0f64);
+    for (g, r) in got.iter().zip(reference) {
+        v = v.max((g[0] - r[0]).abs()).max((g[1] - r[1]).abs());
+        w = w.max((g[2] - r[2]).abs());
+    }
+    (v, w)
+}
+
+/// Least-squares slope of log(err) over log(dt).
+fn slope(dts: &[f64], errs: &[f64]) -> f64 {
+    let n = dts.len() as f64;
+    let (xs, ys): (Vec<f64>, Vec<f64>) =
+        dts.iter().zip(errs).map(|(d, e)| (d.ln(), e.ln())).unzip();
+    let (mx, my) = (xs.iter().sum::<f64>() / n, ys.iter().sum::<f64>() / n);
+    let sxy: f64 = xs.iter().zip(&ys).map(|(x, y)| (x - mx) * (y - my)).sum();
+    let sxx: f64 = xs.iter().map(|x| (x - mx) * (x - mx)).sum();
+    sxy / sxx
+}
+
+/// The ladder of one case: per integrator, the errors (speed, spin) at each dt.
+struct Ladder {
+    gear: Vec<(f64, f64)>,
+    verlet: Vec<(f64, f64)>,
+}
+
+fn ladder(case: Case, onset: bool, label: &str) -> Ladder {
+    let (reference, reversals) = run(case, Integrator::VelocityVerlet, true, DT_REF);
+    assert!(
+        reversals >= 1,
+        "{label}: the slip never reverses (not stick–slip)"
+    );
+    eprintln!("{label} (onset correction {onset}): reference {reference:?}");
+    let mut l = Ladder {
+        gear: Vec::new(),
+        verlet: Vec::new(),
+    };
+    eprintln!("  dt        Gear-5 |Δv|  Gear-5 |Δω|  Verlet |Δv|  Verlet |Δω|");
+    for &dt in &DTS {
+        let g = errors(&run(case, Integrator::Gear5, onset, dt).0, &reference);
+        let v = errors(
+            &run(case, Integrator::VelocityVerlet, onset, dt).0,
+            &reference,
+        );
+        eprintln!(
+            "  {dt:.3e}  {:.3e}    {:.3e}    {:.3e}    {:.3e}",
+            g.0, g.1, v.0, v.1
+        );
+        l.gear.push(g);
+        l.verlet.push(v);
+    }
+    let s = |e: &[(f64, f64)], f: fn(&(f64, f64)) -> f64| {
+        slope(&DTS, &e.iter().map(f).collect::<Vec<f64>>())
+    };
+    eprintln!(
+        "  slopes: Gear-5 v {:.2} ω {:.2}; Verlet v {:.2} ω {:.2}",
+        s(&l.gear, |e| e.0),
+        s(&l.gear, |e| e.1),
+        s(&l.verlet, |e| e.0),
+        s(&l.verlet, |e| e.1)
+    );
+    l
+}
+
+/// Error of a ladder at `dt`: (speed, spin).
+fn at(l: &[(f64, f64)], dt: f64) -> (f64, f64) {
+    l[DTS.iter().position(|&d| d == dt).unwrap()]
+}
+
+/// The paper's step, s.
+const PAPER_DT: f64 = 5e-6;
+
+/// Geometric mean of `errs`.
+fn geomean(errs: impl Iterator<Item = f64>) -> f64 {
+    let v: Vec<f64> = errs.collect();
+    (v.iter().map(|e| e.ln()).sum::<f64>() / v.len() as f64).exp()
+}
+
+/// Truth: the dt → 0 limit (Verlet at 10⁻⁸ s). Issue 22's stick–slip pair with the paper's law
+/// as it stands (no onset correction): with the history's increment (docs/physics.md §5.1)
+/// Gear-5's post-collision spins and speeds at the paper's dt are within 5·10⁻⁴ of the scales
+/// (the end-of-step rule was 0.87 rad/s off in ω₂, 1.7·10⁻² of 50 rad/s) and no worse than
+/// velocity Verlet's but for the phase of the contact's events (a factor 1.5 allowed; measured
+/// 1.05 in ω, 1.03 in v).
+#[test]
+fn issue_pair_at_the_papers_dt() {
+    let l = ladder(Case::Pair, false, "pair");
+    let (g, v) = (at(&l.gear, PAPER_DT), at(&l.verlet, PAPER_DT));
+    assert!(g.0 < 5e-4 * SPEED && g.1 < 5e-4 * SPIN, "Gear-5 {g:?}");
+    assert!(
+        g.0 < 1.5 * v.0 && g.1 < 1.5 * v.1,
+        "Gear-5 {g:?}, Verlet {v:?}"
+    );
+}
+
+/// Truth: the dt → 0 limit. The stick–slip pair with the onset correction: Gear-5 converges to
+/// Verlet's limit (errors falling at least as dt^0.9 over the ladder — the contact's events
+/// within a step leave both integrators first order, docs/physics.md §5.1; measured slopes
+/// 1.05 in v and 1.12 in ω, Verlet 1.09 and 0.87), within 5·10⁻⁴ of the scales at the paper's
+/// dt and no worse there than Verlet (measured 6.8·10⁻³ cm/s and 7.6·10⁻³ rad/s against
+/// 6.8·10⁻³ and 8.6·10⁻³).
+#[test]
+fn stick_slip_pair_converges() {
+    let l = ladder(Case::Pair, true, "pair");
+    let (g, v) = (at(&l.gear, PAPER_DT), at(&l.verlet, PAPER_DT));
+    assert!(g.0 < 5e-4 * SPEED && g.1 < 5e-4 * SPIN, "Gear-5 {g:?}");
+    assert!(
+        g.0 <= 1.01 * v.0 && g.1 <= 1.01 * v.1,
+        "Gear-5 {g:?}, Verlet {v:?}"
+    );
+    let speed: Vec<f64> = l.gear.iter().map(|e| e.0).collect();
+    let spin: Vec<f64> = l.gear.iter().map(|e| e.1).collect();
+    assert!(slope(&DTS, &speed) > 0.9 && slope(&DTS, &spin) > 0.9);
+}
+
+/// Truth: the dt → 0 limit. The stick–slip disk–plate collision with the onset correction:
+/// Gear-5 converges (measured slope 1.67, Verlet 1.46; demanded 1.2, and the error at the
+/// smallest dt below 1/100 of the largest's), over the ladder as close to the limit as Verlet
+/// (geometric means of the errors within a factor 1.5; measured 0.97 in both). At the paper's
+/// dt both are 0.17–0.19 rad/s off, the phase of the touch within the step (docs/physics.md
+/// §5.1), which this test does not hide.
+#[test]
+fn stick_slip_plate_converges() {
+    let l = ladder(Case::Plate, true, "plate");
+    for (k, f) in [(0, SPEED), (1, SPIN)] {
+        let pick = |e: &(f64, f64)| if k == 0 { e.0 } else { e.1 };
+        let g: Vec<f64> = l.gear.iter().map(pick).collect();
+        let v: Vec<f64> = l.verlet.iter().map(pick).collect();
+        assert!(slope(&DTS, &g) > 1.2, "order {} ({k})", slope(&DTS, &g));
+        assert!(g[g.len() - 1] < g[0] / 100.0, "{g:?}");
+        let ratio = geomean(g.iter().copied()) / geomean(v.iter().copied());
+        assert!(ratio < 1.5, "Gear-5 / Verlet {ratio} ({k})");
+        assert!(g[0] < 0.05 * f);
+    }
+}
