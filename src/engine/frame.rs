@@ -17,6 +17,8 @@ pub(super) struct PairView<'a> {
     pub(super) mx: &'a [f64],
     pub(super) my: &'a [f64],
     pub(super) mw: &'a [f64],
+    /// Gear first orders of θ (rate × dt): the energy ledger's slip rate.
+    pub(super) w1: &'a [f64],
     pub(super) rad: &'a [f64],
     pub(super) dt: f64,
     pub(super) inv_dt: f64,
@@ -34,6 +36,8 @@ pub(super) struct PairI {
     pub(super) mx: f64,
     pub(super) my: f64,
     pub(super) aw: f64,
+    /// a Δθ₁ (cm), the ledger's rolling term.
+    pub(super) aw1: f64,
     pub(super) a: f64,
 }
 
@@ -63,6 +67,7 @@ impl<'a> PairView<'a> {
             mx: &x.moved[..n],
             my: &y.moved[..n],
             mw: &th.moved[..n],
+            w1: &th.r[1][..n],
             rad,
             dt,
             inv_dt: 1.0 / dt,
@@ -84,6 +89,7 @@ impl<'a> PairView<'a> {
             mx: at(self.mx),
             my: at(self.my),
             aw: at(self.rad) * at(self.mw),
+            aw1: at(self.rad) * at(self.w1),
             a: at(self.rad),
         }
     }
@@ -131,8 +137,20 @@ impl<'a> PairView<'a> {
             [pi.mx, pi.my, pi.aw],
             [at(self.mx), at(self.my), aj * at(self.mw)],
         );
-        let (v_n, slip) = (c.d_n * self.inv_dt, c.d_s * self.inv_dt); // (the ledger's rates)
+        let v_n = c.d_n * self.inv_dt; // (the ledger's rates)
         if FRICTION {
+            // The ledger books the shear force's work on the particles at the rate the force
+            // is applied with (the right-endpoint rule, as the dashpot's), the spring's energy
+            // from the history (docs/physics.md §5.1): with the history's increment in its place
+            // the balance missed ~1.6 % of the plate work at the paper's dt.
+            let slip = if LEDGER {
+                c.slip_rate(
+                    [pi.x1, pi.y1, pi.aw1],
+                    [at(self.x1), at(self.y1), aj * at(self.w1)],
+                ) * self.inv_dt
+            } else {
+                0.0
+            };
             let old = *shear;
             let (f_x, f_y, f) = c.force::<ONSET>(law, m_e, old, self.damp);
             *shear = f.shear;
@@ -209,6 +227,15 @@ impl Frame {
             d_s: mx * sx + my * sy + (awi + awj),
             ..self
         }
+    }
+
+    /// The slip along ŝ from each partner's `[Δx₁, Δy₁, a Δθ₁]` (rate × dt, cm): the energy
+    /// ledger's slip rate × dt.
+    #[inline(always)]
+    pub(super) fn slip_rate(&self, i: [f64; 3], j: [f64; 3]) -> f64 {
+        let ([x1i, y1i, awi], [x1j, y1j, awj]) = (i, j);
+        let (ux, uy) = (x1i - x1j, y1i - y1j);
+        ux * self.ny - uy * self.nx + (awi + awj)
     }
 
     /// The law's forces in this frame (δs `shear` before the step, cm; `damp` the law's per-step

@@ -66,7 +66,9 @@ pub(super) fn plate_rows(
                 }
                 if let Some(l) = ledger.as_deref_mut() {
                     let f_s = c.fx * up;
-                    let (v_n, slip) = (up * (vy - plate.v), up * vx + a * w);
+                    // The work at the applied rate, as the pairs' ledger (docs/physics.md §5.1).
+                    let w1 = if friction { v.w1[i] * inv_dt } else { 0.0 };
+                    let (v_n, slip) = (up * (vy - plate.v), up * v.x1[i] * inv_dt + a * w1);
                     l.add_contact(law, m, v_n, slip, f_s, old, c.shear, dt);
                     l.plate_work += c.fy * plate.v * dt;
                 }

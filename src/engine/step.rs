@@ -570,10 +570,10 @@ impl<L: ContactLaw> Simulation<L> {
             for i in 0..r0.len() {
                 r1[i] += r2[i];
                 r0[i] += r1[i];
-                // The drift is the step's increment (docs/physics.md §5.1): the shear history
-                // adds the same slip as before, r₁ at the half step.
-                moved[i] = r1[i];
             }
+            // The drift is the step's increment (docs/physics.md §5.1): the shear history adds
+            // the same slip as before, r₁ at the half step.
+            moved.copy_from_slice(r1);
         }
         self.lap(&mut clock, 0);
         self.refresh_table();
