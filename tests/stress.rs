@@ -599,20 +599,27 @@ fn stiffness_1e3_to_1e7_at_fixed_contact_resolution_full() {
 /// the lid is ~3× the settled bed's height up: it is reached by shaking. H is the smallest height
 /// accepted (+0.01 cm), Γ = 30 at 100 Hz; the lid moves with the bottom plate, so the bed is hit
 /// from above at up to 2 v_w.
+///
+/// Whether a 30-disk bed reaches that lid inside the measured window is chaotic: over seeds 1–30
+/// the full schedule misses it in 6–8 seeds (either Gear-5 shear-history rule), the fast one in
+/// 0–3. So seeds are tried in turn, every run must pass the checks, and one of the first
+/// `SEEDS` must hit the lid.
 fn low_lid(s: Schedule) {
+    const SEEDS: u64 = 6;
     let s = Schedule { n: 30, ..s };
     let probe = Case::new("", s).scene();
     let band = grainbox::scene::preflight::insertion_band_height(s.n, &probe.particles.radius, 1.0);
     let a = amplitude(30.0, 100.0);
     let h = band + 4.0 * probe.particles.radius.max + a + 0.01;
-    let r = Case::new(format!("lid at H = {h:.3} cm, Γ = 30"), s)
-        .drive(30.0, 100.0)
-        .set("box.height", h)
-        .run();
-    assert!(
-        r.top_steps > 0 && r.top_impulse < 0.0,
-        "the lid was never reached"
-    );
+    let reached = (1..=SEEDS).any(|seed| {
+        let r = Case::new(format!("lid at H = {h:.3} cm, Γ = 30, seed {seed}"), s)
+            .drive(30.0, 100.0)
+            .set("box.height", h)
+            .set("run.seed", seed)
+            .run();
+        r.top_steps > 0 && r.top_impulse < 0.0
+    });
+    assert!(reached, "the lid was never reached in seeds 1–{SEEDS}");
 }
 
 #[test]
