@@ -38,7 +38,7 @@ const SPIN: f64 = 50.0;
 /// A collision case: its bodies (no gravity, far from the plates unless it is the plate case).
 #[derive(Clone, Copy)]
 enum Case {
-    /// Issue 22's pair: disks a = 0.1 and 0.08 cm, disk 1 at +20 cm/s spinning at 50 rad/s,
+    /// The stick–slip pair: disks a = 0.1 and 0.08 cm, disk 1 at +20 cm/s spinning at 50 rad/s,
     /// impact parameter 0.5 (a₁ + a₂) (disk 1 below the line of disk 2's centre), disk 2 at
     /// rest; disk 2 leaves spinning at 29.89 rad/s.
     Pair,
@@ -195,7 +195,7 @@ fn geomean(errs: impl Iterator<Item = f64>) -> f64 {
     (v.iter().map(|e| e.ln()).sum::<f64>() / v.len() as f64).exp()
 }
 
-/// Truth: the dt → 0 limit (Verlet at 10⁻⁸ s). Issue 22's stick–slip pair with the paper's law
+/// Truth: the dt → 0 limit (Verlet at 10⁻⁸ s). The stick–slip pair with the paper's law
 /// as it stands (no onset correction): with the history's increment (docs/physics.md §5.1)
 /// Gear-5's post-collision spins and speeds at the paper's dt are within 5·10⁻⁴ of the scales
 /// (the end-of-step rule was 0.87 rad/s off in ω₂, 1.7·10⁻² of 50 rad/s) and no worse than
