@@ -50,6 +50,18 @@ enum Case {
 /// The post-collision state: each disk's (v_x, v_y, ω), cm/s and rad/s, after time [`T`];
 /// and how often the contact's slip rate changed sign while touching (≥ 1: stick–slip).
 fn run(case: Case, integrator: Integrator, onset: bool, dt: f64) -> (Vec<[f64; 3]>, usize) {
+    run_at(case, integrator, onset, dt, 0.0)
+}
+
+/// [`run`] with the first touch `shift` cm further away (`shift`/20 s later for both cases'
+/// 20 cm/s approach), to move the touch's phase within a step.
+fn run_at(
+    case: Case,
+    integrator: Integrator,
+    onset: bool,
+    dt: f64,
+    shift: f64,
+) -> (Vec<[f64; 3]>, usize) {
     let setup = Setup {
         density: 0.1,
         width: 20.0,
@@ -71,13 +83,13 @@ fn run(case: Case, integrator: Integrator, onset: bool, dt: f64) -> (Vec<[f64; 3
             let (a1, a2): (f64, f64) = (0.1, 0.08);
             let b = 0.5 * (a1 + a2);
             // Disk 1 starts 0.004 cm (2·10⁻⁴ s) short of the touch along x.
-            let x0 = ((a1 + a2) * (a1 + a2) - b * b).sqrt() + 0.004;
+            let x0 = ((a1 + a2) * (a1 + a2) - b * b).sqrt() + 0.004 + shift;
             vec![
                 body(5.0 - x0, 5.0 - b, a1, [SPEED, 0.0], SPIN),
                 body(5.0, 5.0, a2, [0.0, 0.0], 0.0),
             ]
         }
-        Case::Plate => vec![body(5.0, 0.1 + 0.004, 0.1, [10.0, -SPEED], -SPIN)],
+        Case::Plate => vec![body(5.0, 0.1 + 0.004 + shift, 0.1, [10.0, -SPEED], -SPIN)],
     };
     let radii: Vec<f64> = bodies.iter().map(|b| b.radius).collect();
     let mut e = Experiment::new(law(onset), &bodies, setup);
@@ -233,11 +245,11 @@ fn stick_slip_pair_converges() {
 }
 
 /// Truth: the dt → 0 limit. The stick–slip disk–plate collision with the onset correction:
-/// Gear-5 converges (measured slope 1.67, Verlet 1.46; demanded 1.2, and the error at the
+/// Gear-5 converges (measured slope 1.72, Verlet 1.25; demanded 1.2, and the error at the
 /// smallest dt below 1/100 of the largest's), over the ladder as close to the limit as Verlet
-/// (geometric means of the errors within a factor 1.5; measured 0.97 in both). At the paper's
-/// dt both are 0.17–0.19 rad/s off, the phase of the touch within the step (docs/physics.md
-/// §5.1), which this test does not hide.
+/// (geometric means of the errors within a factor 1.5; measured 0.36 in both). At the paper's
+/// dt Gear-5 is 3.2·10⁻³ rad/s off, Verlet 2.2·10⁻² (without the shear history's onset
+/// weighting, docs/physics.md §5.1, both were 0.17–0.19 rad/s off).
 #[test]
 fn stick_slip_plate_converges() {
     let l = ladder(Case::Plate, true, "plate");
@@ -250,5 +262,39 @@ fn stick_slip_plate_converges() {
         let ratio = geomean(g.iter().copied()) / geomean(v.iter().copied());
         assert!(ratio < 1.5, "Gear-5 / Verlet {ratio} ({k})");
         assert!(g[0] < 0.05 * f);
+    }
+}
+
+/// Truth: the dt → 0 limit at the same touch phase. The worst error over eight phases of the
+/// touch within a step ((k + ½)/8 of a step's travel further away), both stick–slip cases,
+/// both integrators, with the onset correction: within 10⁻³ of the speed and spin scales at
+/// the paper's dt (measured, Gear-5: pair 4.8·10⁻⁴, plate 9.5·10⁻⁴ of the spin scale; without
+/// the shear history's onset weighting 9.9·10⁻⁴ and 4.3·10⁻³), and falling with dt (error at
+/// 6.25·10⁻⁷ s below 1/20 of that at 2·10⁻⁵ s; measured 1/100 and 1/30). The order over phases
+/// is about one (slopes 0.99–1.46): a contact that stays stuck leaves a first-order error this
+/// weighting does not remove (docs/physics.md §5.1).
+#[test]
+fn stick_slip_worst_over_touch_phases() {
+    for case in [Case::Pair, Case::Plate] {
+        for integrator in [Integrator::Gear5, Integrator::VelocityVerlet] {
+            let worst: Vec<f64> = [2e-5, PAPER_DT, 6.25e-7]
+                .iter()
+                .map(|&dt| {
+                    (0..8)
+                        .map(|k| {
+                            let shift = (k as f64 + 0.5) / 8.0 * dt * SPEED;
+                            let r = run_at(case, Integrator::VelocityVerlet, true, DT_REF, shift).0;
+                            let (v, w) = errors(&run_at(case, integrator, true, dt, shift).0, &r);
+                            (v / SPEED).max(w / SPIN)
+                        })
+                        .fold(0.0, f64::max)
+                })
+                .collect();
+            eprintln!(
+                "{integrator:?}: worst over 8 touch phases at 2e-5, 5e-6, 6.25e-7 s: {worst:?}"
+            );
+            assert!(worst[1] < 1e-3, "{integrator:?} {worst:?}");
+            assert!(worst[2] < worst[0] / 20.0, "{integrator:?} {worst:?}");
+        }
     }
 }
