@@ -12,12 +12,12 @@ use grainbox::io::runfile::{RunFile, Status};
 use grainbox::io::writer::H5Writer;
 use grainbox::run::protocol::{self, Phase, Progress};
 use grainbox::run::{checkpoint, lifecycle};
-use grainbox::scene::config::Scene;
-use grainbox::study::accuracy;
+use grainbox::scene::config::{self, DtRule, Scene};
 use grainbox::study::analysis::run::RunAnalysis;
 use grainbox::study::compare;
 use grainbox::study::figures;
 use grainbox::study::sweep;
+use grainbox::study::timestep;
 
 #[derive(Parser)]
 #[command(
@@ -45,11 +45,10 @@ enum Command {
     Check {
         #[command(flatten)]
         scene: SceneArgs,
-        /// Restitution accuracy asked of the step: print the largest dt at which the worst
-        /// |e − e_analytic| over contact-onset phases stays below TOL (mean disk, the scene's
-        /// integrator).
-        #[arg(long, value_name = "TOL", default_value_t = 1e-3)]
-        tolerance: f64,
+        /// Relative accuracy asked of the step (sets run.tolerance): print the largest dt at
+        /// which each collision of docs/physics.md §9.4 meets TOL, and the step "auto" takes.
+        #[arg(long, value_name = "TOL")]
+        tolerance: Option<f64>,
     },
     /// Run the protocol (insert, relax, warm up, measure) and write the HDF5 file.
     Run {
@@ -168,13 +167,20 @@ const EXIT_INPUT: u8 = 2;
 const EXIT_RUNTIME: u8 = 1;
 
 fn load(args: &SceneArgs) -> Result<Scene, ExitCode> {
-    Scene::load(&args.config, &args.sets).map_err(|e| {
-        eprintln!("grainbox: {e}");
-        ExitCode::from(EXIT_INPUT)
-    })
+    load_with_choice(args).map(|(s, _)| s)
 }
 
-fn check(scene: &Scene, tolerance: f64) {
+/// The scene, its `run.dt = "auto"` chosen (docs/physics.md §9.4), and the choice if made.
+fn load_with_choice(args: &SceneArgs) -> Result<(Scene, Option<timestep::Choice>), ExitCode> {
+    let bad = |e: String| {
+        eprintln!("grainbox: {e}");
+        ExitCode::from(EXIT_INPUT)
+    };
+    let scene = Scene::load(&args.config, &args.sets).map_err(|e| bad(e.to_string()))?;
+    timestep::resolve(scene).map_err(bad)
+}
+
+fn check(scene: &Scene, choice: Option<timestep::Choice>) {
     let d = protocol::derive(scene);
     let c = &scene.contact;
     println!("scene                      {}", scene.output.path.display());
@@ -205,34 +211,42 @@ fn check(scene: &Scene, tolerance: f64) {
         "steps per contact t_c/dt   {:.1}   (two smallest disks: {:.1})",
         d.steps_per_contact, d.steps_per_contact_min
     );
-    // The scene's mean disk: the mean mass of the drawn radii, as for t_c and e above.
-    let m = d.seeded_mass / d.count as f64;
-    let disk = accuracy::Disk::with_mass(
-        (m / (scene.particles.density * std::f64::consts::PI)).sqrt(),
-        m,
-    );
-    let law = *c;
-    let [pp, wall] = [
-        (accuracy::Partner::Disk, d.pp.contact_time),
-        (accuracy::Partner::Plate, d.pw.contact_time),
-    ]
-    .map(|(partner, t_c)| {
-        accuracy::largest_dt_for_tolerance(
-            &law,
-            disk,
-            partner,
-            scene.run.integrator,
-            tolerance,
-            accuracy::DEFAULT_PHASES,
-        )
-        // None: even the smallest step tried, t_c/4000, misses the tolerance (or overdamped).
-        .map_or(format!("< {:.3e}", t_c / 4000.0), |dt| format!("{dt:.3e}"))
-    });
+    let auto = matches!(scene.run.dt_rule, DtRule::Chosen);
+    let choice = choice.unwrap_or_else(|| timestep::choose(scene));
     println!(
-        "largest dt with |e − e_analytic| < {tolerance:e}: {pp} s (pp) / {wall} s (wall)   ({:?}, worst of {} onset phases)",
-        scene.run.integrator,
-        accuracy::DEFAULT_PHASES
+        "step for run.tolerance = {:e} ({:?}; largest dt meeting each, s):",
+        choice.tolerance, scene.run.integrator
     );
+    for l in &choice.limits {
+        let dt =
+            l.dt.map_or("not met at t_c/1000".into(), |dt| format!("{dt:.3e}"));
+        println!("  {:<48} {dt}", l.what);
+    }
+    println!(
+        "  {:<48} {:.3e}",
+        format!("stability ({} of the limit)", config::AUTO_STABILITY_MARGIN),
+        choice.stability
+    );
+    if auto {
+        println!(
+            "run.dt = \"auto\"          {:.4e} s, set by {}",
+            scene.run.dt,
+            choice.binding()
+        );
+    } else {
+        let verdict = if scene.run.dt <= choice.dt / timestep::TOLERANCE_MARGIN {
+            "meets"
+        } else {
+            "does not meet"
+        };
+        println!(
+            "run.dt                     {:e} s {verdict} run.tolerance = {:e} (\"auto\" would take {:.4e} s, set by {})",
+            scene.run.dt,
+            choice.tolerance,
+            choice.dt,
+            choice.binding()
+        );
+    }
     println!("total steps                {}", d.total_steps);
     for w in &d.warnings {
         println!("warning: {w}");
@@ -624,14 +638,17 @@ fn main() -> ExitCode {
     }));
     let cli = Cli::parse();
     match cli.command {
-        Command::Check { scene, tolerance } => {
-            if !(tolerance > 0.0 && tolerance.is_finite()) {
-                eprintln!("grainbox: --tolerance = {tolerance}: must be a positive number");
-                return ExitCode::from(EXIT_INPUT);
+        Command::Check {
+            mut scene,
+            tolerance,
+        } => {
+            if let Some(t) = tolerance {
+                // The flag is the scene key, so the check sees it as the run would.
+                scene.sets.push(format!("run.tolerance={t:e}"));
             }
-            match load(&scene) {
-                Ok(s) => {
-                    check(&s, tolerance);
+            match load_with_choice(&scene) {
+                Ok((s, choice)) => {
+                    check(&s, choice);
                     ExitCode::SUCCESS
                 }
                 Err(code) => code,

@@ -126,6 +126,8 @@ pub fn scene_fingerprint(scene: &Scene) -> u64 {
     } = drive;
     let RunParams {
         dt,
+        dt_rule: _, // the step itself is hashed; "auto" resolves to the same step every time
+        tolerance: _, // what the step was chosen for: the step is hashed
         seed,
         relax_steps,
         warmup_cycles,
@@ -752,6 +754,7 @@ mod tests {
             ("drive.amplitude", "0.011", true),
             ("drive.frequency", "101", true),
             ("run.dt", "4e-6", true),
+            ("run.tolerance", "1e-2", false),
             ("run.seed", "2", true),
             ("run.relax_steps", "40001", true),
             ("run.warmup_cycles", "6", true),

@@ -9,7 +9,7 @@ use crate::model::wall::Plates;
 use crate::run::observe::{
     bed_top, center_of_mass_y, mean_std, Bins, FieldValues, Fields, Observer, Sample,
 };
-use crate::scene::config::{RadiusDist, Scene};
+use crate::scene::config::{DtRule, RadiusDist, Scene};
 use crate::scene::preflight::insertion_band_height;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -48,6 +48,9 @@ pub enum RunError {
         /// Band height, cm.
         band: f64,
     },
+    /// The scene's `run.dt = "auto"` has not been chosen (`study::timestep::resolve`).
+    #[error("run.dt = \"auto\": the step must be chosen before the run is built")]
+    StepNotChosen,
     /// The engine's health check stopped the run.
     #[error("numerical trouble: {0}")]
     Trouble(String),
@@ -225,6 +228,9 @@ pub fn final_state(sim: &Simulation) -> crate::scene::initial::State {
 /// Build the simulation of a scene: insertion with the scene's seed (or the initial state), plates fixed; from
 /// [`SORT_MIN_PARTICLES`] on, the particles numbered in spatial order.
 pub fn build(scene: &Scene) -> Result<Simulation, RunError> {
+    if scene.run.dt_rule == DtRule::Auto {
+        return Err(RunError::StepNotChosen);
+    }
     let p = match &scene.particles.initial {
         Some(state) => from_state(scene, state),
         None => insert(scene, &mut Rng::new(scene.run.seed))?,
@@ -243,6 +249,10 @@ pub fn build(scene: &Scene) -> Result<Simulation, RunError> {
 /// The simulation of a scene around given particles: the scene's law, plates (fixed), geometry,
 /// integrator and limits; the neighbour tables built from the particles' positions.
 pub fn assemble(scene: &Scene, p: Particles) -> Simulation {
+    assert!(
+        scene.run.dt_rule != DtRule::Auto,
+        "run.dt = \"auto\" must be chosen before a simulation is assembled"
+    );
     let mut sim = Simulation::new(
         p,
         plates(scene),

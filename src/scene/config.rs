@@ -17,8 +17,13 @@ use serde::Deserialize;
 
 use super::preflight::{insertion_band_height, machine_memory, DtLimit, MemoryEstimate, MAX_STEPS};
 pub use super::sections::{
-    BoxGeom, Drive, OutputParams, Particles, RadiusDist, RunParams, Scene, TheoryParams,
+    BoxGeom, Drive, DtRule, OutputParams, Particles, RadiusDist, RunParams, Scene, TheoryParams,
 };
+
+/// With `run.dt = "auto"`, the chosen step is at most this fraction of the stability limit
+/// ([`DtLimit`]): a margin for the disks the limit's smallest pair does not cover (a lasting
+/// contact of three, a disk pressed between the plate and another).
+pub const AUTO_STABILITY_MARGIN: f64 = 0.5;
 use crate::model::contact::CundallStrack;
 
 /// Where a key's value came from, for error messages.
@@ -128,7 +133,8 @@ const SCHEMA: &[(&str, Kind, Option<&str>)] = &[
     ("box.gravity", Kind::Float, Some("981.0")),
     ("drive.amplitude", Kind::Float, None),
     ("drive.frequency", Kind::Float, None),
-    ("run.dt", Kind::Float, None),
+    ("run.dt", Kind::FloatOrAuto, None),
+    ("run.tolerance", Kind::Float, Some("1e-3")),
     ("run.seed", Kind::Int, Some("1")),
     ("run.relax_steps", Kind::Int, None),
     ("run.warmup_cycles", Kind::Int, None),
@@ -161,6 +167,8 @@ pub fn schema_keys() -> impl Iterator<Item = &'static str> {
 enum Kind {
     Int,
     Float,
+    /// A number or the string `"auto"` (`run.dt`).
+    FloatOrAuto,
     Bool,
     Str,
 }
@@ -170,6 +178,7 @@ impl Kind {
         match self {
             Kind::Int => "an integer",
             Kind::Float => "a number",
+            Kind::FloatOrAuto => "a number or \"auto\"",
             Kind::Bool => "true or false",
             Kind::Str => "a string",
         }
@@ -544,6 +553,7 @@ impl Sourced {
                 let ok = match kind {
                     Kind::Int => v.is_integer(),
                     Kind::Float => v.is_float() || v.is_integer(),
+                    Kind::FloatOrAuto => v.is_float() || v.is_integer() || v.is_str(),
                     Kind::Bool => v.is_bool(),
                     Kind::Str => v.is_str(),
                 };
@@ -750,7 +760,8 @@ struct RawDrive {
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawRun {
-    dt: Option<f64>,
+    dt: Option<RawDt>,
+    tolerance: Option<f64>,
     seed: Option<i64>,
     relax_steps: Option<i64>,
     warmup_cycles: Option<i64>,
@@ -761,6 +772,14 @@ struct RawRun {
     max_overlap: Option<f64>,
     checkpoint_every: Option<i64>,
     checkpoint_minutes: Option<f64>,
+}
+
+/// `run.dt` as given: seconds, or a word (only `"auto"` is accepted).
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum RawDt {
+    Seconds(f64),
+    Word(String),
 }
 
 /// `[output]` as given.
@@ -988,8 +1007,23 @@ impl Scene {
             frequency: c.positive("drive.frequency", raw.drive.frequency)?,
         };
         let u = raw.run;
-        let run = RunParams {
-            dt: c.positive("run.dt", u.dt)?,
+        let tolerance = c.positive("run.tolerance", u.tolerance)?;
+        if tolerance >= 0.5 {
+            return Err(c.bad("run.tolerance", "a relative error: must be < 0.5"));
+        }
+        let (dt, dt_rule) = match u.dt {
+            Some(RawDt::Seconds(x)) => (c.positive("run.dt", Some(x))?, DtRule::Given),
+            // A stable placeholder, replaced when the step is chosen (`Scene::with_chosen_dt`).
+            Some(RawDt::Word(w)) if w == "auto" => (f64::NAN, DtRule::Auto),
+            Some(RawDt::Word(_)) => {
+                return Err(c.bad("run.dt", "expected a number (s) or \"auto\""))
+            }
+            None => (c.positive("run.dt", None)?, DtRule::Given),
+        };
+        let mut run = RunParams {
+            dt,
+            dt_rule,
+            tolerance,
             seed: c.int("run.seed", u.seed, 0, i64::MAX as u64)?,
             relax_steps: c.int("run.relax_steps", u.relax_steps, 0, 1 << 40)?,
             warmup_cycles: c.int("run.warmup_cycles", u.warmup_cycles, 0, 1 << 30)?,
@@ -1005,6 +1039,15 @@ impl Scene {
             checkpoint_every: c.int("run.checkpoint_every", u.checkpoint_every, 0, 1 << 30)?,
             checkpoint_minutes: c.positive("run.checkpoint_minutes", u.checkpoint_minutes)?,
         };
+        if run.dt_rule == DtRule::Auto {
+            // Until the step is chosen (study::timestep), the checks below see the most it can
+            // be: the chosen step never exceeds half the stability limit.
+            let limit = DtLimit::of(density, &radius, &contact, run.integrator);
+            if limit.dt_max.is_nan() {
+                return Err(c.bad("run.dt", limit.refusal(f64::NAN)));
+            }
+            run.dt = AUTO_STABILITY_MARGIN * limit.dt_max;
+        }
         let o = raw.output;
         let y_max = c.non_negative("output.y_max", o.y_max)?;
         let output = OutputParams {
@@ -1154,6 +1197,51 @@ impl Scene {
             theory,
             effective_toml,
         })
+    }
+
+    /// The scene with its `run.dt = "auto"` step chosen: `dt` (s) replaces the placeholder, the
+    /// checks that depend on the step run again, and the effective TOML (what a run file stores)
+    /// records the number, so that the stored scene reruns with exactly this step.
+    /// The error says why, for a message that begins `run.dt = "auto": `.
+    pub fn with_chosen_dt(mut self, dt: f64) -> Result<Scene, String> {
+        let bad = |reason: String| reason;
+        if self.run.dt_rule != DtRule::Auto {
+            return Err(bad(
+                "the step is not to be chosen (run.dt is a number)".into()
+            ));
+        }
+        if !(dt > 0.0 && dt <= self.run.dt) {
+            return Err(bad(format!(
+                "the chosen step {dt:e} s is not within (0, {:e}] s (half the stability limit)",
+                self.run.dt
+            )));
+        }
+        let steps_per_sample =
+            1.0 / (self.drive.frequency * self.run.samples_per_cycle as f64 * dt);
+        let cycles = (self.run.warmup_cycles + self.run.measure_cycles) as f64;
+        let total = self.run.relax_steps as f64 + cycles / (self.drive.frequency * dt);
+        if steps_per_sample < 1.0 {
+            return Err(bad(format!(
+                "the chosen step {dt:e} s gives one sample every {steps_per_sample:.3} steps: lower run.samples_per_cycle"
+            )));
+        }
+        if total > MAX_STEPS {
+            return Err(bad(format!(
+                "at the chosen step {dt:e} s the protocol would take {total:.3e} steps, more than 2^53"
+            )));
+        }
+        self.run.dt = dt;
+        self.run.dt_rule = DtRule::Chosen;
+        if let Ok(mut t) = self.effective_toml.parse::<toml::Table>() {
+            if let Some(toml::Value::Table(r)) = t.get_mut("run") {
+                r.insert("dt".into(), toml::Value::Float(dt));
+                r.insert("tolerance".into(), toml::Value::Float(self.run.tolerance));
+            }
+            if let Ok(s) = toml::to_string(&t) {
+                self.effective_toml = s;
+            }
+        }
+        Ok(self)
     }
 
     /// Override the output path (the CLI's `--out`).
@@ -1384,7 +1472,7 @@ mod tests {
     #[test]
     fn nan_and_inf_are_refused_for_every_float_key() {
         for (key, kind, _) in SCHEMA {
-            if *kind != Kind::Float {
+            if !matches!(kind, Kind::Float | Kind::FloatOrAuto) {
                 continue;
             }
             for v in ["nan", "inf", "-inf", "+inf", "-nan", "+nan"] {

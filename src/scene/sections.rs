@@ -57,8 +57,15 @@ pub struct Drive {
 /// `[run]`: time step and protocol.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RunParams {
-    /// Time step, s.
+    /// Time step, s. With `run.dt = "auto"` a provisional, stable value until the step is chosen
+    /// ([`DtRule::Auto`]; `study::timestep::resolve`).
     pub dt: f64,
+    /// Where `dt` comes from: given, or to be chosen for `tolerance`.
+    pub dt_rule: DtRule,
+    /// The accuracy the step is chosen for (`run.tolerance`, relative; default 10⁻³): with
+    /// `run.dt = "auto"` the largest accurate step is chosen for it; with a given dt, `check`
+    /// reports whether it is met (docs/physics.md §9.4).
+    pub tolerance: f64,
     /// RNG seed (insertion); same seed → same run.
     pub seed: u64,
     /// Relaxation steps with the plates fixed.
@@ -82,6 +89,18 @@ pub struct RunParams {
     pub checkpoint_every: u64,
     /// With `checkpoint_every = 0`: wall-clock minutes between checkpoints.
     pub checkpoint_minutes: f64,
+}
+
+/// How the scene's time step was set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DtRule {
+    /// `run.dt` is a number.
+    Given,
+    /// `run.dt = "auto"`, not chosen yet: `dt` is only a stable placeholder and the scene cannot
+    /// be run.
+    Auto,
+    /// `run.dt = "auto"` and the step has been chosen for `tolerance` (`dt` holds it).
+    Chosen,
 }
 
 /// `[output]`.

@@ -246,6 +246,130 @@ pub fn restitution(
     RestitutionError::from_measured(truth, measured)
 }
 
+/// Number of touch positions [`stick_slip_error`] takes the worst over.
+pub const STICK_SLIP_SHIFTS: usize = 8;
+
+/// The spins after an oblique collision of `disk` (not spinning) with `partner`, rad/s (one per
+/// disk), starting `shift` contact times of travel from the touch; `None` if it broke down.
+///
+/// * Plate: the disk comes in at 45° (v = (V, −V), V = [`IMPACT_SPEED`]). Its contact point
+///   slips at V; friction stops the slip within the contact when μ ≳ (1 + e)⁻¹/3 ≈ 0.17, after
+///   which the stuck spring springs back: stick–slip.
+/// * Disk: it moves at V along x towards an equal disk at rest whose centre is a (half the
+///   contact distance) off its line: the contact's slip slows, stops and reverses.
+fn oblique_spins(
+    law: &CundallStrack,
+    disk: Disk,
+    partner: Partner,
+    dt: f64,
+    integrator: Integrator,
+    shift: f64,
+) -> Option<Vec<f64>> {
+    let (a, v) = (disk.radius, IMPACT_SPEED);
+    let t_c = Collision::of(law, partner.effective_mass(disk.mass()))
+        .contact_time
+        .min(1.0);
+    let setup = Setup {
+        density: disk.density,
+        width: 10.0,
+        plate_gap: FAR,
+        gravity: 0.0,
+        dt,
+        integrator,
+    };
+    let lead = v * t_c * (0.25 + shift);
+    let budget = (2.0 * t_c * (1.25 + shift) / dt) as u64 + 40 * AFTER_STEPS as u64;
+    let (mut sim, n) = match partner {
+        Partner::Plate => {
+            let y = a + lead;
+            let b = [Body::moving(5.0, y, a, v, -v)];
+            (Experiment::new(*law, &b, setup), 1)
+        }
+        Partner::Disk => {
+            // Touch when the centres are 2a apart: |dx| = √3 a with the offset a.
+            let x0 = 5.0 - 3f64.sqrt() * a - lead;
+            let b = [
+                Body::moving(x0, 50.0, a, v, 0.0),
+                Body::moving(5.0, 50.0 + a, a, 0.0, 0.0),
+            ];
+            (Experiment::new(*law, &b, setup), 2)
+        }
+    };
+    let overlap = |s: &Experiment| match partner {
+        Partner::Plate => a - s.y(0),
+        Partner::Disk => {
+            let (dx, dy) = (s.dx(0, 1), s.y(0) - s.y(1));
+            2.0 * a - (dx * dx + dy * dy).sqrt()
+        }
+    };
+    if !through_contact(&mut sim, overlap, budget) {
+        return None;
+    }
+    let spins: Vec<f64> = (0..n).map(|i| sim.spin(i)).collect();
+    spins.iter().all(|w| w.is_finite()).then_some(spins)
+}
+
+/// The dt → 0 spins of [`oblique_spins`] at each of the [`STICK_SLIP_SHIFTS`] touch positions:
+/// velocity Verlet with the onset correction at t_c/4000 (its error there is ~10⁻⁵ of the
+/// tangential impulse, tests/timestep.rs).
+pub fn stick_slip_reference(law: &CundallStrack, disk: Disk, partner: Partner) -> Vec<Vec<f64>> {
+    let t_c = Collision::of(law, partner.effective_mass(disk.mass())).contact_time;
+    let reference = CundallStrack {
+        onset_correction: true,
+        ..*law
+    };
+    (0..STICK_SLIP_SHIFTS)
+        .map(|k| {
+            oblique_spins(
+                &reference,
+                disk,
+                partner,
+                t_c / 4000.0,
+                Integrator::VelocityVerlet,
+                stick_slip_shift(k),
+            )
+            .unwrap_or_default()
+        })
+        .collect()
+}
+
+/// The k-th touch position, in contact times of travel: spread over 0.3 t_c by an irrational
+/// stride, so that the touch falls at unrelated phases of any step.
+fn stick_slip_shift(k: usize) -> f64 {
+    0.3 * (k as f64 * 0.618_033_988_749_894_9).fract()
+}
+
+/// Relative error of the tangential impulse of an oblique stick–slip collision
+/// ([`oblique_spins`]) at step `dt` (s) with `integrator`: the worst over the
+/// [`STICK_SLIP_SHIFTS`] touch positions of max_i |ω_i − ω_i,ref| / max_i |ω_i,ref| (each disk's
+/// spin change is a I/a times the tangential impulse it received). `reference` from
+/// [`stick_slip_reference`]; NaN when a collision broke down.
+pub fn stick_slip_error(
+    law: &CundallStrack,
+    disk: Disk,
+    partner: Partner,
+    dt: f64,
+    integrator: Integrator,
+    reference: &[Vec<f64>],
+) -> f64 {
+    let mut worst = 0.0f64;
+    for (k, r) in reference.iter().enumerate() {
+        let Some(w) = oblique_spins(law, disk, partner, dt, integrator, stick_slip_shift(k)) else {
+            return f64::NAN;
+        };
+        let scale = r.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        if w.len() != r.len() || scale == 0.0 {
+            return f64::NAN;
+        }
+        let err = w
+            .iter()
+            .zip(r)
+            .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+        worst = worst.max(err / scale);
+    }
+    worst
+}
+
 /// First-order model of the restitution error from the dashpot's jumps, worst and mean |Δe|
 /// over the onset phases (k + ½)/n, k < `onset_phases`, of [`restitution`], for a collision of
 /// effective mass `m_e` (g) at step `dt` (s).

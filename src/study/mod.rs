@@ -7,3 +7,4 @@ pub mod compare;
 pub mod figures;
 pub mod reproduce;
 pub mod sweep;
+pub mod timestep;

@@ -446,6 +446,9 @@ impl Plan {
                 };
                 bad(path, format!("point {index} ({name}): {what}"))
             })?;
+            // `run.dt = "auto"`: chosen once per distinct law and disks (the points share it).
+            let (scene, _) = crate::study::timestep::resolve(scene)
+                .map_err(|e| bad(path, format!("point {index} ({name}): {e}")))?;
             if scene.output.final_state.is_some() {
                 return Err(bad(
                     path,
