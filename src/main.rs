@@ -219,7 +219,9 @@ fn check(scene: &Scene, choice: Option<timestep::Choice>) {
     );
     for l in &choice.limits {
         let dt =
-            l.dt.map_or("not met at t_c/1000".into(), |dt| format!("{dt:.3e}"));
+            l.dt.map_or("not met at the smallest step tried".into(), |dt| {
+                format!("{dt:.3e}")
+            });
         println!("  {:<48} {dt}", l.what);
     }
     println!(

@@ -33,7 +33,8 @@ pub const TOLERANCE_MARGIN: f64 = 0.8;
 pub struct Limit {
     /// What was measured, e.g. "restitution, smallest disks, pair".
     pub what: String,
-    /// The largest step meeting it, s (`None`: not met even at t_c/1000).
+    /// The largest step meeting it, s (`None`: not met even at the smallest step tried,
+    /// t_c × min(10⁻³, tolerance)).
     pub dt: Option<f64>,
 }
 
@@ -100,11 +101,17 @@ fn disks(scene: &Scene) -> [(&'static str, Disk); 2] {
     ]
 }
 
-/// The largest step at which `ok` holds, scanning up from t_c/1000 by 1.25 to the first step
+/// The smallest step tried, as a fraction of t_c: t_c/1000, or smaller for tolerances below
+/// 10⁻³ (a first-order error of 10⁻⁴ needs steps near t_c/1000 already).
+fn first_try(tolerance: f64) -> f64 {
+    tolerance.min(1e-3)
+}
+
+/// The largest step at which `ok` holds, scanning up from `start` (s) by 1.25 to the first step
 /// that fails, then bisecting to 10⁻³ (as [`accuracy::largest_dt_for_tolerance`]); `None` when
-/// t_c/1000 already fails. Capped at `cap` (s).
-fn largest(t_c: f64, cap: f64, ok: impl Fn(f64) -> bool) -> Option<f64> {
-    let mut lo = t_c / 1000.0;
+/// `start` already fails. Capped at `cap` (s).
+fn largest(start: f64, cap: f64, ok: impl Fn(f64) -> bool) -> Option<f64> {
+    let mut lo = start;
     if !ok(lo) {
         return None;
     }
@@ -142,7 +149,8 @@ pub fn choose_for(
         for partner in [Partner::Disk, Partner::Plate] {
             let c = Collision::of(law, partner.effective_mass(disk.mass()));
             let what = |kind| format!("{kind}, {label}, {}", partner.label());
-            let dt = largest(c.contact_time, cap, |dt| {
+            let start = c.contact_time * first_try(tolerance);
+            let dt = largest(start, cap, |dt| {
                 let r = accuracy::restitution(
                     law,
                     disk,
@@ -159,7 +167,7 @@ pub fn choose_for(
             });
             if law.mu > 0.0 && law.k_s > 0.0 {
                 let reference = accuracy::stick_slip_reference(law, disk, partner);
-                let dt = largest(c.contact_time, cap, |dt| {
+                let dt = largest(start, cap, |dt| {
                     accuracy::stick_slip_error(law, disk, partner, dt, integrator, &reference)
                         < tolerance
                 });
@@ -272,8 +280,9 @@ pub fn resolve(scene: Scene) -> Result<(Scene, Option<Choice>), String> {
             .map(|l| l.what.as_str())
             .collect();
         return Err(format!(
-            "run.dt = \"auto\": no step meets run.tolerance = {:e} (not met even at t_c/1000: {}): raise run.tolerance or give run.dt",
+            "run.dt = \"auto\": no step meets run.tolerance = {:e} (not met even at t_c × {:e}: {}): raise run.tolerance or give run.dt",
             scene.run.tolerance,
+            first_try(scene.run.tolerance),
             failed.join("; ")
         ));
     }
