@@ -309,7 +309,8 @@ fn oblique_spins(
     spins.iter().all(|w| w.is_finite()).then_some(spins)
 }
 
-/// The dt → 0 spins of [`oblique_spins`] at each of the [`STICK_SLIP_SHIFTS`] touch positions:
+/// The dt → 0 spins of the collisions of [`stick_slip_error`] at each of the
+/// [`STICK_SLIP_SHIFTS`] touch positions:
 /// velocity Verlet with the onset correction at t_c/4000 (its error there is ~10⁻⁵ of the
 /// tangential impulse, tests/timestep.rs).
 pub fn stick_slip_reference(law: &CundallStrack, disk: Disk, partner: Partner) -> Vec<Vec<f64>> {
@@ -339,8 +340,9 @@ fn stick_slip_shift(k: usize) -> f64 {
     0.3 * (k as f64 * 0.618_033_988_749_894_9).fract()
 }
 
-/// Relative error of the tangential impulse of an oblique stick–slip collision
-/// ([`oblique_spins`]) at step `dt` (s) with `integrator`: the worst over the
+/// Relative error of the tangential impulse of an oblique stick–slip collision at step `dt` (s)
+/// with `integrator` — a disk at 45° on the plate, or a disk hitting an equal one at rest at
+/// impact parameter a (the disks not spinning at first; no gravity): the worst over the
 /// [`STICK_SLIP_SHIFTS`] touch positions of max_i |ω_i − ω_i,ref| / max_i |ω_i,ref| (each disk's
 /// spin change is a I/a times the tangential impulse it received). `reference` from
 /// [`stick_slip_reference`]; NaN when a collision broke down.
