@@ -22,12 +22,23 @@ use grainbox::study::timestep;
 #[derive(Parser)]
 #[command(
     name = "grainbox",
-    version,
+    version = long_version(),
     about = "2D granular DEM of a vertically vibrated box (J. Lee 1997), CGS units"
 )]
 struct Cli {
     #[command(subcommand)]
     command: Command,
+}
+
+/// `--version`: the crate version and the git revision every run file stores (`git_rev`).
+fn long_version() -> &'static str {
+    let v = format!(
+        "{} (git {})",
+        grainbox::VERSION,
+        grainbox::GIT_REV.unwrap_or("unknown")
+    );
+    // Built once per process, for clap's `&'static str`.
+    Box::leak(v.into_boxed_str())
 }
 
 #[derive(clap::Args)]
@@ -55,10 +66,10 @@ enum Command {
         #[command(flatten)]
         scene: SceneArgs,
         /// Output file (overrides output.path).
-        #[arg(long)]
+        #[arg(short, long)]
         out: Option<PathBuf>,
         /// No progress bar.
-        #[arg(long)]
+        #[arg(short, long)]
         quiet: bool,
         /// Print where a step's time goes (predict / neighbours / forces / correct / observe); the
         /// steps are then taken one by one, without the fused corrector-predictor of a normal
@@ -84,7 +95,7 @@ enum Command {
         /// A grainbox run file, or a directory of them (.h5; other files are ignored).
         path: PathBuf,
         /// Directory for the PNG files and index.html.
-        #[arg(long, default_value = "figs")]
+        #[arg(short, long, default_value = "figs")]
         out: PathBuf,
     },
     /// Run a parameter sweep (resumable; --shard for job arrays), or emit a Slurm script, or
@@ -96,13 +107,13 @@ enum Command {
         /// Paper file (TOML: fig1 = sweep file, runs = sweep file of the single runs).
         paper: PathBuf,
         /// Report directory.
-        #[arg(long, default_value = "report")]
+        #[arg(short, long, default_value = "report")]
         out: PathBuf,
         /// Runs at once (default: all cores).
-        #[arg(long)]
+        #[arg(short, long)]
         jobs: Option<usize>,
         /// No progress bar.
-        #[arg(long)]
+        #[arg(short, long)]
         quiet: bool,
     },
     /// Compare two runs: sample by sample within a tolerance, and summary statistics within
@@ -113,7 +124,7 @@ enum Command {
         /// Run to check (HDF5).
         b: PathBuf,
         /// Sample-by-sample tolerance, relative to each series' RMS.
-        #[arg(long, default_value_t = 1e-9)]
+        #[arg(long, default_value = "1e-9")]
         tolerance: f64,
         /// Statistics agree within this many combined standard errors.
         #[arg(long, default_value_t = 5.0)]
@@ -132,7 +143,7 @@ struct SweepArgs {
     /// Sweep file (TOML: base, [grid], [[points]], [slurm], out).
     file: PathBuf,
     /// Runs at once (default: all cores).
-    #[arg(long)]
+    #[arg(short, long)]
     jobs: Option<usize>,
     /// Only the points with index ≡ i (mod n); i from 0 (i = n also means 0, for 1-based arrays).
     #[arg(long, value_name = "i/n")]
@@ -141,7 +152,7 @@ struct SweepArgs {
     #[arg(long)]
     force: bool,
     /// Output directory (overrides the sweep file's `out`).
-    #[arg(long)]
+    #[arg(short, long)]
     out: Option<PathBuf>,
     /// Override a scene key for every point (repeatable; not a key the sweep varies), e.g.
     /// --set run.integrator='"verlet"'. Written into the Slurm script with --emit-slurm.
@@ -157,7 +168,7 @@ struct SweepArgs {
     #[arg(long)]
     list: bool,
     /// No progress bar.
-    #[arg(long)]
+    #[arg(short, long)]
     quiet: bool,
 }
 
@@ -193,7 +204,11 @@ fn check(scene: &Scene, choice: Option<timestep::Choice>) {
         "weight per width Mg/W      {:.4} dyn/cm",
         d.weight_per_width
     );
-    println!("Gamma = A w^2/g            {:.4}", d.gamma);
+    if d.gamma.is_finite() {
+        println!("Gamma = A w^2/g            {:.4}", d.gamma);
+    } else {
+        println!("Gamma = A w^2/g            undefined (box.gravity = 0)");
+    }
     println!("v_w = 2 pi A f             {:.4} cm/s", d.v_w);
     println!(
         "k_n, k_s, gamma_n, mu      {:e} dyn/cm, {:e} dyn/cm, {} 1/s, {}",
@@ -341,6 +356,10 @@ fn on_pool<T: Send>(f: impl FnOnce() -> T + Send) -> T {
 }
 
 fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
+    // What `check` warns about (an under-resolved contact, say) is said before the run too.
+    for w in &protocol::derive(&scene).warnings {
+        eprintln!("grainbox: warning: {w}");
+    }
     let path = scene.output.path.clone();
     let ckpt = checkpoint::path_for(&path);
     // Held to the end of the run: no other run, resume or sweep writes this output meanwhile.

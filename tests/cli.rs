@@ -480,3 +480,56 @@ fn output_into_a_closed_pipe_ends_quietly() {
         "{err}"
     );
 }
+
+/// Truth: the README's conventions. `--version` names the git revision the run files store;
+/// `-q` and `-o` are `--quiet` and `--out`; `run` says what `check` warns about (here an
+/// under-resolved contact, t_c/dt < 20) before running; `check` without gravity says Γ is
+/// undefined instead of printing inf; `compare --help` shows its default as written.
+#[test]
+fn short_flags_version_and_warnings() {
+    let o = run(&["--version"]);
+    let v = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(o.status.success() && v.contains("(git "), "{v}");
+    if let Some(rev) = option_env!("GRAINBOX_GIT_REV") {
+        assert!(v.contains(rev), "{v}");
+    }
+
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("w.h5");
+    let quick = config("quick.toml");
+    let o = bin()
+        .arg("run")
+        .arg(&quick)
+        .args(["-q", "-o"])
+        .arg(&out)
+        .args(["--set", "run.dt=5e-5", "--set", "run.relax_steps=100"])
+        .args([
+            "--set",
+            "run.warmup_cycles=0",
+            "--set",
+            "run.measure_cycles=1",
+        ])
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(out.exists());
+    assert!(
+        err.contains("warning: t_c/dt") && err.contains("under-resolved"),
+        "{err}"
+    );
+
+    let o = bin()
+        .arg("check")
+        .arg(&quick)
+        .args(["--set", "box.gravity=0"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(text.contains("undefined (box.gravity = 0)"), "{text}");
+    assert!(!text.contains("inf"), "{text}");
+
+    let o = run(&["compare", "--help"]);
+    let help = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(help.contains("[default: 1e-9]"), "{help}");
+}

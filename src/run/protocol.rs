@@ -855,9 +855,14 @@ pub fn derive(scene: &Scene) -> Derived {
     };
     let reach = scene.drive.amplitude + bed + rise;
     if reach >= scene.geometry.height - scene.drive.amplitude {
+        let rise = if rise.is_finite() {
+            format!("{rise:.3} cm")
+        } else {
+            "unbounded without gravity".into()
+        };
         warnings.push(format!(
             "the top plate (lowest at H - A = {:.3} cm) is within reach of the shaken bed \
-             (bed {bed:.3} cm + rise at 2 v_w {rise:.3} cm)",
+             (bed {bed:.3} cm + rise at 2 v_w {rise})",
             scene.geometry.height - scene.drive.amplitude
         ));
     }
