@@ -533,3 +533,38 @@ fn short_flags_version_and_warnings() {
     let help = String::from_utf8_lossy(&o.stdout).into_owned();
     assert!(help.contains("[default: 1e-9]"), "{help}");
 }
+
+/// Truth: the schema. The stored config is the resolved scene: every key the schema accepts is
+/// in it with its value, defaults included (here `run.integrator`, `run.skin`,
+/// `contact.onset_correction` and `theory.*` are not in quick.toml), so a file still describes
+/// its run after a default changes.
+#[test]
+fn stored_config_names_every_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("d.h5");
+    let o = bin()
+        .arg("run")
+        .arg(config("quick.toml"))
+        .args(["-q", "-o"])
+        .arg(&out)
+        .args([
+            "--set",
+            "run.relax_steps=100",
+            "--set",
+            "run.warmup_cycles=0",
+        ])
+        .args(["--set", "run.measure_cycles=1"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let f = grainbox::io::runfile::RunFile::open(&out).unwrap();
+    for key in grainbox::scene::config::schema_keys() {
+        let mut cur = toml::Value::Table(f.config.clone());
+        for part in key.split('.') {
+            cur = cur
+                .get(part)
+                .unwrap_or_else(|| panic!("{key} missing from the stored config"))
+                .clone();
+        }
+    }
+}

@@ -1180,7 +1180,10 @@ impl Scene {
             ));
         }
 
-        let effective_toml = toml::to_string(&src.table).unwrap_or_else(|_| text.to_string());
+        // Every key with its value, defaults included: the file still describes its run after a
+        // default changes.
+        let effective_toml =
+            toml::to_string(&src.with_defaults()).unwrap_or_else(|_| text.to_string());
 
         Ok(Scene {
             particles: Particles {

@@ -159,6 +159,7 @@ pub struct Scene {
     pub output: OutputParams,
     /// Kinetic-theory constants for the analysis.
     pub theory: TheoryParams,
-    /// The effective TOML text (file with overrides applied), stored as provenance.
+    /// The effective TOML text (file with overrides applied, every default written out), stored
+    /// as provenance.
     pub effective_toml: String,
 }
