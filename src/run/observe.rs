@@ -112,6 +112,37 @@ impl Bins {
         }
     }
 
+    /// Add the area of a disk of radius `a` centred at height `y` (cm) to the bins it covers,
+    /// each bin its exact share (the circular segments between the bin's edges), cm²; the parts
+    /// below and above the grid are dropped. So the binned area is a true area fraction (≤ 1)
+    /// however the bins compare with the disks, where crediting a disk's whole area to the bin
+    /// of its centre let one-diameter bins exceed close packing.
+    pub fn add_disk_area(&self, y: f64, a: f64, area: &mut [f64]) {
+        if self.n == 0 || !(a > 0.0) {
+            return;
+        }
+        // Area of the disk below the line at height y + d, cm².
+        let below = |d: f64| {
+            let d = d.clamp(-a, a);
+            a * a * (-d / a).clamp(-1.0, 1.0).acos() + d * (a * a - d * d).max(0.0).sqrt()
+        };
+        let first = ((y - a - self.y0) / self.dy).floor().max(0.0) as usize;
+        let last =
+            (((y + a - self.y0) / self.dy).floor().max(-1.0) as isize).min(self.n as isize - 1);
+        if last < first as isize {
+            return;
+        }
+        for (b, cell) in area
+            .iter_mut()
+            .enumerate()
+            .take(last as usize + 1)
+            .skip(first)
+        {
+            let lo = self.y0 + b as f64 * self.dy - y;
+            *cell += below(lo + self.dy) - below(lo);
+        }
+    }
+
     /// The n+1 bin edges, cm (none without a grid).
     pub fn edges(&self) -> Vec<f64> {
         if self.n == 0 {
@@ -275,7 +306,13 @@ impl Observer {
                 self.fields.mass[c] += m;
                 self.fields.momentum_y[c] += m * vy;
                 self.fields.fluct[c] += f;
-                self.fields.area[c] += std::f64::consts::PI * p.radius[i] * p.radius[i];
+            }
+            if binned {
+                bins.add_disk_area(
+                    p.y.value(i),
+                    p.radius[i],
+                    &mut self.fields.area[ph * ny..(ph + 1) * ny],
+                );
             }
         }
         let interval = sim.time() - self.last_time;
@@ -321,6 +358,62 @@ mod tests {
     }
 
     use super::*;
+
+    /// Truth: geometry. A disk inside one bin puts πa² there; one straddling an edge splits it
+    /// into the two circular segments, a²(θ − sin θ cos θ) with cos θ = d/a, summing to πa²;
+    /// the part outside the grid is dropped.
+    #[test]
+    fn a_disk_splits_its_area_over_the_bins_it_covers() {
+        let bins = Bins::new(0.0, 1.0, 4); // edges 0, 0.25, 0.5, 0.75, 1
+        let pi = std::f64::consts::PI;
+        let mut area = vec![0.0; 4];
+        bins.add_disk_area(0.375, 0.1, &mut area);
+        assert_eq!(area[0], 0.0);
+        assert!((area[1] - pi * 0.01).abs() < 1e-15, "{area:?}");
+        let a = 0.1;
+        let d: f64 = 0.04; // the centre 0.04 cm above the edge at 0.5
+        let mut area = vec![0.0; 4];
+        bins.add_disk_area(0.5 + d, a, &mut area);
+        let theta = (d / a).acos();
+        let cap = a * a * (theta - theta.sin() * theta.cos()); // the segment below the edge
+        assert!((area[1] - cap).abs() < 1e-15, "{area:?} vs {cap}");
+        assert!((area[1] + area[2] - pi * a * a).abs() < 1e-15);
+        let mut area = vec![0.0; 4];
+        bins.add_disk_area(-0.05, a, &mut area); // all but the segment above y = 0 is dropped
+        let theta = (0.05f64 / a).acos();
+        let above = a * a * (theta - theta.sin() * theta.cos());
+        assert!((area[0] - above).abs() < 1e-15, "{area:?} vs {above}");
+    }
+
+    /// Truth: the hexagonal packing's area fraction π/(2√3) = 0.9069. Disks of radius a on a
+    /// triangular lattice (2a apart in a row, rows √3 a apart) fill every bin whose height is a
+    /// whole number of rows to exactly that fraction, at any offset; thinner bins see the rows'
+    /// profile but never more than 1. (Crediting each disk's whole area to its centre's bin gave
+    /// 0 or 1.8 in one-row bins.)
+    #[test]
+    fn a_hexagonal_packing_fills_every_bin_to_0_9069() {
+        let a = 0.1;
+        let (w, rows) = (2.0 * a * 10.0, 200);
+        let hex = std::f64::consts::PI / (2.0 * 3f64.sqrt());
+        let row = 3f64.sqrt() * a;
+        for (dy, exact) in [(row, true), (2.0 * row, true), (0.11, false), (0.05, false)] {
+            let bins = Bins::new(5.037, 5.037 + 10.0 * dy, 10);
+            let mut area = vec![0.0; 10];
+            for r in 0..rows {
+                let y = r as f64 * 3f64.sqrt() * a;
+                for _ in 0..10 {
+                    bins.add_disk_area(y, a, &mut area);
+                }
+            }
+            for (b, x) in area.iter().enumerate() {
+                let f = x / (w * dy);
+                if exact {
+                    assert!((f - hex).abs() < 1e-12, "dy {dy}: bin {b} at {f}");
+                }
+                assert!(f <= 1.0 + 1e-12, "dy {dy}: bin {b} at {f}");
+            }
+        }
+    }
 
     #[test]
     fn mean_std_of_known_series() {
