@@ -118,7 +118,7 @@ impl Bins {
     /// however the bins compare with the disks, where crediting a disk's whole area to the bin
     /// of its centre let one-diameter bins exceed close packing.
     pub fn add_disk_area(&self, y: f64, a: f64, area: &mut [f64]) {
-        if self.n == 0 || !(a > 0.0) {
+        if self.n == 0 || a.is_nan() || a <= 0.0 {
             return;
         }
         // Area of the disk below the line at height y + d, cm².
