@@ -89,6 +89,10 @@ enum Command {
     Analyze {
         /// A grainbox run file (.h5).
         file: PathBuf,
+        /// Change a kinetic-theory constant for this analysis, e.g. --set theory.q=1.2
+        /// (repeatable; theory.* only).
+        #[arg(long = "set", value_name = "theory.KEY=VALUE")]
+        sets: Vec<String>,
     },
     /// Draw the paper's figures: Figs. 2-6 of one run file, or Fig. 1 over a directory of runs.
     Plot {
@@ -97,6 +101,10 @@ enum Command {
         /// Directory for the PNG files and index.html.
         #[arg(short, long, default_value = "figs")]
         out: PathBuf,
+        /// Change a kinetic-theory constant for the figures of one run file, e.g. --set
+        /// theory.q=1.2 (repeatable; theory.* only).
+        #[arg(long = "set", value_name = "theory.KEY=VALUE")]
+        sets: Vec<String>,
     },
     /// Run a parameter sweep (resumable; --shard for job arrays), or emit a Slurm script, or
     /// collect the summary tables.
@@ -536,8 +544,12 @@ fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
 }
 
 /// Read and analyse one run file; bad input ends with a one-line error and exit 2.
-fn analyse_file(file: &std::path::Path) -> Result<RunAnalysis, ExitCode> {
-    let run = RunFile::open(file).map_err(|e| {
+fn analyse_file(file: &std::path::Path, sets: &[String]) -> Result<RunAnalysis, ExitCode> {
+    let mut run = RunFile::open(file).map_err(|e| {
+        eprintln!("grainbox: {e}");
+        ExitCode::from(EXIT_INPUT)
+    })?;
+    run.set_theory(sets).map_err(|e| {
         eprintln!("grainbox: {e}");
         ExitCode::from(EXIT_INPUT)
     })?;
@@ -561,8 +573,8 @@ fn analyse_file(file: &std::path::Path) -> Result<RunAnalysis, ExitCode> {
     })
 }
 
-fn analyze(file: &std::path::Path) -> ExitCode {
-    let a = match analyse_file(file) {
+fn analyze(file: &std::path::Path, sets: &[String]) -> ExitCode {
+    let a = match analyse_file(file, sets) {
         Ok(a) => a,
         Err(code) => return code,
     };
@@ -583,8 +595,13 @@ fn analyze(file: &std::path::Path) -> ExitCode {
     ExitCode::SUCCESS
 }
 
-fn plot(path: &std::path::Path, out: &std::path::Path) -> ExitCode {
+fn plot(path: &std::path::Path, out: &std::path::Path, sets: &[String]) -> ExitCode {
     let result = if path.is_dir() {
+        if !sets.is_empty() {
+            // Fig. 1 plots measured fluctuations only: no theory constant enters it.
+            eprintln!("grainbox: --set: Fig. 1 of a directory uses no theory.* constant; give one run file");
+            return ExitCode::from(EXIT_INPUT);
+        }
         let (points, skipped) = match figures::sweep_points(path) {
             Ok(x) => x,
             Err(e) => {
@@ -605,7 +622,7 @@ fn plot(path: &std::path::Path, out: &std::path::Path) -> ExitCode {
         println!("{} runs from {}", points.len(), path.display());
         figures::plot_sweep(&points, &format!("grainbox: {}", path.display()), out)
     } else {
-        let a = match analyse_file(path) {
+        let a = match analyse_file(path, sets) {
             Ok(a) => a,
             Err(code) => return code,
         };
@@ -695,8 +712,8 @@ fn main() -> ExitCode {
             }
             Err(code) => code,
         },
-        Command::Analyze { file } => analyze(&file),
-        Command::Plot { path, out } => plot(&path, &out),
+        Command::Analyze { file, sets } => analyze(&file, &sets),
+        Command::Plot { path, out, sets } => plot(&path, &out, &sets),
         Command::Sweep(args) => sweep(args),
         Command::Reproduce {
             paper,

@@ -568,3 +568,43 @@ fn stored_config_names_every_key() {
         }
     }
 }
+
+/// Truth: the README. `analyze --set theory.*` changes the kinetic-theory constants of the
+/// analysis without rerunning; any other key is refused in one line (exit 2), since the samples
+/// were made with it.
+#[test]
+fn analyze_takes_theory_sets_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("t.h5");
+    let o = bin()
+        .arg("run")
+        .arg(config("quick.toml"))
+        .args(["-q", "-o"])
+        .arg(&out)
+        .args(SHORT)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let a = bin().arg("analyze").arg(&out).output().unwrap();
+    let b = bin()
+        .arg("analyze")
+        .arg(&out)
+        .args(["--set", "theory.q=2"])
+        .output()
+        .unwrap();
+    let (a, b) = (
+        String::from_utf8_lossy(&a.stdout).into_owned(),
+        String::from_utf8_lossy(&b.stdout).into_owned(),
+    );
+    assert!(a.contains("q = 1,") && b.contains("q = 2,"), "{a}\n{b}");
+    let o = bin()
+        .arg("analyze")
+        .arg(&out)
+        .args(["--set", "run.dt=1e-6"])
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("only theory.*"), "{err}");
+}

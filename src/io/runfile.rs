@@ -95,6 +95,8 @@ pub struct RunFile {
     pub config: toml::Table,
     /// Root attribute `seed`.
     pub seed: u64,
+    /// The CSV of `particles.initial` stored beside the config (root attribute `initial_state`).
+    pub initial_state: Option<String>,
 }
 
 /// What is at an output path.
@@ -438,6 +440,7 @@ impl RunFile {
             .and_then(|a| a.read_scalar::<u64>())
             .map_err(|_| layout("the root attribute seed"))?;
         Ok(RunFile {
+            initial_state: initial.clone(),
             path: path.to_path_buf(),
             scene,
             complete,
@@ -470,6 +473,30 @@ impl RunFile {
             )),
             Ok(f) => Status::Complete(Box::new(f)),
         }
+    }
+
+    /// Change the kinetic-theory constants the analysis uses (`--set theory.KEY=VALUE`), the
+    /// run itself as stored: any other key is refused, since the samples were made with it.
+    pub fn set_theory(&mut self, sets: &[String]) -> Result<(), String> {
+        if sets.is_empty() {
+            return Ok(());
+        }
+        for kv in sets {
+            let key = kv.split('=').next().unwrap_or("").trim();
+            if !key.starts_with("theory.") {
+                return Err(format!(
+                    "--set {kv}: only theory.* can change after a run (the samples were made with {key})"
+                ));
+            }
+        }
+        self.scene = Scene::from_stored_with(
+            &self.config_text,
+            Origin::Stored(format!("{}:/config", self.path.display())),
+            self.initial_state.as_deref(),
+            sets,
+        )
+        .map_err(|e| e.to_string())?;
+        Ok(())
     }
 
     /// A numeric value of the stored config by dotted key (integers widened to f64).

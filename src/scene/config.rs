@@ -933,6 +933,17 @@ impl Scene {
         Scene::from_toml_with(text, origin, &[], initial_csv)
     }
 
+    /// [`Scene::from_stored`] with `--set KEY=VALUE` overrides applied (what `analyze --set
+    /// theory.*` asks of a stored run); the caller decides which keys may change.
+    pub fn from_stored_with(
+        text: &str,
+        origin: Origin,
+        initial_csv: Option<&str>,
+        sets: &[String],
+    ) -> Result<Scene, ConfigError> {
+        Scene::from_toml_with(text, origin, sets, initial_csv)
+    }
+
     fn from_toml_with(
         text: &str,
         origin: Origin,
