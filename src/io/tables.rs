@@ -62,6 +62,23 @@ pub fn csv(columns: &[Column]) -> String {
     s
 }
 
+/// Root attribute `kind` of a tables file: what tells it from a run file in a run directory.
+pub const TABLES_KIND: &str = "grainbox tables";
+
+/// True when `path` is a tables file ([`write_h5_tables`]) rather than a run: it says so
+/// (`kind`), or, written before it did, it is a sweep's `summary.h5` without a run's `config`.
+pub fn is_tables_file(path: &Path) -> bool {
+    let Ok(f) = File::open(path) else {
+        return false;
+    };
+    if let Ok(a) = f.attr("kind") {
+        if let Ok(v) = a.read_scalar::<VarLenUnicode>() {
+            return v.as_str() == TABLES_KIND;
+        }
+    }
+    path.file_name().is_some_and(|n| n == "summary.h5") && f.attr("config").is_err()
+}
+
 /// Write tables to one HDF5 file: one group per table, one 1-D dataset per column with a
 /// `units` attribute, and a `description` attribute on each group.
 pub fn write_h5_tables(path: &Path, tables: &[(&str, &str, &[Column])]) -> Result<(), String> {
@@ -71,6 +88,7 @@ pub fn write_h5_tables(path: &Path, tables: &[(&str, &str, &[Column])]) -> Resul
         .with_fapl(crate::io::writer::write_access)
         .create(path)
         .map_err(e)?;
+    crate::io::writer::str_attr(&file, "kind", TABLES_KIND).map_err(e)?;
     for (group, description, columns) in tables {
         let g = file.create_group(group).map_err(e)?;
         crate::io::writer::str_attr(&g, "description", description).map_err(e)?;

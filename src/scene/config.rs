@@ -158,6 +158,24 @@ const SCHEMA: &[(&str, Kind, Option<&str>)] = &[
     ("theory.a", Kind::Float, Some("1.0")),
 ];
 
+/// `t` (a stored or effective config) with every schema default written in where the key is
+/// absent: configs written before their defaults were stored compare equal to today's.
+pub fn with_schema_defaults(t: &toml::Table) -> toml::Table {
+    let mut table = t.clone();
+    for (key, _, default) in SCHEMA {
+        let Some(d) = default else { continue };
+        let parts: Vec<&str> = key.split('.').collect();
+        let Some((leaf, path)) = parts.split_last() else {
+            continue;
+        };
+        if let Some(t) = table_at(&mut table, path) {
+            t.entry(leaf.to_string())
+                .or_insert_with(|| parse_set_value(d));
+        }
+    }
+    table
+}
+
 /// Every dotted key the configuration accepts (the same keys `--set` takes), in schema order.
 pub fn schema_keys() -> impl Iterator<Item = &'static str> {
     SCHEMA.iter().map(|(k, _, _)| *k)
@@ -500,19 +518,7 @@ impl Sourced {
     /// deserialising; the effective TOML stays the text and the `--set`s). Call after the shape
     /// walker: every table on a key's path is then a table.
     fn with_defaults(&self) -> toml::Table {
-        let mut table = self.table.clone();
-        for (key, _, default) in SCHEMA {
-            let Some(d) = default else { continue };
-            let parts: Vec<&str> = key.split('.').collect();
-            let Some((leaf, path)) = parts.split_last() else {
-                continue;
-            };
-            if let Some(t) = table_at(&mut table, path) {
-                t.entry(leaf.to_string())
-                    .or_insert_with(|| parse_set_value(d));
-            }
-        }
-        table
+        with_schema_defaults(&self.table)
     }
 
     /// Who set `key`: its own record, else that of the nearest table above it set as a whole (a
@@ -1483,6 +1489,23 @@ mod tests {
 
     /// Every float key refuses NaN and ±inf, from `--set` and as TOML literals in the file, with
     /// the key named and one line.
+    #[test]
+    fn a_config_without_its_defaults_is_the_same_run_with_them() {
+        // An older run file's config (no defaults listed) against today's effective TOML.
+        let s = load(&[]).unwrap();
+        let today: toml::Table = s.effective_toml.parse().unwrap();
+        let older: toml::Table = BASE.parse().unwrap();
+        assert!(today != older);
+        assert!(today.get("theory").is_some() && older.get("theory").is_none());
+        let mut older = with_schema_defaults(&older);
+        // quick.toml's output.path as effective (paths are compared without it anyway).
+        older["output"]["path"] = today["output"]["path"].clone();
+        assert_eq!(with_schema_defaults(&today), older);
+        let mut other = older.clone();
+        other["run"]["skin"] = toml::Value::Float(0.05);
+        assert_ne!(with_schema_defaults(&today), other);
+    }
+
     #[test]
     fn nan_and_inf_are_refused_for_every_float_key() {
         for (key, kind, _) in SCHEMA {

@@ -236,7 +236,9 @@ pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
     };
 
     let mut config_differences = Vec::new();
-    let (la, lb) = (flatten(&fa.config), flatten(&fb.config));
+    // Defaults filled in: a file that did not list them ran with them.
+    let filled = crate::scene::config::with_schema_defaults;
+    let (la, lb) = (flatten(&filled(&fa.config)), flatten(&filled(&fb.config)));
     let mut keys: Vec<&String> = la.iter().chain(&lb).map(|(k, _)| k).collect();
     keys.sort();
     keys.dedup();

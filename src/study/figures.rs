@@ -862,6 +862,8 @@ pub fn sweep_points(dir: &Path) -> Result<(Vec<SweepPoint>, Vec<String>), String
         .map_err(|e| format!("{}: cannot read directory: {e}", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.is_file() && p.extension().is_some_and(|e| e == "h5"))
+        // A sweep's own summary.h5 sits beside its runs: not a run, and not worth a warning.
+        .filter(|p| !crate::io::tables::is_tables_file(p))
         .collect();
     files.sort();
     let (mut pts, mut skipped) = (Vec::new(), Vec::new());

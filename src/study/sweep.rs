@@ -613,11 +613,14 @@ fn same_config(file: &RunFile, point: &Point) -> bool {
         }
         t
     };
+    // Defaults filled in on both sides: a file written before its config listed them holds
+    // the same run.
+    let filled = crate::scene::config::with_schema_defaults;
     point
         .scene
         .effective_toml
         .parse::<toml::Table>()
-        .is_ok_and(|t| without_path(t) == without_path(file.config.clone()))
+        .is_ok_and(|t| without_path(filled(&t)) == without_path(filled(&file.config)))
 }
 
 /// Run one point under its output's lock: `<name>.h5.part`, renamed to `<name>.h5` once
