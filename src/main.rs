@@ -131,8 +131,14 @@ enum Command {
         a: PathBuf,
         /// Run to check (HDF5).
         b: PathBuf,
-        /// Sample-by-sample tolerance, relative to each series' RMS.
-        #[arg(long, default_value = "1e-9")]
+        /// Sample-by-sample tolerance, relative to each series' RMS (`--tolerance` is an old
+        /// spelling; `check --tolerance` is the step's accuracy, a different thing).
+        #[arg(
+            long = "sample-tolerance",
+            alias = "tolerance",
+            value_name = "REL",
+            default_value = "1e-9"
+        )]
         tolerance: f64,
         /// Statistics agree within this many combined standard errors.
         #[arg(long, default_value_t = 5.0)]
@@ -730,7 +736,7 @@ fn main() -> ExitCode {
             all,
         } => {
             if !(tolerance >= 0.0 && sigmas > 0.0) {
-                eprintln!("grainbox: --tolerance must be >= 0 and --sigmas > 0");
+                eprintln!("grainbox: --sample-tolerance must be >= 0 and --sigmas > 0");
                 return ExitCode::from(EXIT_INPUT);
             }
             let opts = compare::Options {

@@ -531,6 +531,7 @@ fn short_flags_version_and_warnings() {
 
     let o = run(&["compare", "--help"]);
     let help = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(help.contains("--sample-tolerance <REL>"), "{help}");
     assert!(help.contains("[default: 1e-9]"), "{help}");
 }
 
