@@ -1224,31 +1224,28 @@ impl Scene {
     /// records the number, so that the stored scene reruns with exactly this step.
     /// The error says why, for a message that begins `run.dt = "auto": `.
     pub fn with_chosen_dt(mut self, dt: f64) -> Result<Scene, String> {
-        let bad = |reason: String| reason;
         if self.run.dt_rule != DtRule::Auto {
-            return Err(bad(
-                "the step is not to be chosen (run.dt is a number)".into()
-            ));
+            return Err("the step is not to be chosen (run.dt is a number)".into());
         }
         if !(dt > 0.0 && dt <= self.run.dt) {
-            return Err(bad(format!(
+            return Err(format!(
                 "the chosen step {dt:e} s is not within (0, {:e}] s (half the stability limit)",
                 self.run.dt
-            )));
+            ));
         }
         let steps_per_sample =
             1.0 / (self.drive.frequency * self.run.samples_per_cycle as f64 * dt);
         let cycles = (self.run.warmup_cycles + self.run.measure_cycles) as f64;
         let total = self.run.relax_steps as f64 + cycles / (self.drive.frequency * dt);
         if steps_per_sample < 1.0 {
-            return Err(bad(format!(
+            return Err(format!(
                 "the chosen step {dt:e} s gives one sample every {steps_per_sample:.3} steps: lower run.samples_per_cycle"
-            )));
+            ));
         }
         if total > MAX_STEPS {
-            return Err(bad(format!(
+            return Err(format!(
                 "at the chosen step {dt:e} s the protocol would take {total:.3e} steps, more than 2^53"
-            )));
+            ));
         }
         self.run.dt = dt;
         self.run.dt_rule = DtRule::Chosen;

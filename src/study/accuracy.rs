@@ -167,6 +167,19 @@ fn budget(t_c: f64, dt: f64) -> u64 {
     (LEAD_STEPS + 2.0 + 20.0 * t_c / dt) as u64 + AFTER_STEPS as u64 + 100
 }
 
+/// The box of the test collisions: `disk`'s density, 10 cm wide, no gravity, the top plate far
+/// away (the bottom plate is the partner of the plate collisions).
+fn collision_setup(disk: Disk, dt: f64, integrator: Integrator) -> Setup {
+    Setup {
+        density: disk.density,
+        width: 10.0,
+        plate_gap: FAR,
+        gravity: 0.0,
+        dt,
+        integrator,
+    }
+}
+
 /// Measured restitution of one head-on collision of `disk` with `partner` (g = 0, no friction
 /// effect: the impact is normal and the disks do not spin) at step `dt` (s), contact starting
 /// `phase` ∈ (0, 1) of a step after a force evaluation. `None` if the engine broke down.
@@ -181,14 +194,7 @@ pub fn collision_restitution(
     let (a, v0) = (disk.radius, IMPACT_SPEED);
     let truth = Collision::of(law, partner.effective_mass(disk.mass()));
     let budget = budget(truth.contact_time.min(1.0), dt);
-    let setup = Setup {
-        density: disk.density,
-        width: 10.0,
-        plate_gap: FAR,
-        gravity: 0.0,
-        dt,
-        integrator,
-    };
+    let setup = collision_setup(disk, dt, integrator);
     let body = |x, y, vx, vy| Body::moving(x, y, a, vx, vy);
     match partner {
         Partner::Disk => {
@@ -269,14 +275,7 @@ fn oblique_spins(
     let t_c = Collision::of(law, partner.effective_mass(disk.mass()))
         .contact_time
         .min(1.0);
-    let setup = Setup {
-        density: disk.density,
-        width: 10.0,
-        plate_gap: FAR,
-        gravity: 0.0,
-        dt,
-        integrator,
-    };
+    let setup = collision_setup(disk, dt, integrator);
     let lead = v * t_c * (0.25 + shift);
     let budget = (2.0 * t_c * (1.25 + shift) / dt) as u64 + 40 * AFTER_STEPS as u64;
     let (mut sim, n) = match partner {
@@ -918,10 +917,8 @@ pub fn resting_contact_limit(
 
 /// The largest step (s) at which the worst restitution error over `onset_phases` onset phases,
 /// [`restitution`]`.worst`, stays below `tol`, for `disk` against `partner` with `integrator`.
-/// "Largest" on the way up: dt is scanned from t_c/4000 by factors of 1.25 to the first step whose
-/// error reaches `tol` (or breaks down), then bisected (relative precision 10⁻³); a larger step
-/// where the phase-dependent error happens to dip below `tol` again does not count. `None` when
-/// even t_c/4000 misses the tolerance.
+/// [`largest_on_the_way_up`] from t_c/4000, at most 10 t_c; `None` when even t_c/4000 misses
+/// the tolerance (or breaks down).
 pub fn largest_dt_for_tolerance(
     law: &CundallStrack,
     disk: Disk,
@@ -938,7 +935,15 @@ pub fn largest_dt_for_tolerance(
         let r = restitution(law, disk, partner, dt, integrator, onset_phases);
         r.worst < tol // NaN (broken) fails
     };
-    let mut lo = t_c / 4000.0;
+    largest_on_the_way_up(t_c / 4000.0, 10.0 * t_c, ok)
+}
+
+/// The largest step (s) at which `ok` holds, "on the way up": scanned from `start` by factors of
+/// 1.25 to the first step that fails, then bisected (relative precision 10⁻³), so that a larger
+/// step where a phase-dependent error happens to pass again does not count. `None` when `start`
+/// already fails; at most `cap` (s).
+pub fn largest_on_the_way_up(start: f64, cap: f64, ok: impl Fn(f64) -> bool) -> Option<f64> {
+    let mut lo = start;
     if !ok(lo) {
         return None;
     }
@@ -946,8 +951,8 @@ pub fn largest_dt_for_tolerance(
     while ok(hi) {
         lo = hi;
         hi *= 1.25;
-        if hi > 10.0 * t_c {
-            return Some(lo);
+        if lo >= cap {
+            return Some(cap);
         }
     }
     while hi / lo - 1.0 > 1e-3 {
@@ -958,7 +963,7 @@ pub fn largest_dt_for_tolerance(
             hi = mid;
         }
     }
-    Some(lo)
+    Some(lo.min(cap))
 }
 
 /// A statistical estimate with its standard error.

@@ -107,33 +107,6 @@ fn first_try(tolerance: f64) -> f64 {
     tolerance.min(1e-3)
 }
 
-/// The largest step at which `ok` holds, scanning up from `start` (s) by 1.25 to the first step
-/// that fails, then bisecting to 10⁻³ (as [`accuracy::largest_dt_for_tolerance`]); `None` when
-/// `start` already fails. Capped at `cap` (s).
-fn largest(start: f64, cap: f64, ok: impl Fn(f64) -> bool) -> Option<f64> {
-    let mut lo = start;
-    if !ok(lo) {
-        return None;
-    }
-    let mut hi = lo * 1.25;
-    while ok(hi) {
-        lo = hi;
-        hi *= 1.25;
-        if lo >= cap {
-            return Some(cap);
-        }
-    }
-    while hi / lo - 1.0 > 1e-3 {
-        let mid = (lo * hi).sqrt();
-        if ok(mid) {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    Some(lo.min(cap))
-}
-
 /// Measure every limit of the module comment for `law` with `integrator` and `disks`, at
 /// relative `tolerance`; `stability` is the scene's stability limit, s.
 pub fn choose_for(
@@ -150,7 +123,7 @@ pub fn choose_for(
             let c = Collision::of(law, partner.effective_mass(disk.mass()));
             let what = |kind| format!("{kind}, {label}, {}", partner.label());
             let start = c.contact_time * first_try(tolerance);
-            let dt = largest(start, cap, |dt| {
+            let dt = accuracy::largest_on_the_way_up(start, cap, |dt| {
                 let r = accuracy::restitution(
                     law,
                     disk,
@@ -167,7 +140,7 @@ pub fn choose_for(
             });
             if law.mu > 0.0 && law.k_s > 0.0 {
                 let reference = accuracy::stick_slip_reference(law, disk, partner);
-                let dt = largest(start, cap, |dt| {
+                let dt = accuracy::largest_on_the_way_up(start, cap, |dt| {
                     accuracy::stick_slip_error(law, disk, partner, dt, integrator, &reference)
                         < tolerance
                 });
