@@ -133,69 +133,43 @@ impl CundallStrack {
         damp: f64,
     ) -> ContactForce {
         let f_n = self.normal_force_step::<ONSET>(overlap, d_n, m_e, damp);
+        // With the onset correction, the step at either end of a contact (docs/physics.md §5.1):
+        // a contact that began τ dt before the evaluation has slipped for τ of the step, so its
+        // history starts at τ d_s; one that ends τ dt after it stands for (½ + τ) dt of a stuck
+        // spring's force, which drops to zero at the separation (a sliding contact's μ|F_n| is
+        // weighted through the corrected F_n already; stuck or sliding is decided on the
+        // uncorrected F_n). A branch, rare and well predicted; written inline (as a cold call it cost
+        // the onset variant 16 % more instructions, as selects computed on every contact 7 %).
         let reach = d_n.abs();
-        if ONSET && overlap < reach {
-            return self.onset_shear(overlap, d_n, d_s, m_e, shear, damp, f_n);
-        }
-        // δs is the total shear displacement of the contact: add this step's slip.
-        let shear = shear + d_s;
-        // eq. (fs): F_s = −sign(δs) min(k_s|δs|, μ|F_n|), written as a clamp (no branches:
-        // whether a contact sticks or slides is unpredictable, a mispredicted branch costs more).
         let cap = self.mu * f_n.abs();
-        let f_s = -clamp(self.k_s * shear, cap);
+        let (shear, f_s) = if ONSET && overlap < reach {
+            let tau = overlap / reach;
+            let touching = d_n < 0.0;
+            let shear = if touching {
+                shear + tau * d_s
+            } else {
+                shear + d_s
+            };
+            let spring = self.k_s * shear;
+            let raw = self.k_n * overlap - damp * m_e * d_n;
+            let weight = if touching { 1.0 } else { 0.5 + tau };
+            if spring.abs() < self.mu * raw.abs() {
+                (shear, -weight * spring)
+            } else {
+                (shear, -clamp(spring, cap))
+            }
+        } else {
+            // δs is the total shear displacement of the contact: add this step's slip.
+            let shear = shear + d_s;
+            // eq. (fs): F_s = −sign(δs) min(k_s|δs|, μ|F_n|), written as a clamp (no branches:
+            // whether a contact sticks or slides is unpredictable, a mispredicted one costs more).
+            (shear, -clamp(self.k_s * shear, cap))
+        };
         // Sliding: the spring stretches no further than the Coulomb limit μ|F_n|/k_s
         // (Cundall–Strack). Without truncation the divisor is 0, the limit ∞ (or NaN for
         // cap = 0), which the clamp passes δs through unchanged: one path, no test per contact.
         let divisor = if self.shear_truncation { self.k_s } else { 0.0 };
         let shear = clamp(shear, cap / divisor);
-        ContactForce { f_n, f_s, shear }
-    }
-
-    /// The shear force on a step at either end of a contact, with the onset correction
-    /// (`f_n` the corrected normal force of the step): the tangential counterpart of
-    /// [`CundallStrack::normal_force_step`]'s weighting. A contact that began τ dt before the
-    /// evaluation has slipped for τ of the step, so its history starts at τ d_s, not d_s; a
-    /// contact that ends τ dt after the evaluation stands for (½ + τ) dt of a stuck spring's
-    /// force, which jumps to zero at the separation (a sliding contact's force, μ|F_n|, is
-    /// weighted through the corrected F_n already).
-    #[allow(clippy::too_many_arguments)]
-    #[cold]
-    #[inline(never)]
-    fn onset_shear(
-        &self,
-        overlap: f64,
-        d_n: f64,
-        d_s: f64,
-        m_e: f64,
-        shear: f64,
-        damp: f64,
-        f_n: f64,
-    ) -> ContactForce {
-        let tau = overlap / d_n.abs();
-        let touching = d_n < 0.0;
-        let shear = if touching {
-            shear + tau * d_s
-        } else {
-            shear + d_s
-        };
-        let cap = self.mu * f_n.abs();
-        // Stuck or sliding is decided on the law's force at the evaluation, uncorrected.
-        let raw = self.k_n * overlap - damp * m_e * d_n;
-        let spring = self.k_s * shear;
-        let f_s = if spring.abs() < self.mu * raw.abs() {
-            if touching {
-                -spring
-            } else {
-                -(0.5 + tau) * spring
-            }
-        } else {
-            -clamp(spring, cap)
-        };
-        let shear = if self.shear_truncation && self.k_s > 0.0 {
-            clamp(shear, cap / self.k_s)
-        } else {
-            shear
-        };
         ContactForce { f_n, f_s, shear }
     }
 }
