@@ -138,8 +138,8 @@ impl CundallStrack {
         // history starts at τ d_s; one that ends τ dt after it stands for (½ + τ) dt of a stuck
         // spring's force, which drops to zero at the separation (a sliding contact's μ|F_n| is
         // weighted through the corrected F_n already; stuck or sliding is decided on the
-        // uncorrected F_n). A branch, rare and well predicted; written inline (as a cold call it cost
-        // the onset variant 16 % more instructions, as selects computed on every contact 7 %).
+        // uncorrected F_n). A branch, rare and well predicted, written inline: as a cold call the
+        // onset variant took 3.8 % more instructions, as selects on every contact 2.2 % more.
         let reach = d_n.abs();
         let cap = self.mu * f_n.abs();
         let (shear, f_s) = if ONSET && overlap < reach {

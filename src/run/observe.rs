@@ -121,25 +121,40 @@ impl Bins {
         if self.n == 0 || a.is_nan() || a <= 0.0 {
             return;
         }
-        // Area of the disk below the line at height y + d, cm².
+        // Area of the disk below the line at height y + d, cm² (|d| < a).
         let below = |d: f64| {
             let d = d.clamp(-a, a);
             a * a * (-d / a).clamp(-1.0, 1.0).acos() + d * (a * a - d * d).max(0.0).sqrt()
         };
-        let first = ((y - a - self.y0) / self.dy).floor().max(0.0) as usize;
-        let last =
-            (((y + a - self.y0) / self.dy).floor().max(-1.0) as isize).min(self.n as isize - 1);
-        if last < first as isize {
+        // The disk's bottom and top in bin units.
+        let (lo, hi) = ((y - a - self.y0) / self.dy, (y + a - self.y0) / self.dy);
+        let n = self.n as f64;
+        if hi <= 0.0 || lo >= n {
             return;
         }
-        for (b, cell) in area
-            .iter_mut()
-            .enumerate()
-            .take(last as usize + 1)
-            .skip(first)
-        {
-            let lo = self.y0 + b as f64 * self.dy - y;
-            *cell += below(lo + self.dy) - below(lo);
+        let (first, last) = (lo.max(0.0) as usize, (hi as usize).min(self.n - 1));
+        if first == last && lo >= 0.0 && hi <= n {
+            // Inside one bin (a third of the disks in the paper's grid): no segment.
+            area[first] += std::f64::consts::PI * a * a;
+            return;
+        }
+        // The segment below each edge inside the disk, once: a disk within one bin costs no
+        // segment at all, one across an edge a single one (the observer runs this for every disk
+        // at every sample).
+        let mut done = if y - a < self.y0 {
+            below(self.y0 - y)
+        } else {
+            0.0
+        };
+        for (b, cell) in area.iter_mut().enumerate().take(last + 1).skip(first) {
+            let upper = self.y0 + (b + 1) as f64 * self.dy;
+            let to = if upper >= y + a {
+                std::f64::consts::PI * a * a
+            } else {
+                below(upper - y)
+            };
+            *cell += to - done;
+            done = to;
         }
     }
 
