@@ -551,7 +551,7 @@ fn a_value_for_a_table_is_refused_as_expected_a_table() {
         ),
         ("drive=true", "drive", "true", "expected a table (keys amplitude, frequency)"),
         ("run=\"x\"", "run", "\"x\"", "expected a table (keys dt, tolerance, seed, relax_steps, warmup_cycles, measure_cycles, samples_per_cycle, skin, integrator, max_overlap, checkpoint_every, checkpoint_minutes)"),
-        ("output=[1]", "output", "[1]", "expected a table (keys path, y_bins, phase_bins, y_max, final_state)"),
+        ("output=[1]", "output", "[1]", "expected a table (keys path, y_bins, phase_bins, y_max, final_state, snapshot_every, snapshot_from, snapshot_cycles)"),
         ("theory=1.5", "theory", "1.5", "expected a table (keys t, q, r, gamma, e_w, a)"),
     ] {
         let e = set_error(&[set]);

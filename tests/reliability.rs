@@ -253,6 +253,13 @@ impl protocol::Sink for FullDisk {
         self.ok -= 1;
         Ok(())
     }
+    fn frames(
+        &mut self,
+        _: &grainbox::run::snapshot::Disks,
+        _: &[grainbox::run::snapshot::Frame],
+    ) -> Result<(), String> {
+        Ok(())
+    }
 }
 
 #[test]

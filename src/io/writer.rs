@@ -18,6 +18,7 @@ use hdf5::{Dataset, File, Group, H5Type, Location};
 
 use crate::run::observe::{Bins, FieldValues, Sample, SERIES};
 use crate::run::protocol::{Sink, Summary};
+use crate::run::snapshot::{Disks, Frame};
 use crate::scene::config::Scene;
 
 /// Writes one run's HDF5 file as the run goes: `<output>.part` (see [`crate::io::publish`]), in
@@ -32,6 +33,8 @@ pub struct H5Writer {
     /// Where the complete file goes.
     dest: PathBuf,
     series: Vec<Dataset>,
+    /// The H5MD snapshot datasets (`output.snapshot_*`), when frames are taken.
+    snapshots: Option<crate::io::h5md::Snapshots>,
     rows: usize,
     width: f64,
 }
@@ -116,6 +119,7 @@ impl H5Writer {
             path: path.clone(),
             dest: dest.to_path_buf(),
             series: Vec::new(),
+            snapshots: None,
             rows: 0,
             width: scene.geometry.width,
         };
@@ -161,8 +165,15 @@ impl H5Writer {
         }
         f.create_group("fields")?;
         f.create_group("summary")?;
+        // SWMR allows no new objects: the snapshots' datasets exist, empty, from the start.
+        let snapshots = if scene.output.snapshots.on() {
+            Some(crate::io::h5md::Snapshots::create(f, scene)?)
+        } else {
+            None
+        };
         f.flush()?;
         self.series = series;
+        self.snapshots = snapshots;
         Ok(())
     }
 
@@ -175,6 +186,7 @@ impl H5Writer {
     /// the real one and its error is ours.
     fn close(&mut self) -> hdf5::Result<()> {
         self.series.clear();
+        self.snapshots = None;
         match self.file.take() {
             Some(f) => f.close(),
             None => Ok(()),
@@ -225,6 +237,9 @@ impl H5Writer {
         wall_seconds: f64,
     ) -> hdf5::Result<()> {
         let width = self.width;
+        if let Some(s) = self.snapshots.as_mut() {
+            s.write()?;
+        }
         let f = self.reopen()?;
         let g = f.group("fields")?;
         if bins.n == 0 {
@@ -283,6 +298,10 @@ impl H5Writer {
     /// After a failure: close what is open, then reopen the file and record the failure, so that
     /// whatever reached the disk before says `complete = false`. Returns the message to print.
     fn mark_failed(&mut self, message: &str) -> String {
+        // Keep the frames taken (best effort: the failure may be the file's).
+        if let Some(s) = self.snapshots.as_mut() {
+            let _ = s.write();
+        }
         let _ = self.close();
         let marked = (|| -> hdf5::Result<()> {
             let f = File::with_options()
@@ -364,12 +383,30 @@ impl Sink for H5Writer {
                 ds.resize(b)?;
                 ds.write_slice(&col[..], a..b)?;
             }
+            if let Some(s) = self.snapshots.as_mut() {
+                s.write()?;
+            }
             // Flush after every block: SWMR readers see whole cycles, and a kill leaves them.
             self.file()?.flush()
         })()
         .map_err(|e| err(e, "cannot append samples", &path))?;
         self.rows = b;
         Ok(())
+    }
+
+    fn frames(&mut self, disks: &Disks, block: &[Frame]) -> Result<(), String> {
+        let path = self.path.clone();
+        (|| -> hdf5::Result<()> {
+            let s = self.snapshots.as_mut().ok_or_else(|| {
+                hdf5::Error::from("frames for a run whose scene takes no snapshots")
+            })?;
+            if s.push(disks, block) {
+                s.write()?;
+                self.file()?.flush()?;
+            }
+            Ok(())
+        })()
+        .map_err(|e| err(e, "cannot append snapshots", &path))
     }
 }
 

@@ -30,7 +30,8 @@ const MAGIC: &[u8; 16] = b"grainbox-ckpt\0\0\0";
 /// trajectory's keys by name and bits ([`scene_fingerprint`]; 1 hashed the whole scene's debug
 /// text, output path and checkpoint cadence included).
 /// 3: the particles' numbers as created (`Particles::id`) after N.
-const FORMAT: u32 = 3;
+/// 4: the snapshot frames taken so far after the samples.
+const FORMAT: u32 = 4;
 
 /// The checkpoint file belonging to an output file: `<output>.ckpt`.
 pub fn path_for(output: &Path) -> PathBuf {
@@ -145,7 +146,13 @@ pub fn scene_fingerprint(scene: &Scene) -> u64 {
         phase_bins,
         y_max,
         final_state: _, // written after the run: not part of it
+        snapshots,
     } = output;
+    let crate::scene::config::Snapshots {
+        every: snap_every,
+        from: snap_from,
+        cycles: snap_cycles,
+    } = snapshots;
     // The analysis' constants: the simulation never reads them.
     let TheoryParams {
         t: _,
@@ -178,6 +185,10 @@ pub fn scene_fingerprint(scene: &Scene) -> u64 {
     f("run.dt", *dt);
     f("run.skin", *skin);
     f("run.max_overlap", *max_overlap);
+    // What the file stores: the frames taken so far are in the checkpoint.
+    f("output.snapshot_every", *snap_every);
+    f("output.snapshot_from", *snap_from);
+    f("output.snapshot_cycles", *snap_cycles);
     let mut u = |name: &str, v: u64| {
         e.bytes(name.as_bytes());
         e.u64(v);
@@ -472,6 +483,16 @@ pub fn encode(scene: &Scene, st: &RunState, wall_seconds: f64) -> Vec<u8> {
             e.f64(v);
         }
     }
+    e.u64(st.frames.len() as u64);
+    for fr in &st.frames {
+        e.u64(fr.step);
+        for v in [fr.time, fr.bottom, fr.phase] {
+            e.f64(v);
+        }
+        for v in [&fr.x, &fr.y, &fr.vx, &fr.vy, &fr.omega] {
+            e.f64s(v);
+        }
+    }
     for v in st.phase_seconds {
         e.f64(v);
     }
@@ -661,6 +682,23 @@ fn read_state(scene: &Scene, d: &mut Dec) -> DecResult<RunState> {
             p_o_inst: v[6],
         });
     }
+    // A frame is at least its step, three numbers and five length prefixes.
+    let count = d.len(9 * 8)?;
+    let mut frames = Vec::with_capacity(count);
+    for _ in 0..count {
+        let (step, time, bottom, phase) = (d.u64()?, d.f64()?, d.f64()?, d.f64()?);
+        frames.push(crate::run::snapshot::Frame {
+            step,
+            time,
+            bottom,
+            phase,
+            x: d.sized(n)?,
+            y: d.sized(n)?,
+            vx: d.sized(n)?,
+            vy: d.sized(n)?,
+            omega: d.sized(n)?,
+        });
+    }
     let phase_seconds = [d.f64()?, d.f64()?, d.f64()?];
     let observe_seconds = d.f64()?;
     Ok(RunState {
@@ -668,6 +706,7 @@ fn read_state(scene: &Scene, d: &mut Dec) -> DecResult<RunState> {
         rest,
         observer,
         samples,
+        frames,
         phase_seconds,
         observe_seconds,
     })
@@ -770,6 +809,10 @@ mod tests {
             ("output.phase_bins", "50", true),
             ("output.y_max", "3.0", true),
             ("output.final_state", "\"/tmp/final.csv\"", false),
+            // The frames taken are part of the checkpointed state.
+            ("output.snapshot_every", "0.5", true),
+            ("output.snapshot_from", "1", true),
+            ("output.snapshot_cycles", "2", true),
             ("theory.t", "2", false),
             ("theory.q", "2", false),
             ("theory.r", "2", false),

@@ -6,3 +6,4 @@ pub mod experiment;
 pub mod lifecycle;
 pub mod observe;
 pub mod protocol;
+pub mod snapshot;

@@ -9,6 +9,7 @@ use crate::model::wall::Plates;
 use crate::run::observe::{
     bed_top, center_of_mass_y, mean_std, Bins, FieldValues, Fields, Observer, Sample,
 };
+use crate::run::snapshot::{frame_steps, Disks, Frame};
 use crate::scene::config::{DtRule, RadiusDist, Scene};
 use crate::scene::preflight::insertion_band_height;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -205,24 +206,17 @@ pub fn from_state(scene: &Scene, s: &crate::scene::initial::State) -> Particles 
 /// The state of `sim` as CSV rows in the particles' original order (`Particles::id`), x wrapped
 /// into [0, W): the columns of `particles.initial`.
 pub fn final_state(sim: &Simulation) -> crate::scene::initial::State {
-    let p = sim.particles();
-    let w = sim.width();
-    let mut order: Vec<usize> = (0..p.len()).collect();
-    order.sort_by_key(|&i| p.id[i]);
-    let mut s = crate::scene::initial::State::default();
-    for i in order {
-        let (vx, vy) = sim.velocity(i);
-        let x = p.x.value(i).rem_euclid(w);
-        // rem_euclid of a tiny negative x can round to W itself.
-        s.x.push(if x < w { x } else { 0.0 });
-        s.y.push(p.y.value(i));
-        s.radius.push(p.radius[i]);
-        s.vx.push(vx);
-        s.vy.push(vy);
-        s.omega.push(sim.spin(i));
-        s.line.push(0);
+    let f = Frame::take(sim);
+    let n = f.len();
+    crate::scene::initial::State {
+        x: f.x,
+        y: f.y,
+        radius: Disks::of(sim).radius,
+        vx: f.vx,
+        vy: f.vy,
+        omega: f.omega,
+        line: vec![0; n],
     }
-    s
 }
 
 /// Build the simulation of a scene: insertion with the scene's seed (or the initial state), plates fixed; from
@@ -345,6 +339,9 @@ pub trait Sink {
     fn start(&mut self, y_rest: f64, bins: &Bins, phase_bins: usize) -> Result<(), String>;
     /// One cycle's samples, in time order.
     fn samples(&mut self, block: &[Sample]) -> Result<(), String>;
+    /// Particle snapshots in time order (`output.snapshot_*`; never called without them), with
+    /// the disks' radii and masses; the first call comes after [`Sink::start`].
+    fn frames(&mut self, disks: &Disks, block: &[Frame]) -> Result<(), String>;
 }
 
 /// A sink that keeps everything in memory.
@@ -352,6 +349,8 @@ pub trait Sink {
 pub struct Memory {
     /// All samples.
     pub samples: Vec<Sample>,
+    /// All frames.
+    pub frames: Vec<Frame>,
 }
 
 impl Sink for Memory {
@@ -360,6 +359,10 @@ impl Sink for Memory {
     }
     fn samples(&mut self, block: &[Sample]) -> Result<(), String> {
         self.samples.extend_from_slice(block);
+        Ok(())
+    }
+    fn frames(&mut self, _: &Disks, block: &[Frame]) -> Result<(), String> {
+        self.frames.extend_from_slice(block);
         Ok(())
     }
 }
@@ -384,6 +387,8 @@ pub struct Summary {
 pub struct Outcome {
     /// All measured samples.
     pub samples: Vec<Sample>,
+    /// All snapshots (`output.snapshot_*`).
+    pub frames: Vec<Frame>,
     /// Field accumulators.
     pub fields: Fields,
     /// Derived field values.
@@ -481,6 +486,8 @@ pub struct RunState {
     pub observer: Option<Observer>,
     /// Every sample measured so far.
     pub samples: Vec<Sample>,
+    /// Every snapshot taken so far.
+    pub frames: Vec<Frame>,
     /// Wall-clock seconds spent in each phase (relax, warm-up, measure) so far, s.
     pub phase_seconds: [f64; 3],
     /// Wall-clock seconds spent sampling and handing samples to the sink so far, s.
@@ -495,6 +502,7 @@ impl RunState {
             rest: None,
             observer: None,
             samples: Vec::new(),
+            frames: Vec::new(),
             phase_seconds: [0.0; 3],
             observe_seconds: 0.0,
         }
@@ -665,11 +673,32 @@ pub fn run_from(
         since_checkpoint: Instant::now(),
         phase_clock: Instant::now(),
     };
+    // The steps of the snapshots still to take.
+    let shots = frame_steps(scene);
+    let disks = (!shots.is_empty()).then(|| Disks::of(&st.sim));
+    // The next frame's step (u64::MAX: none left).
+    let next_shot = |st: &RunState| shots.get(st.frames.len()).copied().unwrap_or(u64::MAX);
+    // Take the frames due at this step and hand them to the sink.
+    let shoot = |st: &mut RunState, sink: &mut dyn Sink| -> Result<(), RunError> {
+        let from = st.frames.len();
+        while next_shot(st) == st.sim.steps() {
+            st.frames.push(Frame::take(&st.sim));
+        }
+        match &disks {
+            Some(d) if st.frames.len() > from => {
+                sink.frames(d, &st.frames[from..]).map_err(RunError::Output)
+            }
+            _ => Ok(()),
+        }
+    };
     if let Some((y_rest, bins)) = &st.rest {
         sink.start(*y_rest, bins, scene.output.phase_bins)
             .map_err(RunError::Output)?;
         if !st.samples.is_empty() {
             sink.samples(&st.samples).map_err(RunError::Output)?;
+        }
+        if let (Some(d), false) = (&disks, st.frames.is_empty()) {
+            sink.frames(d, &st.frames).map_err(RunError::Output)?;
         }
     }
 
@@ -698,14 +727,18 @@ pub fn run_from(
     if st.sim.plates().drive_start.is_none() {
         st.sim.start_drive();
     }
+    // The relaxed packing, as the drive starts.
+    shoot(&mut st, sink)?;
 
     if st.observer.is_none() {
         progress.phase(Phase::Warmup, scene.run.warmup_cycles);
         let cycles = |steps: u64| ((steps - relax) as f64 / steps_per_cycle) as u64;
         progress.advance(cycles(st.sim.steps()));
         while st.sim.steps() < warm_end {
-            st.sim.advance(gate.batch(st.sim.steps(), warm_end));
+            let to = warm_end.min(next_shot(&st));
+            st.sim.advance(gate.batch(st.sim.steps(), to));
             healthy(scene, &st.sim)?;
+            shoot(&mut st, sink)?;
             progress.advance(cycles(st.sim.steps()));
             gate.between(&mut st, 1)?;
         }
@@ -728,8 +761,12 @@ pub fn run_from(
     while st.samples.len() < targets.len() {
         let target = targets[st.samples.len()];
         while st.sim.steps() < target {
-            st.sim.advance(gate.batch(st.sim.steps(), target));
-            if let Err(e) = healthy(scene, &st.sim).and_then(|_| gate.between(&mut st, 2)) {
+            let to = target.min(next_shot(&st));
+            st.sim.advance(gate.batch(st.sim.steps(), to));
+            if let Err(e) = healthy(scene, &st.sim)
+                .and_then(|_| shoot(&mut st, sink))
+                .and_then(|_| gate.between(&mut st, 2))
+            {
                 // Keep what was measured up to here; the sink marks nothing complete.
                 if flushed < st.samples.len() {
                     let _ = sink.samples(&st.samples[flushed..]);
@@ -763,6 +800,7 @@ pub fn run_from(
     });
     Ok(Outcome {
         samples: st.samples,
+        frames: st.frames,
         fields,
         field_values,
         summary,

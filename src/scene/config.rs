@@ -17,7 +17,8 @@ use serde::Deserialize;
 
 use super::preflight::{insertion_band_height, machine_memory, DtLimit, MemoryEstimate, MAX_STEPS};
 pub use super::sections::{
-    BoxGeom, Drive, DtRule, OutputParams, Particles, RadiusDist, RunParams, Scene, TheoryParams,
+    BoxGeom, Drive, DtRule, OutputParams, Particles, RadiusDist, RunParams, Scene, Snapshots,
+    TheoryParams,
 };
 
 /// With `run.dt = "auto"`, the chosen step is at most this fraction of the stability limit
@@ -150,6 +151,9 @@ const SCHEMA: &[(&str, Kind, Option<&str>)] = &[
     ("output.phase_bins", Kind::Int, Some("100")),
     ("output.y_max", Kind::Float, Some("0.0")),
     ("output.final_state", Kind::Str, Some("\"\"")),
+    ("output.snapshot_every", Kind::Float, Some("0.0")),
+    ("output.snapshot_from", Kind::Float, Some("0.0")),
+    ("output.snapshot_cycles", Kind::Float, Some("0.0")),
     ("theory.t", Kind::Float, Some("1.0")),
     ("theory.q", Kind::Float, Some("1.0")),
     ("theory.r", Kind::Float, Some("1.0")),
@@ -797,6 +801,9 @@ struct RawOutput {
     phase_bins: Option<i64>,
     y_max: Option<f64>,
     final_state: Option<String>,
+    snapshot_every: Option<f64>,
+    snapshot_from: Option<f64>,
+    snapshot_cycles: Option<f64>,
 }
 
 /// `[theory]` as given.
@@ -1073,7 +1080,36 @@ impl Scene {
             phase_bins: c.int("output.phase_bins", o.phase_bins, 1, 1 << 16)? as usize,
             y_max: (y_max > 0.0).then_some(y_max),
             final_state: o.final_state.filter(|f| !f.is_empty()).map(PathBuf::from),
+            snapshots: Snapshots {
+                every: c.non_negative("output.snapshot_every", o.snapshot_every)?,
+                from: c.non_negative("output.snapshot_from", o.snapshot_from)?,
+                cycles: c.non_negative("output.snapshot_cycles", o.snapshot_cycles)?,
+            },
         };
+        let cycles_run = (run.warmup_cycles + run.measure_cycles) as f64;
+        if output.snapshots.every > 0.0 {
+            // A frame per step is the finest cadence; a schedule of more frames than that is a
+            // mistake in units, not a wish.
+            let steps_per_cycle = 1.0 / (drive.frequency * run.dt);
+            if output.snapshots.every * steps_per_cycle < 1.0 {
+                return Err(c.bad(
+                    "output.snapshot_every",
+                    format!(
+                        "{} cycles is less than one step ({:.3e} cycles at run.dt)",
+                        output.snapshots.every,
+                        1.0 / steps_per_cycle
+                    ),
+                ));
+            }
+            if output.snapshots.from > cycles_run {
+                return Err(c.bad(
+                    "output.snapshot_from",
+                    format!(
+                        "the drive runs {cycles_run} cycles (warm-up + measure): no frame would be taken"
+                    ),
+                ));
+            }
+        }
 
         // Memory first: a count the machine cannot hold is the reason, whatever else is wrong.
         let mem = MemoryEstimate::of(count, &radius, run.skin, &output, &run);

@@ -112,6 +112,8 @@ pub const BYTES_PER_SAMPLE: f64 = 56.0;
 
 /// Bytes per cell of the phase-averaged fields: four accumulators and three derived values, f64.
 pub const BYTES_PER_FIELD_CELL: f64 = 56.0;
+/// Bytes per disk of one snapshot frame: x, y, v_x, v_y, ω as f64.
+pub const BYTES_PER_FRAME_DISK: f64 = 40.0;
 
 /// An estimate of the memory a run holds at its peak, bytes, from N and the layout.
 ///
@@ -132,6 +134,9 @@ pub struct MemoryEstimate {
     pub samples: f64,
     /// The phase-averaged field grid, bytes.
     pub fields: f64,
+    /// The particle snapshots (`output.snapshot_*`), all kept in memory until the run ends (a
+    /// checkpoint holds them), bytes.
+    pub frames: f64,
 }
 
 impl MemoryEstimate {
@@ -157,12 +162,18 @@ impl MemoryEstimate {
                 * (run.samples_per_cycle as f64)
                 * BYTES_PER_SAMPLE,
             fields: output.y_bins as f64 * output.phase_bins as f64 * BYTES_PER_FIELD_CELL,
+            frames: output
+                .snapshots
+                .max_frames((run.warmup_cycles + run.measure_cycles) as f64)
+                as f64
+                * n
+                * BYTES_PER_FRAME_DISK,
         }
     }
 
     /// Total, bytes.
     pub fn total(&self) -> f64 {
-        self.particles + self.samples + self.fields
+        self.particles + self.samples + self.fields + self.frames
     }
 
     /// Refuse a run whose estimate exceeds `machine` (bytes and where the number came from), or
@@ -193,23 +204,28 @@ impl MemoryEstimate {
                 Ok(())
             };
         }
-        let key = if self.particles >= self.samples && self.particles >= self.fields {
-            "particles.count"
-        } else if self.samples >= self.fields {
-            "run.measure_cycles"
-        } else {
-            "output.y_bins"
-        };
+        let parts = [
+            (self.particles, "particles.count"),
+            (self.samples, "run.measure_cycles"),
+            (self.fields, "output.y_bins"),
+            (self.frames, "output.snapshot_every"),
+        ];
+        // The key of the largest part (the first of equals).
+        let key = parts
+            .iter()
+            .fold(parts[0], |a, &b| if b.0 > a.0 { b } else { a })
+            .1;
         Err((
             key,
             format!(
-                "the run needs an estimated {} (disks {}: {} x ({BYTES_PER_DISK} B + {:.1} pairs x {BYTES_PER_PAIR} B); samples {}; fields {}) but this machine has {} ({source})",
+                "the run needs an estimated {} (disks {}: {} x ({BYTES_PER_DISK} B + {:.1} pairs x {BYTES_PER_PAIR} B); samples {}; fields {}; snapshots {}) but this machine has {} ({source})",
                 bytes(total),
                 bytes(self.particles),
                 self.count,
                 self.pairs_per_disk,
                 bytes(self.samples),
                 bytes(self.fields),
+                bytes(self.frames),
                 bytes(limit),
             ),
         ))

@@ -118,6 +118,55 @@ pub struct OutputParams {
     /// CSV file the final state is written to (`output.final_state`; the columns of
     /// `particles.initial`), `None` = not written.
     pub final_state: Option<PathBuf>,
+    /// Particle snapshots (`output.snapshot_*`), written to the run file in H5MD.
+    pub snapshots: Snapshots,
+}
+
+/// When particle snapshots are taken (`output.snapshot_every`, `snapshot_from`,
+/// `snapshot_cycles`), in drive cycles counted from the drive's start. With snapshots on, the
+/// relaxed packing (cycle 0) and the final state are always frames too.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Snapshots {
+    /// Cycles between frames; 0 = no snapshots.
+    pub every: f64,
+    /// First frame of the periodic window, cycles after the drive starts.
+    pub from: f64,
+    /// Length of the periodic window, cycles; 0 = to the end of the run.
+    pub cycles: f64,
+}
+
+impl Snapshots {
+    /// True when frames are taken at all.
+    pub fn on(&self) -> bool {
+        self.every > 0.0
+    }
+
+    /// The periodic frames' times, cycles after the drive starts, for a drive of `total` cycles
+    /// (warm-up + measure): `from`, `from + every`, … up to the window's end (a frame within
+    /// 10⁻⁹ of a cycle of it still counts, so 0.05 × 20 reaches 1). Empty without snapshots.
+    pub fn times(&self, total: f64) -> impl Iterator<Item = f64> + '_ {
+        let end = if self.cycles > 0.0 {
+            (self.from + self.cycles).min(total)
+        } else {
+            total
+        };
+        let n = if self.on() && self.from <= end {
+            ((end - self.from) / self.every + 1e-9).floor() as u64 + 1
+        } else {
+            0
+        };
+        (0..n).map(move |k| self.from + k as f64 * self.every)
+    }
+
+    /// Most frames a run of `total` drive cycles stores: the periodic ones, the relaxed packing
+    /// and the final state.
+    pub fn max_frames(&self, total: f64) -> usize {
+        if self.on() {
+            self.times(total).count() + 2
+        } else {
+            0
+        }
+    }
 }
 
 /// `[theory]`: the undetermined constants of Haff's kinetic theory as used by L97 §3
