@@ -106,6 +106,51 @@ enum Command {
         #[arg(long = "set", value_name = "theory.KEY=VALUE")]
         sets: Vec<String>,
     },
+    /// Write a run file's particle snapshots (output.snapshot_every) for other programs: one
+    /// file per frame, DIR/<run>_00000.<ext> (xyz: OVITO, ASE; lammps-dump: LAMMPS, OVITO;
+    /// vtk: ParaView). Units cm, s, cm/s, rad/s.
+    Export {
+        /// A grainbox run file with snapshots (.h5).
+        file: PathBuf,
+        /// xyz (extended XYZ), lammps-dump (ITEM: ATOMS id radius x y vx vy omegaz) or vtk
+        /// (legacy polydata).
+        #[arg(long, value_name = "FORMAT")]
+        format: grainbox::io::export::Format,
+        /// Directory for the frame files (created if missing).
+        #[arg(short, long, value_name = "DIR")]
+        out: PathBuf,
+        /// Frames to write, as a Python slice start:stop:step or one index (default: all).
+        #[arg(long, value_name = "a:b:c")]
+        frames: Option<grainbox::io::frames::FrameRange>,
+        /// No progress bar.
+        #[arg(short, long)]
+        quiet: bool,
+    },
+    /// Film a run file's particle snapshots (output.snapshot_every): the disks to scale in the
+    /// lab frame with both plates, the periodic wrap, a colour bar, time and drive phase.
+    Movie {
+        /// A grainbox run file with snapshots (.h5).
+        file: PathBuf,
+        /// The film: NAME.gif (encoded here) or NAME.mp4 (needs ffmpeg).
+        #[arg(short, long, value_name = "FILE")]
+        out: PathBuf,
+        /// What the colour shows: speed (cm/s), spin (rad/s), temperature (|v - u|^2 about the
+        /// strip's mean velocity, cm^2/s^2) or none.
+        #[arg(long = "color", alias = "colour", default_value = "speed")]
+        colour: grainbox::study::movie::Colour,
+        /// Frames per second of the film.
+        #[arg(long, default_value_t = 20.0)]
+        fps: f64,
+        /// Frames to film, as a Python slice start:stop:step or one index (default: all).
+        #[arg(long, value_name = "a:b:c")]
+        frames: Option<grainbox::io::frames::FrameRange>,
+        /// Largest view, WIDTHxHEIGHT pixels (the box is drawn to scale inside it).
+        #[arg(long, value_name = "WxH", default_value = "960x720", value_parser = parse_size)]
+        size: (u32, u32),
+        /// No progress bar.
+        #[arg(short, long)]
+        quiet: bool,
+    },
     /// Run a parameter sweep (resumable; --shard for job arrays), or emit a Slurm script, or
     /// collect the summary tables.
     Sweep(SweepArgs),
@@ -279,6 +324,16 @@ fn check(scene: &Scene, choice: Option<timestep::Choice>) {
         );
     }
     println!("total steps                {}", d.total_steps);
+    let snaps = &scene.output.snapshots;
+    if snaps.on() {
+        let total = (scene.run.warmup_cycles + scene.run.measure_cycles) as f64;
+        let frames = snaps.max_frames(total);
+        println!(
+            "snapshots                  {frames} frames (every {} cycles), {:.3e} bytes in the file",
+            snaps.every,
+            frames as f64 * d.count as f64 * grainbox::scene::preflight::BYTES_PER_FRAME_DISK
+        );
+    }
     for w in &d.warnings {
         println!("warning: {w}");
     }
@@ -638,7 +693,12 @@ fn plot(path: &std::path::Path, out: &std::path::Path, sets: &[String]) -> ExitC
                 path.display()
             );
         }
-        figures::plot_run(&a, &format!("grainbox: {}", path.display()), out)
+        figures::plot_run(
+            &a,
+            Some(path),
+            &format!("grainbox: {}", path.display()),
+            out,
+        )
     };
     match result {
         Ok(figs) => {
@@ -656,6 +716,150 @@ fn plot(path: &std::path::Path, out: &std::path::Path, sets: &[String]) -> ExitC
         Err(e) => {
             eprintln!("grainbox: {e}");
             ExitCode::from(EXIT_RUNTIME)
+        }
+    }
+}
+
+/// `--size WxH`.
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("{s:?}: expected WIDTHxHEIGHT in pixels, e.g. 960x720");
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
+    let (w, h): (u32, u32) = (w.parse().map_err(|_| bad())?, h.parse().map_err(|_| bad())?);
+    if !(64..=8192).contains(&w) || !(64..=8192).contains(&h) {
+        return Err(format!("{s:?}: each side must be 64 to 8192 pixels"));
+    }
+    Ok((w, h))
+}
+
+/// A bar counting `what` (frames), hidden with --quiet.
+fn count_bar(quiet: bool, what: &str, total: usize) -> ProgressBar {
+    let bar = ProgressBar::new(total as u64);
+    if quiet {
+        bar.set_draw_target(ProgressDrawTarget::hidden());
+    }
+    bar.set_style(
+        ProgressStyle::with_template(&format!(
+            "{what} [{{bar:40}}] {{pos}}/{{len}} frames elapsed {{elapsed_precise}} eta {{eta_precise}}"
+        ))
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    bar
+}
+
+/// The snapshots of `file` and the frames `range` picks, or the one-line refusal.
+fn frames_of(
+    file: &Path,
+    range: Option<grainbox::io::frames::FrameRange>,
+) -> Result<(grainbox::io::frames::FrameFile, Vec<usize>), ExitCode> {
+    let f = grainbox::io::frames::FrameFile::open(file).map_err(|e| {
+        eprintln!("grainbox: {e}");
+        ExitCode::from(EXIT_INPUT)
+    })?;
+    let which = range
+        .unwrap_or_else(grainbox::io::frames::FrameRange::all)
+        .indices(f.len());
+    if which.is_empty() {
+        eprintln!(
+            "grainbox: --frames: selects none of the {} frames of {}",
+            f.len(),
+            file.display()
+        );
+        return Err(ExitCode::from(EXIT_INPUT));
+    }
+    Ok((f, which))
+}
+
+fn export(
+    file: &Path,
+    format: grainbox::io::export::Format,
+    out: &Path,
+    range: Option<grainbox::io::frames::FrameRange>,
+    quiet: bool,
+) -> ExitCode {
+    let (f, which) = match frames_of(file, range) {
+        Ok(x) => x,
+        Err(code) => return code,
+    };
+    let bar = count_bar(quiet, "export", which.len());
+    match grainbox::io::export::export(&f, format, &which, out, |k| bar.set_position(k as u64)) {
+        Ok(paths) => {
+            bar.finish_and_clear();
+            if !quiet {
+                println!(
+                    "wrote {} frames of {} disks to {} ({} .. {})",
+                    paths.len(),
+                    f.disks.radius.len(),
+                    out.display(),
+                    paths
+                        .first()
+                        .map_or(String::new(), |p| p.display().to_string()),
+                    paths
+                        .last()
+                        .map_or(String::new(), |p| p.display().to_string()),
+                );
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            bar.abandon();
+            eprintln!("grainbox: {e}");
+            ExitCode::from(EXIT_RUNTIME)
+        }
+    }
+}
+
+fn movie(
+    file: &Path,
+    out: &Path,
+    colour: grainbox::study::movie::Colour,
+    fps: f64,
+    range: Option<grainbox::io::frames::FrameRange>,
+    size: (u32, u32),
+    quiet: bool,
+) -> ExitCode {
+    use grainbox::study::movie;
+    if let Err(e) = movie::Container::of(out) {
+        eprintln!("grainbox: {e}");
+        return ExitCode::from(EXIT_INPUT);
+    }
+    let (f, which) = match frames_of(file, range) {
+        Ok(x) => x,
+        Err(code) => return code,
+    };
+    let bar = count_bar(quiet, "render", which.len());
+    let plan = movie::Film {
+        colour,
+        fps,
+        frames: which,
+        max: size,
+    };
+    match movie::film(&f, &plan, out, |k, _| bar.set_position(k as u64)) {
+        Ok(w) => {
+            bar.finish_and_clear();
+            if !quiet {
+                println!(
+                    "wrote {} ({} frames, {}x{} px, {} fps; 1 s of film = {:.3e} s simulated)",
+                    out.display(),
+                    w.frames,
+                    w.size.0,
+                    w.size.1,
+                    fps,
+                    w.simulated_per_second
+                );
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            bar.abandon();
+            eprintln!("grainbox: {e}");
+            ExitCode::from(
+                if e.starts_with("--") || e.contains("ffmpeg, which is not") {
+                    EXIT_INPUT
+                } else {
+                    EXIT_RUNTIME
+                },
+            )
         }
     }
 }
@@ -720,6 +924,22 @@ fn main() -> ExitCode {
         },
         Command::Analyze { file, sets } => analyze(&file, &sets),
         Command::Plot { path, out, sets } => plot(&path, &out, &sets),
+        Command::Export {
+            file,
+            format,
+            out,
+            frames,
+            quiet,
+        } => export(&file, format, &out, frames, quiet),
+        Command::Movie {
+            file,
+            out,
+            colour,
+            fps,
+            frames,
+            size,
+            quiet,
+        } => movie(&file, &out, colour, fps, frames, size, quiet),
         Command::Sweep(args) => sweep(args),
         Command::Reproduce {
             paper,

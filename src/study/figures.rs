@@ -334,16 +334,21 @@ fn heatmap(path: &Path, title: &str, map: &Map, quantity: &str, y_top: f64) -> R
         }
     }
     chart.draw_series(cells).map_err(|e| gerr(e, path))?;
-    colour_bar(&bar, lo, hi, quantity, path)?;
+    colour_bar(&bar, lo, hi, quantity, path, &|v| {
+        ViridisRGB::get_color_normalized(v, lo, hi)
+    })?;
     root.present().map_err(|e| gerr(e, path))
 }
 
-fn colour_bar(
+/// A vertical colour bar from `lo` to `hi` in `area`, labelled with `quantity` (name and unit),
+/// each value drawn in `colour(v)`.
+pub(crate) fn colour_bar(
     area: &DrawingArea<BitMapBackend, Shift>,
     lo: f64,
     hi: f64,
     quantity: &str,
     path: &Path,
+    colour: &dyn Fn(f64) -> RGBColor,
 ) -> Result<(), String> {
     let mut bar = ChartBuilder::on(area)
         .margin_top(50)
@@ -365,10 +370,7 @@ fn colour_bar(
     bar.draw_series((0..n).map(|k| {
         let a = lo + (hi - lo) * k as f64 / n as f64;
         let b = lo + (hi - lo) * (k + 1) as f64 / n as f64;
-        Rectangle::new(
-            [(0.0, a), (1.0, b)],
-            ViridisRGB::get_color_normalized(0.5 * (a + b), lo, hi).filled(),
-        )
+        Rectangle::new([(0.0, a), (1.0, b)], colour(0.5 * (a + b)).filled())
     }))
     .map_err(|e| gerr(e, path))?;
     Ok(())
@@ -387,8 +389,14 @@ fn theory_pts(f: impl Fn(f64) -> f64) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// Write the one-run figures (Figs. 2–6) and `index.html` into `out`.
-pub fn plot_run(a: &RunAnalysis, title: &str, out: &Path) -> Result<Vec<Figure>, String> {
+/// Write the one-run figures (Figs. 2–6), the packing (when `run_file` has snapshots,
+/// [`crate::study::movie::packing_figure`]) and `index.html` into `out`.
+pub fn plot_run(
+    a: &RunAnalysis,
+    run_file: Option<&Path>,
+    title: &str,
+    out: &Path,
+) -> Result<Vec<Figure>, String> {
     register_font()?;
     std::fs::create_dir_all(out).map_err(|e| format!("{}: cannot create: {e}", out.display()))?;
     let th = &a.theory;
@@ -759,6 +767,13 @@ pub fn plot_run(a: &RunAnalysis, title: &str, out: &Path) -> Result<Vec<Figure>,
                 ),
             );
         }
+    }
+    if let Some(fig) = run_file
+        .map(|f| crate::study::movie::packing_figure(f, out))
+        .transpose()?
+        .flatten()
+    {
+        figs.push(fig);
     }
     write_index(
         out,

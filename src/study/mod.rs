@@ -5,6 +5,7 @@ pub mod accuracy;
 pub mod analysis;
 pub mod compare;
 pub mod figures;
+pub mod movie;
 pub mod reproduce;
 pub mod sweep;
 pub mod timestep;

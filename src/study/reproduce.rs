@@ -460,8 +460,13 @@ pub fn run(
         crate::io::writer::write_analysis(p.path(), &analysis.record())
             .map_err(|e| err(e.to_string()))?;
         let dir = paper.out.join(&p.name);
-        let figs =
-            figures::plot_run(&analysis, &format!("grainbox: {}", p.name), &dir).map_err(err)?;
+        let figs = figures::plot_run(
+            &analysis,
+            Some(p.path()),
+            &format!("grainbox: {}", p.name),
+            &dir,
+        )
+        .map_err(err)?;
         figures.push((p.name.clone(), figs));
         singles.push(Single {
             name: p.name.clone(),
