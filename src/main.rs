@@ -60,6 +60,9 @@ enum Command {
         /// which each collision of docs/physics.md §9.4 meets TOL, and the step "auto" takes.
         #[arg(long, value_name = "TOL")]
         tolerance: Option<f64>,
+        /// Print only the warnings (and errors).
+        #[arg(short, long)]
+        quiet: bool,
     },
     /// Run the protocol (insert, relax, warm up, measure) and write the HDF5 file.
     Run {
@@ -93,18 +96,30 @@ enum Command {
         /// (repeatable; theory.* only).
         #[arg(long = "set", value_name = "theory.KEY=VALUE")]
         sets: Vec<String>,
+        /// Print no table (warnings and errors still go to stderr).
+        #[arg(short, long)]
+        quiet: bool,
     },
     /// Draw the paper's figures: Figs. 2-6 of one run file, or Fig. 1 over a directory of runs.
     Plot {
         /// A grainbox run file, or a directory of them (.h5; other files are ignored).
         path: PathBuf,
-        /// Directory for the PNG files and index.html.
-        #[arg(short, long, default_value = "figs")]
+        /// Directory for the PNG files and index.html (`--out` is an old spelling).
+        #[arg(
+            short,
+            long = "out-dir",
+            alias = "out",
+            value_name = "DIR",
+            default_value = "figs"
+        )]
         out: PathBuf,
         /// Change a kinetic-theory constant for the figures of one run file, e.g. --set
         /// theory.q=1.2 (repeatable; theory.* only).
         #[arg(long = "set", value_name = "theory.KEY=VALUE")]
         sets: Vec<String>,
+        /// Print nothing but warnings and errors.
+        #[arg(short, long)]
+        quiet: bool,
     },
     /// Write a run file's particle snapshots (output.snapshot_every) for other programs: one
     /// file per frame, DIR/<run>_00000.<ext> (xyz: OVITO, ASE; lammps-dump: LAMMPS, OVITO;
@@ -116,8 +131,8 @@ enum Command {
         /// (legacy polydata).
         #[arg(long, value_name = "FORMAT")]
         format: grainbox::io::export::Format,
-        /// Directory for the frame files (created if missing).
-        #[arg(short, long, value_name = "DIR")]
+        /// Directory for the frame files, created if missing (`--out` is an old spelling).
+        #[arg(short, long = "out-dir", alias = "out", value_name = "DIR")]
         out: PathBuf,
         /// Frames to write, as a Python slice start:stop:step or one index (default: all).
         #[arg(long, value_name = "a:b:c")]
@@ -159,8 +174,14 @@ enum Command {
     Reproduce {
         /// Paper file (TOML: fig1 = sweep file, runs = sweep file of the single runs).
         paper: PathBuf,
-        /// Report directory.
-        #[arg(short, long, default_value = "report")]
+        /// Report directory (`--out` is an old spelling).
+        #[arg(
+            short,
+            long = "out-dir",
+            alias = "out",
+            value_name = "DIR",
+            default_value = "report"
+        )]
         out: PathBuf,
         /// Runs at once (default: all cores).
         #[arg(short, long)]
@@ -194,6 +215,9 @@ enum Command {
         /// Print every compared quantity, not only those that differ.
         #[arg(long)]
         all: bool,
+        /// Print nothing: the exit code answers (0 agree, 1 differ, 2 unusable input).
+        #[arg(short, long, conflicts_with = "all")]
+        quiet: bool,
     },
 }
 
@@ -210,8 +234,8 @@ struct SweepArgs {
     /// Rerun points whose file is complete (the old file is replaced only when the new one is).
     #[arg(long)]
     force: bool,
-    /// Output directory (overrides the sweep file's `out`).
-    #[arg(short, long)]
+    /// Output directory, overriding the sweep file's `out` (`--out` is an old spelling).
+    #[arg(short, long = "out-dir", alias = "out", value_name = "DIR")]
     out: Option<PathBuf>,
     /// Override a scene key for every point (repeatable; not a key the sweep varies), e.g.
     /// --set run.integrator='"verlet"'. Written into the Slurm script with --emit-slurm.
@@ -250,61 +274,77 @@ fn load_with_choice(args: &SceneArgs) -> Result<(Scene, Option<timestep::Choice>
     timestep::resolve(scene).map_err(bad)
 }
 
-fn check(scene: &Scene, choice: Option<timestep::Choice>) {
+fn check(scene: &Scene, choice: Option<timestep::Choice>, quiet: bool) {
+    // With --quiet only the warnings are printed.
+    macro_rules! say {
+        ($($t:tt)*) => {
+            if !quiet {
+                println!($($t)*);
+            }
+        };
+    }
     let d = protocol::derive(scene);
     let c = &scene.contact;
-    println!("scene                      {}", scene.output.path.display());
-    println!("N                          {}", d.count);
-    println!(
+    say!("scene                      {}", scene.output.path.display());
+    say!("N                          {}", d.count);
+    say!(
         "total mass M               {:.6e} g   (expected N rho pi <a^2> = {:.6e} g)",
-        d.seeded_mass, d.total_mass
+        d.seeded_mass,
+        d.total_mass
     );
-    println!(
+    say!(
         "weight per width Mg/W      {:.4} dyn/cm",
         d.weight_per_width
     );
     if d.gamma.is_finite() {
-        println!("Gamma = A w^2/g            {:.4}", d.gamma);
+        say!("Gamma = A w^2/g            {:.4}", d.gamma);
     } else {
-        println!("Gamma = A w^2/g            undefined (box.gravity = 0)");
+        say!("Gamma = A w^2/g            undefined (box.gravity = 0)");
     }
-    println!("v_w = 2 pi A f             {:.4} cm/s", d.v_w);
-    println!(
+    say!("v_w = 2 pi A f             {:.4} cm/s", d.v_w);
+    say!(
         "k_n, k_s, gamma_n, mu      {:e} dyn/cm, {:e} dyn/cm, {} 1/s, {}",
-        c.k_n, c.k_s, c.gamma_n, c.mu
+        c.k_n,
+        c.k_s,
+        c.gamma_n,
+        c.mu
     );
-    println!(
+    say!(
         "particle-particle t_c, e   {:.4e} s, {:.5}   (mean disk, m_e = m/2)",
-        d.pp.contact_time, d.pp.restitution
+        d.pp.contact_time,
+        d.pp.restitution
     );
-    println!(
+    say!(
         "particle-wall     t_c, e_w {:.4e} s, {:.5}   (mean disk, m_e = m)",
-        d.pw.contact_time, d.pw.restitution
+        d.pw.contact_time,
+        d.pw.restitution
     );
-    println!(
+    say!(
         "steps per contact t_c/dt   {:.1}   (two smallest disks: {:.1})",
-        d.steps_per_contact, d.steps_per_contact_min
+        d.steps_per_contact,
+        d.steps_per_contact_min
     );
     let auto = matches!(scene.run.dt_rule, DtRule::Chosen);
     let choice = choice.unwrap_or_else(|| timestep::choose(scene));
-    println!(
+    say!(
         "step for run.tolerance = {:e} ({:?}; largest dt meeting each, s):",
-        choice.tolerance, scene.run.integrator
+        choice.tolerance,
+        scene.run.integrator
     );
     for l in &choice.limits {
         let dt =
             l.dt.map_or("not met at the smallest step tried".into(), |dt| {
                 format!("{dt:.3e}")
             });
-        println!("  {:<48} {dt}", l.what);
+        say!("  {:<48} {dt}", l.what);
     }
-    println!(
+    say!(
         "  {:<48} {:.3e}",
         format!("stability ({} of the limit)", config::AUTO_STABILITY_MARGIN),
         choice.stability
     );
     if auto {
-        println!(
+        say!(
             "run.dt = \"auto\"          {:.4e} s, set by {}",
             scene.run.dt,
             choice.binding()
@@ -315,7 +355,7 @@ fn check(scene: &Scene, choice: Option<timestep::Choice>) {
         } else {
             "does not meet"
         };
-        println!(
+        say!(
             "run.dt                     {:e} s {verdict} run.tolerance = {:e} (\"auto\" would take {:.4e} s, set by {})",
             scene.run.dt,
             choice.tolerance,
@@ -323,12 +363,12 @@ fn check(scene: &Scene, choice: Option<timestep::Choice>) {
             choice.binding()
         );
     }
-    println!("total steps                {}", d.total_steps);
+    say!("total steps                {}", d.total_steps);
     let snaps = &scene.output.snapshots;
     if snaps.on() {
         let total = (scene.run.warmup_cycles + scene.run.measure_cycles) as f64;
         let frames = snaps.max_frames(total);
-        println!(
+        say!(
             "snapshots                  {frames} frames (every {} cycles), {:.3e} bytes in the file",
             snaps.every,
             frames as f64 * d.count as f64 * grainbox::scene::preflight::BYTES_PER_FRAME_DISK
@@ -634,14 +674,17 @@ fn analyse_file(file: &std::path::Path, sets: &[String]) -> Result<RunAnalysis, 
     })
 }
 
-fn analyze(file: &std::path::Path, sets: &[String]) -> ExitCode {
+fn analyze(file: &std::path::Path, sets: &[String], quiet: bool) -> ExitCode {
     let a = match analyse_file(file, sets) {
         Ok(a) => a,
         Err(code) => return code,
     };
-    println!("{}", file.display());
-    print!("{}", a.table());
+    if !quiet {
+        println!("{}", file.display());
+        print!("{}", a.table());
+    }
     match grainbox::io::writer::write_analysis(file, &a.record()) {
+        Ok(()) if quiet => {}
         Ok(()) => println!("wrote /analysis into {}", file.display()),
         // A run still writing this file: the analysis above is of the samples so far, and the
         // file is not ours to change.
@@ -656,7 +699,7 @@ fn analyze(file: &std::path::Path, sets: &[String]) -> ExitCode {
     ExitCode::SUCCESS
 }
 
-fn plot(path: &std::path::Path, out: &std::path::Path, sets: &[String]) -> ExitCode {
+fn plot(path: &std::path::Path, out: &std::path::Path, sets: &[String], quiet: bool) -> ExitCode {
     let result = if path.is_dir() {
         if !sets.is_empty() {
             // Fig. 1 plots measured fluctuations only: no theory constant enters it.
@@ -680,7 +723,9 @@ fn plot(path: &std::path::Path, out: &std::path::Path, sets: &[String]) -> ExitC
             );
             return ExitCode::from(EXIT_INPUT);
         }
-        println!("{} runs from {}", points.len(), path.display());
+        if !quiet {
+            println!("{} runs from {}", points.len(), path.display());
+        }
         figures::plot_sweep(&points, &format!("grainbox: {}", path.display()), out)
     } else {
         let a = match analyse_file(path, sets) {
@@ -701,6 +746,7 @@ fn plot(path: &std::path::Path, out: &std::path::Path, sets: &[String]) -> ExitC
         )
     };
     match result {
+        Ok(_) if quiet => ExitCode::SUCCESS,
         Ok(figs) => {
             for f in &figs {
                 println!(
@@ -889,6 +935,7 @@ fn main() -> ExitCode {
         Command::Check {
             mut scene,
             tolerance,
+            quiet,
         } => {
             if let Some(t) = tolerance {
                 // The flag is the scene key, so the check sees it as the run would.
@@ -896,7 +943,7 @@ fn main() -> ExitCode {
             }
             match load_with_choice(&scene) {
                 Ok((s, choice)) => {
-                    check(&s, choice);
+                    check(&s, choice, quiet);
                     ExitCode::SUCCESS
                 }
                 Err(code) => code,
@@ -922,8 +969,13 @@ fn main() -> ExitCode {
             }
             Err(code) => code,
         },
-        Command::Analyze { file, sets } => analyze(&file, &sets),
-        Command::Plot { path, out, sets } => plot(&path, &out, &sets),
+        Command::Analyze { file, sets, quiet } => analyze(&file, &sets, quiet),
+        Command::Plot {
+            path,
+            out,
+            sets,
+            quiet,
+        } => plot(&path, &out, &sets, quiet),
         Command::Export {
             file,
             format,
@@ -954,6 +1006,7 @@ fn main() -> ExitCode {
             sigmas,
             statistical,
             all,
+            quiet,
         } => {
             if !(tolerance >= 0.0 && sigmas > 0.0) {
                 eprintln!("grainbox: --sample-tolerance must be >= 0 and --sigmas > 0");
@@ -969,6 +1022,7 @@ fn main() -> ExitCode {
                     eprintln!("grainbox: {e}");
                     ExitCode::from(EXIT_INPUT)
                 }
+                Ok(r) if quiet => ExitCode::from(if r.agree() { 0 } else { 1 }),
                 Ok(r) => {
                     for d in &r.config_differences {
                         println!("config differs: {d}");

@@ -609,3 +609,77 @@ fn analyze_takes_theory_sets_only() {
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     assert!(err.contains("only theory.*"), "{err}");
 }
+
+/// One CLI convention: every subcommand takes `-q`/`--quiet`; a directory output is `--out-dir`
+/// (`-o`, and `--out` kept as an old spelling); quiet means silence where all is well and the
+/// warnings or the exit code where it is not.
+#[test]
+fn every_subcommand_is_quiet_on_request_and_directories_are_out_dir() {
+    for sub in [
+        "check",
+        "run",
+        "analyze",
+        "plot",
+        "sweep",
+        "reproduce",
+        "compare",
+        "export",
+        "movie",
+    ] {
+        let o = run(&[sub, "--help"]);
+        let help = String::from_utf8_lossy(&o.stdout).into_owned();
+        assert!(help.contains("-q, --quiet"), "{sub} --help: {help}");
+    }
+    for sub in ["plot", "sweep", "reproduce", "export"] {
+        let o = run(&[sub, "--help"]);
+        let help = String::from_utf8_lossy(&o.stdout).into_owned();
+        assert!(help.contains("-o, --out-dir <DIR>"), "{sub} --help: {help}");
+    }
+
+    let quick = config("quick.toml");
+    let q = quick.to_str().unwrap();
+    let o = run(&["check", q, "-q"]);
+    assert!(o.status.success() && o.stdout.is_empty(), "{}", stderr(&o));
+    let o = run(&["check", q, "-q", "--set", "run.dt=5e-5"]);
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(
+        text.lines().count() >= 1 && text.lines().all(|l| l.starts_with("warning: ")),
+        "{text}"
+    );
+
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a.h5"), dir.path().join("b.h5"));
+    for (out, seed) in [(&a, "1"), (&b, "2")] {
+        let o = bin()
+            .arg("run")
+            .arg(&quick)
+            .args(["-q", "-o"])
+            .arg(out)
+            .args(SHORT)
+            .args(["--set", &format!("run.seed={seed}")])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let (a_s, b_s) = (a.to_str().unwrap(), b.to_str().unwrap());
+    let o = run(&["compare", "-q", a_s, a_s]);
+    assert!(o.status.code() == Some(0) && o.stdout.is_empty());
+    let o = run(&["compare", "-q", a_s, b_s]);
+    assert!(
+        o.status.code() == Some(1) && o.stdout.is_empty(),
+        "another seed differs sample by sample"
+    );
+    let o = run(&["analyze", "-q", a_s]);
+    assert!(o.status.success() && o.stdout.is_empty(), "{}", stderr(&o));
+    let figs = dir.path().join("figs");
+    let o = run(&["plot", a_s, "-q", "--out-dir", figs.to_str().unwrap()]);
+    assert!(o.status.success() && o.stdout.is_empty(), "{}", stderr(&o));
+    assert!(figs.join("index.html").exists());
+    let old = dir.path().join("old");
+    let o = run(&["plot", a_s, "-q", "--out", old.to_str().unwrap()]);
+    assert!(
+        o.status.success() && old.join("index.html").exists(),
+        "{}",
+        stderr(&o)
+    );
+}
