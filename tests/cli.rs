@@ -336,6 +336,11 @@ fn quick_run_writes_the_whole_layout() {
         let ds = f.dataset(&format!("series/{name}")).unwrap();
         assert_eq!(ds.shape(), vec![n], "series/{name}");
         assert!(ds.attr("units").is_ok(), "series/{name} has no units");
+        let what = ds
+            .attr("description")
+            .and_then(|a| a.read_scalar::<hdf5::types::VarLenUnicode>())
+            .unwrap_or_else(|e| panic!("series/{name} has no description: {e}"));
+        assert!(what.len() > 10, "series/{name}: {what}");
     }
     let fields = f.group("fields").unwrap();
     for name in ["density", "v_y", "temperature"] {

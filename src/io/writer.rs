@@ -16,7 +16,7 @@ use hdf5::file::{FileAccessBuilder, FileCloseDegree, LibraryVersion};
 use hdf5::types::VarLenUnicode;
 use hdf5::{Dataset, File, Group, H5Type, Location};
 
-use crate::run::observe::{Bins, FieldValues, Sample, SERIES};
+use crate::run::observe::{Bins, FieldValues, Sample, SERIES, SERIES_DESCRIPTIONS};
 use crate::run::protocol::{Sink, Summary};
 use crate::run::snapshot::{Disks, Frame};
 use crate::scene::config::Scene;
@@ -154,13 +154,14 @@ impl H5Writer {
         scalar_attr(f, "complete", false)?;
         let g = f.create_group("series")?;
         let mut series = Vec::new();
-        for (name, units) in SERIES {
+        for ((name, units), what) in SERIES.into_iter().zip(SERIES_DESCRIPTIONS) {
             let ds = g
                 .new_dataset::<f64>()
                 .chunk(scene.run.samples_per_cycle.clamp(64, 4096) as usize)
                 .shape(0..)
                 .create(name)?;
             str_attr(&ds, "units", units)?;
+            str_attr(&ds, "description", what)?;
             series.push(ds);
         }
         f.create_group("fields")?;

@@ -40,6 +40,18 @@ pub const SERIES: [(&str, &str); 7] = [
     ("p_o_inst", "dyn/cm"),
 ];
 
+/// What each series of [`SERIES`] is, in its order (stored as each dataset's `description`, so
+/// that a file read without the README says what it holds).
+pub const SERIES_DESCRIPTIONS: [&str; 7] = [
+    "time since the drive started",
+    "bottom plate position y_b = A sin(2 pi f t)",
+    "centre-of-mass height minus the rest height /summary@y_rest (lab frame)",
+    "mass-weighted mean vertical velocity V_y = dy/dt",
+    "mass-weighted mean local granular temperature <|v - u|^2>, u the height bin's mean velocity (the whole bed's with output.y_bins = 0)",
+    "force per width of the particles on the bottom plate: impulse over the sampling interval / interval",
+    "force per width of the particles on the bottom plate at the sample step",
+];
+
 impl Sample {
     /// The values in the order of [`SERIES`].
     pub fn values(&self) -> [f64; 7] {
