@@ -124,15 +124,17 @@ fn compare_samples(what: String, units: &'static str, a: &[f64], b: &[f64], tol:
         };
     }
     let scale = ra.max(rb).max(f64::MIN_POSITIVE);
-    let (mut worst, mut at, mut over) = (0.0f64, 0usize, 0usize);
+    // A field cell no disk visited is NaN: empty in both runs is agreement; empty in one only is a
+    // difference, counted apart rather than as an infinite distance.
+    let (mut worst, mut at, mut over, mut empty) = (0.0f64, 0usize, 0usize, 0usize);
     for (i, (x, y)) in a.iter().zip(b).enumerate() {
-        let d = if x.is_nan() && y.is_nan() {
-            0.0
-        } else if x.is_nan() || y.is_nan() {
-            f64::INFINITY
-        } else {
-            (x - y).abs() / scale
-        };
+        if x.is_nan() || y.is_nan() {
+            if x.is_nan() != y.is_nan() {
+                empty += 1;
+            }
+            continue;
+        }
+        let d = (x - y).abs() / scale;
         if d > tol {
             over += 1;
         }
@@ -141,20 +143,24 @@ fn compare_samples(what: String, units: &'static str, a: &[f64], b: &[f64], tol:
             at = i;
         }
     }
+    let mut distance = if worst == 0.0 && empty == 0 {
+        "identical".to_string()
+    } else {
+        format!(
+            "max |Δ|/rms {worst:.2e} at {at}; {over} of {} beyond tolerance",
+            a.len()
+        )
+    };
+    if empty > 0 {
+        distance.push_str(&format!("; {empty} empty in one run only"));
+    }
     Row {
         what,
         units,
         a: ra,
         b: rb,
-        distance: if worst == 0.0 {
-            "identical".into()
-        } else {
-            format!(
-                "max |Δ|/rms {worst:.2e} at {at}; {over} of {} beyond tolerance",
-                a.len()
-            )
-        },
-        agree: over == 0,
+        distance,
+        agree: over == 0 && empty == 0,
     }
 }
 
@@ -392,7 +398,15 @@ mod tests {
         assert!(!r.agree);
         assert!(r.distance.contains("1 of 4"), "{}", r.distance);
         assert!(!compare_samples("x".into(), "", &a, &a[..3], 1e-9).agree);
-        assert!(!compare_samples("x".into(), "", &a, &[1.0, -1.0, 1.0, 0.0], 1e-9).agree);
+        let r = compare_samples("x".into(), "", &a, &[1.0, -1.0, 1.0, 0.0], 1e-9);
+        assert!(!r.agree);
+        // An empty cell on one side is named as such, never as an infinite distance.
+        assert!(
+            r.distance.contains("1 empty in one run only"),
+            "{}",
+            r.distance
+        );
+        assert!(!r.distance.contains("inf"), "{}", r.distance);
     }
 
     #[test]
