@@ -210,25 +210,13 @@ impl Layout {
         let d = if d > 0.0 { d } else { 0.01 * width };
         let band = (1.5 * d).min(0.25 * width);
         let plate = 0.6 * d;
-        let fold =
-            |f: fn(f64, f64) -> f64, init: f64, v: &mut dyn Iterator<Item = f64>| v.fold(init, f);
-        let low = fold(
-            f64::min,
-            f64::INFINITY,
-            &mut frames.iter().map(|f| f.bottom),
-        );
-        let high_plate = fold(
-            f64::max,
-            f64::NEG_INFINITY,
-            &mut frames.iter().map(|f| f.bottom),
-        );
-        let top_bed = fold(
-            f64::max,
-            high_plate,
-            &mut frames
-                .iter()
-                .flat_map(|f| f.y.iter().zip(&disks.radius).map(|(y, r)| y + r)),
-        );
+        let bottoms = || frames.iter().map(|f| f.bottom);
+        let low = bottoms().fold(f64::INFINITY, f64::min);
+        let high_plate = bottoms().fold(f64::NEG_INFINITY, f64::max);
+        let top_bed = frames
+            .iter()
+            .flat_map(|f| f.y.iter().zip(&disks.radius).map(|(y, r)| y + r))
+            .fold(high_plate, f64::max);
         let low = if low.is_finite() { low } else { 0.0 };
         let y0 = low - plate - 0.3 * d;
         let mut y1 = top_bed.max(low) + 2.0 * d;
@@ -550,10 +538,26 @@ pub fn film(
     publish::ensure_parent(out)?;
     let part = publish::part_path(out);
     let total = film.frames.len();
-    let r = match container {
-        Container::Gif => gif(f, film, &layout, &scale, &part, &mut progress),
-        Container::Mp4 => mp4(f, film, &layout, &scale, &part, &mut progress),
-    }
+    let r = (|| -> Result<(), String> {
+        let mut enc: Box<dyn Encoder> = match container {
+            Container::Gif => Box::new(GifOut::create(&part, film.fps)?),
+            Container::Mp4 => Box::new(Mp4Out::spawn(&part, &layout, film.fps)?),
+        };
+        let mut fed = Ok(());
+        for (k, &i) in film.frames.iter().enumerate() {
+            fed = f
+                .frame(i)
+                .and_then(|fr| render(&layout, &f.disks, &fr, &scale, None))
+                .and_then(|p| enc.frame(p));
+            if fed.is_err() {
+                break;
+            }
+            progress(k + 1, total);
+        }
+        // Always finished, so that ffmpeg is never left running; its own message, when it failed,
+        // says more than the broken pipe the feed saw.
+        enc.finish().and(fed)
+    })()
     .and_then(|_| publish::publish(&part, out));
     if r.is_err() {
         let _ = std::fs::remove_file(&part);
@@ -575,93 +579,142 @@ pub fn film(
     })
 }
 
-fn gif(
-    f: &FrameFile,
-    film: &Film,
-    l: &Layout,
-    scale: &Scale,
-    part: &Path,
-    progress: &mut dyn FnMut(usize, usize),
-) -> Result<(), String> {
-    use image::codecs::gif::{GifEncoder, Repeat};
-    let io = |e: &dyn std::fmt::Display| format!("{}: {e}", part.display());
-    let file = std::fs::File::create(part).map_err(|e| io(&e))?;
-    let mut enc = GifEncoder::new_with_speed(std::io::BufWriter::new(file), 10);
-    enc.set_repeat(Repeat::Infinite).map_err(|e| io(&e))?;
-    // GIF delays are whole hundredths of a second.
-    let delay = image::Delay::from_numer_denom_ms(1000, film.fps.round().max(1.0) as u32);
-    for (k, &i) in film.frames.iter().enumerate() {
-        let p = render(l, &f.disks, &f.frame(i)?, scale, None)?;
-        let rgba = image::RgbImage::from_raw(p.size.0, p.size.1, p.rgb)
-            .map(|im| image::DynamicImage::ImageRgb8(im).into_rgba8())
-            .ok_or_else(|| io(&"frame buffer of the wrong size"))?;
-        enc.encode_frame(image::Frame::from_parts(rgba, 0, 0, delay))
-            .map_err(|e| io(&e))?;
-        progress(k + 1, film.frames.len());
-    }
-    drop(enc);
-    Ok(())
+/// Where a film's pictures go, one after another.
+trait Encoder {
+    /// Add the next picture.
+    fn frame(&mut self, p: Picture) -> Result<(), String>;
+    /// Complete the file.
+    fn finish(self: Box<Self>) -> Result<(), String>;
 }
 
-fn mp4(
-    f: &FrameFile,
-    film: &Film,
-    l: &Layout,
-    scale: &Scale,
-    part: &Path,
-    progress: &mut dyn FnMut(usize, usize),
-) -> Result<(), String> {
-    use std::process::{Command, Stdio};
-    let mut child = Command::new("ffmpeg")
-        .args([
-            "-y",
-            "-loglevel",
-            "error",
-            "-f",
-            "rawvideo",
-            "-pix_fmt",
-            "rgb24",
-            "-s",
-        ])
-        .arg(format!("{}x{}", l.size.0, l.size.1))
-        .args(["-r", &film.fps.to_string(), "-i", "-"])
-        .args([
-            "-c:v",
-            "libx264",
-            "-pix_fmt",
-            "yuv420p",
-            "-movflags",
-            "+faststart",
-        ])
-        .args(["-f", "mp4"])
-        .arg(part)
-        .stdin(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .map_err(|e| format!("cannot start ffmpeg: {e}"))?;
-    let mut stdin = child.stdin.take().ok_or("ffmpeg: no input pipe")?;
-    let mut fed = Ok(());
-    for (k, &i) in film.frames.iter().enumerate() {
-        let p = render(l, &f.disks, &f.frame(i)?, scale, None)?;
-        if let Err(e) = stdin.write_all(&p.rgb) {
-            fed = Err(e);
-            break;
-        }
-        progress(k + 1, film.frames.len());
+/// The GIF's file, shared with its encoder: the encoder cannot hand its writer back, and a
+/// buffered writer dropped inside it would lose its last write's error.
+#[derive(Clone)]
+struct GifFile(std::rc::Rc<std::cell::RefCell<std::io::BufWriter<std::fs::File>>>);
+
+impl std::io::Write for GifFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.0.borrow_mut().write(buf)
     }
-    drop(stdin);
-    let out = child
-        .wait_with_output()
-        .map_err(|e| format!("ffmpeg: {e}"))?;
-    if !out.status.success() || fed.is_err() {
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.0.borrow_mut().flush()
+    }
+}
+
+/// An animated GIF, encoded here.
+struct GifOut {
+    enc: image::codecs::gif::GifEncoder<GifFile>,
+    file: GifFile,
+    delay: image::Delay,
+    part: std::path::PathBuf,
+}
+
+impl GifOut {
+    fn create(part: &Path, fps: f64) -> Result<GifOut, String> {
+        use image::codecs::gif::{GifEncoder, Repeat};
+        let at = |e: &dyn std::fmt::Display| format!("{}: {e}", part.display());
+        let file = std::fs::File::create(part).map_err(|e| at(&e))?;
+        let file = GifFile(std::rc::Rc::new(std::cell::RefCell::new(
+            std::io::BufWriter::new(file),
+        )));
+        let mut enc = GifEncoder::new_with_speed(file.clone(), 10);
+        enc.set_repeat(Repeat::Infinite).map_err(|e| at(&e))?;
+        Ok(GifOut {
+            enc,
+            file,
+            // GIF delays are whole hundredths of a second.
+            delay: image::Delay::from_numer_denom_ms(1000, fps.round().max(1.0) as u32),
+            part: part.to_path_buf(),
+        })
+    }
+}
+
+impl Encoder for GifOut {
+    fn frame(&mut self, p: Picture) -> Result<(), String> {
+        let rgba = image::RgbImage::from_raw(p.size.0, p.size.1, p.rgb)
+            .map(|im| image::DynamicImage::ImageRgb8(im).into_rgba8())
+            .ok_or("frame buffer of the wrong size")?;
+        self.enc
+            .encode_frame(image::Frame::from_parts(rgba, 0, 0, self.delay))
+            .map_err(|e| format!("{}: {e}", self.part.display()))
+    }
+
+    fn finish(self: Box<Self>) -> Result<(), String> {
+        let GifOut {
+            enc,
+            mut file,
+            part,
+            ..
+        } = *self;
+        // Dropping the encoder writes the GIF's trailer.
+        drop(enc);
+        std::io::Write::flush(&mut file).map_err(|e| format!("{}: {e}", part.display()))
+    }
+}
+
+/// H.264 in MP4 by `ffmpeg`, fed raw RGB frames through a pipe.
+struct Mp4Out {
+    child: std::process::Child,
+    stdin: std::process::ChildStdin,
+}
+
+impl Mp4Out {
+    fn spawn(part: &Path, l: &Layout, fps: f64) -> Result<Mp4Out, String> {
+        use std::process::{Command, Stdio};
+        let mut child = Command::new("ffmpeg")
+            .args([
+                "-y",
+                "-loglevel",
+                "error",
+                "-f",
+                "rawvideo",
+                "-pix_fmt",
+                "rgb24",
+            ])
+            .args(["-s", &format!("{}x{}", l.size.0, l.size.1)])
+            .args(["-r", &fps.to_string(), "-i", "-"])
+            .args([
+                "-c:v",
+                "libx264",
+                "-pix_fmt",
+                "yuv420p",
+                "-movflags",
+                "+faststart",
+            ])
+            .args(["-f", "mp4"])
+            .arg(part)
+            .stdin(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| format!("cannot start ffmpeg: {e}"))?;
+        let stdin = child.stdin.take().ok_or("ffmpeg: no input pipe")?;
+        Ok(Mp4Out { child, stdin })
+    }
+}
+
+impl Encoder for Mp4Out {
+    fn frame(&mut self, p: Picture) -> Result<(), String> {
+        self.stdin
+            .write_all(&p.rgb)
+            .map_err(|e| format!("ffmpeg: {e}"))
+    }
+
+    fn finish(self: Box<Self>) -> Result<(), String> {
+        let Mp4Out { child, stdin } = *self;
+        drop(stdin);
+        let out = child
+            .wait_with_output()
+            .map_err(|e| format!("ffmpeg: {e}"))?;
+        if out.status.success() {
+            return Ok(());
+        }
         let msg = String::from_utf8_lossy(&out.stderr);
-        return Err(format!(
+        Err(format!(
             "ffmpeg failed ({}): {}",
             out.status,
             msg.split_whitespace().collect::<Vec<_>>().join(" ")
-        ));
+        ))
     }
-    Ok(())
 }
 
 /// The packing figure of `grainbox plot` (`fig7_packing.png` in `dir`): the relaxed bed at rest
