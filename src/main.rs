@@ -10,6 +10,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use grainbox::io::publish::{self, OutputLock};
 use grainbox::io::runfile::{RunFile, Status};
 use grainbox::io::writer::H5Writer;
+use grainbox::model::laws::Law;
 use grainbox::run::protocol::{self, Phase, Progress};
 use grainbox::run::{checkpoint, lifecycle};
 use grainbox::scene::config::{self, DtRule, Scene};
@@ -302,20 +303,33 @@ fn check(scene: &Scene, choice: Option<timestep::Choice>, quiet: bool) {
         say!("Gamma = A w^2/g            undefined (box.gravity = 0)");
     }
     say!("v_w = 2 pi A f             {:.4} cm/s", d.v_w);
+    let linear = matches!(scene.law, Law::CundallStrack(_));
+    // The Hertzian constants multiply √(δ R_e) (cm): one length more in their units.
+    let (k_unit, g_unit) = if linear {
+        ("dyn/cm", "1/s")
+    } else {
+        ("dyn/cm^2", "1/(cm s)")
+    };
+    say!("contact.law                {}", scene.law.name());
     say!(
-        "k_n, k_s, gamma_n, mu      {:e} dyn/cm, {:e} dyn/cm, {} 1/s, {}",
+        "k_n, k_s, gamma_n, mu      {:e} {k_unit}, {:e} {k_unit}, {} {g_unit}, {}",
         c.k_n,
         c.k_s,
         c.gamma_n,
         c.mu
     );
+    let at = if linear {
+        String::new()
+    } else {
+        format!(", at impact speed {:.4} cm/s", d.impact_speed)
+    };
     say!(
-        "particle-particle t_c, e   {:.4e} s, {:.5}   (mean disk, m_e = m/2)",
+        "particle-particle t_c, e   {:.4e} s, {:.5}   (mean disk, m_e = m/2{at})",
         d.pp.contact_time,
         d.pp.restitution
     );
     say!(
-        "particle-wall     t_c, e_w {:.4e} s, {:.5}   (mean disk, m_e = m)",
+        "particle-wall     t_c, e_w {:.4e} s, {:.5}   (mean disk, m_e = m{at})",
         d.pw.contact_time,
         d.pw.restitution
     );
@@ -325,6 +339,21 @@ fn check(scene: &Scene, choice: Option<timestep::Choice>, quiet: bool) {
         d.steps_per_contact_min
     );
     let auto = matches!(scene.run.dt_rule, DtRule::Chosen);
+    if !linear {
+        let limit = scene.dt_limit();
+        say!(
+            "stability limit            {:.3e} s   ({} t_c of the stiffest moment of two smallest disks at {} x the impact speed)",
+            limit.dt_max,
+            limit.ratio,
+            grainbox::scene::preflight::LARGEST_IMPACT
+        );
+        say!(
+            "run.dt                     {:e} s   (run.tolerance's step scan: cundall-strack only)",
+            scene.run.dt
+        );
+        finish_check(scene, &d, quiet);
+        return;
+    }
     let choice = choice.unwrap_or_else(|| timestep::choose(scene));
     say!(
         "step for run.tolerance = {:e} ({:?}; largest dt meeting each, s):",
@@ -362,6 +391,18 @@ fn check(scene: &Scene, choice: Option<timestep::Choice>, quiet: bool) {
             choice.dt,
             choice.binding()
         );
+    }
+    finish_check(scene, &d, quiet);
+}
+
+/// The end of `check`: steps, snapshots' size and the warnings.
+fn finish_check(scene: &Scene, d: &protocol::Derived, quiet: bool) {
+    macro_rules! say {
+        ($($t:tt)*) => {
+            if !quiet {
+                println!($($t)*);
+            }
+        };
     }
     say!("total steps                {}", d.total_steps);
     let snaps = &scene.output.snapshots;

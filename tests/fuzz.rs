@@ -23,7 +23,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use grainbox::scene::config::{schema_keys, ConfigError, Origin, Scene};
-use grainbox::scene::preflight::{machine_memory, DtLimit, MemoryEstimate, MIN_RADIUS_MASS};
+use grainbox::scene::preflight::{machine_memory, MemoryEstimate, MIN_RADIUS_MASS};
 use proptest::prelude::*;
 use proptest::sample::{select, Index};
 use proptest::test_runner::{RngAlgorithm, TestCaseError, TestRng, TestRunner};
@@ -330,7 +330,7 @@ fn check_scene(s: &Scene) -> Result<(), TestCaseError> {
     prop_assert!(floats.iter().all(|x| x.is_finite()), "{floats:?}");
     prop_assert!(p.count >= 1 && p.radius.min <= p.radius.max);
     prop_assert!(p.radius.mass_inside() >= MIN_RADIUS_MASS);
-    let lim = DtLimit::of(p.density, &p.radius, &s.contact, s.run.integrator);
+    let lim = s.dt_limit();
     prop_assert!(s.run.dt <= lim.dt_max, "dt {} > {:?}", s.run.dt, lim);
     prop_assert!(2.0 * s.drive.amplitude < s.geometry.height);
     let mem = MemoryEstimate::of(p.count, &p.radius, s.run.skin, &s.output, &s.run);

@@ -132,7 +132,9 @@ fn pp_impact(ai: f64, aj: f64, v0: f64, dt: f64, phase: f64) -> Impact {
     let law = paper_law();
     let mut sim = Simulation::new(p, fixed_plates(), law, 10.0, 0.0, dt, SKIN);
     let mut clock = ContactClock::default();
-    let overlap = |s: &Simulation| ai + aj - (s.particles().x.value(1) - s.particles().x.value(0));
+    let overlap = |s: &Simulation<CundallStrack>| {
+        ai + aj - (s.particles().x.value(1) - s.particles().x.value(0))
+    };
     clock.record(0.0, overlap(&sim), false);
     let mut after = 0;
     // After separation keep going until the Gear history has decayed and the velocities are free.
@@ -174,7 +176,9 @@ fn pw_impact(a: f64, v0: f64, dt: f64, phase: f64, drive: Option<(f64, f64)>) ->
     if drive.is_some() {
         sim.start_drive();
     }
-    let overlap = |s: &Simulation| a - (s.particles().y.value(0) - s.plates().bottom(s.time()).0);
+    let overlap = |s: &Simulation<CundallStrack>| {
+        a - (s.particles().y.value(0) - s.plates().bottom(s.time()).0)
+    };
     let mut clock = ContactClock::default();
     clock.record(0.0, overlap(&sim), false);
     let mut after = 0;
@@ -381,7 +385,7 @@ fn oblique_wall_impact(top: bool, vx: f64, vy: f64) -> (f64, f64, f64, Collision
     p.set_motion(0, vx, vy0, 0.0, 0.0, 0.0, DT);
     let truth = Collision::of(&paper_law(), p.mass[0]);
     let mut sim = Simulation::new(p, plates, paper_law(), 10.0, 0.0, DT, SKIN);
-    let overlap = |s: &Simulation| {
+    let overlap = |s: &Simulation<CundallStrack>| {
         let y = s.particles().y.value(0);
         if top {
             A - (s.plates().height - y)
@@ -443,7 +447,7 @@ fn oblique_wall_impact_friction() {
 
 /// Overlaps of every pair (minimum image in x) and of every disk with the bottom plate, in a
 /// fixed order: pairs (i < j) first, then plates.
-fn overlaps(sim: &Simulation) -> Vec<f64> {
+fn overlaps(sim: &Simulation<CundallStrack>) -> Vec<f64> {
     let p = &sim.particles();
     let n = p.len();
     let mut out = Vec::new();
@@ -863,7 +867,7 @@ fn collision_across_the_boundary_follows_the_mid_box_one() {
 }
 
 /// Full state (x, y, θ and their rates) of every particle.
-fn snapshot(sim: &Simulation) -> Vec<f64> {
+fn snapshot(sim: &Simulation<CundallStrack>) -> Vec<f64> {
     let p = &sim.particles();
     let mut out = Vec::new();
     for g in [&p.x, &p.y, &p.theta] {
@@ -876,7 +880,7 @@ fn snapshot(sim: &Simulation) -> Vec<f64> {
 /// Two disks stacked on the plate under gravity with small tangential velocities (so both the
 /// disk–disk and the disk–plate shear springs oscillate elastically, δs ≠ 0, below the Coulomb
 /// cap), plus a fast distant disk whose motion makes a small skin trigger a rebuild every step.
-fn stacked_pair(skin: f64) -> Simulation {
+fn stacked_pair(skin: f64) -> Simulation<CundallStrack> {
     let m = disk_mass(A);
     let y0 = A - 2.0 * m * G / K_N; // carries both weights
     let y1 = y0 + 2.0 * A - m * G / K_N; // carries its own

@@ -470,7 +470,7 @@ fn radius_sweep(s: Schedule) {
     let case = wide("std = 0.04 in [0.02, 0.2]");
     let sc = case.scene();
     let sim = protocol::build(&sc).unwrap();
-    let law = sim.law();
+    let law = &sc.contact;
     let a_min = sim
         .particles()
         .radius
@@ -909,7 +909,7 @@ fn balance(dt: f64, steps: u64, seed: u64) -> Balance {
     }
     sim.keep_ledger();
     let e0 = sim.energy().total();
-    let k_s = sim.law().k_s;
+    let k_s = sc.contact.k_s;
     let (mut dropped, mut openings) = (0.0, 0);
     let mut before = springs(&sim);
     for _ in 0..steps {

@@ -28,8 +28,15 @@ impl<L: ContactLaw> Simulation<L> {
     /// [`Simulation::plate_forces`] would after the loop, in the same order) and the plates'
     /// total forces (bottom, top; dyn) are returned; otherwise `None`, the plates left to the
     /// caller.
-    pub(super) fn pair_forces<const FRICTION: bool, const LEDGER: bool, const ONSET: bool>(
+    /// `law` is the simulation's own, resolved to its concrete type ([`ContactLaw::visit`]).
+    pub(super) fn pair_forces<
+        M: ContactLaw,
+        const FRICTION: bool,
+        const LEDGER: bool,
+        const ONSET: bool,
+    >(
         &mut self,
+        law: M,
         plates: [PlateJob; 2],
     ) -> Option<[f64; 2]> {
         use rayon::prelude::*;
@@ -46,7 +53,7 @@ impl<L: ContactLaw> Simulation<L> {
         if n < self.touching_first_from {
             let m = nb.nbr.len();
             let p = &mut self.p;
-            let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, &self.law, self.dt);
+            let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, &law, self.dt);
             let f = Forces {
                 fx: &mut p.fx[..n],
                 fy: &mut p.fy[..n],
@@ -62,7 +69,7 @@ impl<L: ContactLaw> Simulation<L> {
                 mass: &p.mass[..n],
                 g: self.gravity,
             };
-            let (worst, l) = row_pairs::<FRICTION, LEDGER, ONSET>(&v, &self.law, rows, f);
+            let (worst, l) = row_pairs::<FRICTION, LEDGER, ONSET>(&v, &law, rows, f);
             self.found_overlap(worst);
             if let Some(total) = self.ledger.as_mut() {
                 total.damping += l.damping;
@@ -84,7 +91,7 @@ impl<L: ContactLaw> Simulation<L> {
         let m = nb.nbr.len();
         self.ext_buf.resize(plan.ext_k.len(), [0.0; 3]);
         let p = &mut self.p;
-        let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, &self.law, self.dt);
+        let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, &law, self.dt);
         let t = Tables {
             start: &nb.start[..n + 1],
             nbr: &nb.nbr[..m],
@@ -92,7 +99,7 @@ impl<L: ContactLaw> Simulation<L> {
             pair_shift: &self.pair_shift[..m],
             plan,
         };
-        let (law, g) = (self.law, self.gravity);
+        let g = self.gravity;
         let pair_lens = || {
             plan.rows
                 .windows(2)

@@ -24,6 +24,7 @@ impl Ledger {
     pub(super) fn add_contact(
         &mut self,
         law: &impl ContactLaw,
+        (overlap, r_e): (f64, f64),
         m_e: f64,
         v_n: f64,
         slip: f64,
@@ -32,7 +33,8 @@ impl Ledger {
         shear_new: f64,
         dt: f64,
     ) {
-        let (damping, friction) = law.dissipation(m_e, v_n, slip, f_s, shear_old, shear_new, dt);
+        let (damping, friction) =
+            law.dissipation(overlap, r_e, m_e, v_n, slip, f_s, shear_old, shear_new, dt);
         self.damping += damping;
         self.friction += friction;
     }
@@ -47,7 +49,8 @@ pub struct Energy {
     pub rotational: f64,
     /// Σ m g y.
     pub potential: f64,
-    /// Σ ½ k_n δ² + ½ k_s δs² over contacts.
+    /// The contacts' spring energies ([`ContactLaw::elastic_energy`]; ½ k_n δ² + ½ k_s δs² for
+    /// the linear law).
     pub elastic: f64,
 }
 
@@ -79,7 +82,8 @@ impl<L: ContactLaw> Simulation<L> {
                 let dy = p.y.value(i) - p.y.value(j);
                 let ov = p.radius[i] + p.radius[j] - (dx * dx + dy * dy).sqrt();
                 if ov > 0.0 {
-                    let (normal, shear) = self.law.elastic_energy(ov, self.nb.shear[k]);
+                    let r_e = p.radius[i] * p.radius[j] / (p.radius[i] + p.radius[j]);
+                    let (normal, shear) = self.law.elastic_energy(ov, r_e, self.nb.shear[k]);
                     e.elastic += normal;
                     e.elastic += shear;
                 }
@@ -90,7 +94,8 @@ impl<L: ContactLaw> Simulation<L> {
             ] {
                 let ov = p.radius[i] - up * (p.y.value(i) - plate_y);
                 if ov > 0.0 {
-                    e.elastic += self.law.normal_energy(ov) + self.law.shear_energy(s);
+                    let a = p.radius[i];
+                    e.elastic += self.law.normal_energy(ov, a) + self.law.shear_energy(ov, a, s);
                 }
             }
         }

@@ -122,7 +122,7 @@ impl<'a> PairView<'a> {
             if FRICTION {
                 if LEDGER {
                     // The spring's energy leaves the model with the contact: dissipated.
-                    ledger.friction += law.shear_energy(*shear);
+                    ledger.friction += law.shear_energy(0.0, pi.a * aj / sum, *shear);
                 }
                 *shear = 0.0; // contact over: forget δs
             }
@@ -155,14 +155,16 @@ impl<'a> PairView<'a> {
             let (f_x, f_y, f) = c.force::<ONSET>(law, m_e, old, self.damp);
             *shear = f.shear;
             if LEDGER {
-                ledger.add_contact(law, m_e, v_n, slip, f.f_s, old, f.shear, self.dt);
+                let g = (c.overlap, c.r_e);
+                ledger.add_contact(law, g, m_e, v_n, slip, f.f_s, old, f.shear, self.dt);
             }
             Some((f_x, f_y, f.f_s))
         } else {
             // eq. (fn), as with friction
-            let f_n = law.normal_force_step::<ONSET>(c.overlap, c.d_n, m_e, self.damp);
+            let f_n = law.normal_force_step::<ONSET>(c.overlap, c.r_e, c.d_n, m_e, self.damp);
             if LEDGER {
-                ledger.add_contact(law, m_e, v_n, 0.0, 0.0, 0.0, 0.0, self.dt);
+                let g = (c.overlap, c.r_e);
+                ledger.add_contact(law, g, m_e, v_n, 0.0, 0.0, 0.0, 0.0, self.dt);
             }
             Some((f_n * c.nx, f_n * c.ny, 0.0))
         }
@@ -180,6 +182,9 @@ pub(super) struct Frame {
     pub(super) overlap: f64,
     /// Overlap / the smaller radius.
     pub(super) ratio: f64,
+    /// Effective radius a_i a_j/(a_i + a_j), cm (a law that does not use it leaves it to the
+    /// compiler to drop).
+    pub(super) r_e: f64,
     /// This step's normal approach v·n̂ dt, cm.
     pub(super) d_n: f64,
     /// This step's slip along ŝ (n̂ turned clockwise by π/2), rolling included, from the
@@ -204,6 +209,7 @@ impl Frame {
             ny: dy * inv_d,
             overlap,
             ratio: overlap / if ai < aj { ai } else { aj },
+            r_e: ai * aj / sum,
             d_n: 0.0,
             d_s: 0.0,
         }
@@ -248,7 +254,8 @@ impl Frame {
         shear: f64,
         damp: f64,
     ) -> (f64, f64, ContactForce) {
-        let c = law.force_step::<ONSET>(self.overlap, self.d_n, self.d_s, m_e, shear, damp);
+        let (ov, r_e) = (self.overlap, self.r_e);
+        let c = law.force_step::<ONSET>(ov, r_e, self.d_n, self.d_s, m_e, shear, damp);
         let (sx, sy) = (self.ny, -self.nx);
         (
             c.f_n * self.nx + c.f_s * sx,

@@ -69,13 +69,14 @@ pub(super) fn plate_rows(
                     // The work at the applied rate, as the pairs' ledger (docs/physics.md §5.1).
                     let w1 = if friction { v.w1[i] * inv_dt } else { 0.0 };
                     let (v_n, slip) = (up * (vy - plate.v), up * v.x1[i] * inv_dt + a * w1);
-                    l.add_contact(law, m, v_n, slip, f_s, old, c.shear, dt);
+                    let g = (a - up * (y - plate.y), a);
+                    l.add_contact(law, g, m, v_n, slip, f_s, old, c.shear, dt);
                     l.plate_work += c.fy * plate.v * dt;
                 }
             }
             None => {
                 if let Some(l) = ledger.as_deref_mut() {
-                    l.friction += law.shear_energy(old);
+                    l.friction += law.shear_energy(0.0, a, old);
                 }
                 job.shear[k] = 0.0;
             }
@@ -94,13 +95,20 @@ impl<L: ContactLaw> Simulation<L> {
     /// One plate's contacts with its candidate list, added to the forces; returns the plate's
     /// total normal force on the particles (dyn, the bottom pressure's numerator). `up` = +1 for
     /// the bottom plate at `plate_y` (cm), −1 for the top; `plate_v` its speed, cm/s.
-    pub(super) fn plate_forces(&mut self, up: f64, plate_y: f64, plate_v: f64) -> f64 {
+    /// `law` is the simulation's, resolved to its concrete type ([`ContactLaw::visit`]).
+    pub(super) fn plate_forces<M: ContactLaw>(
+        &mut self,
+        law: M,
+        up: f64,
+        plate_y: f64,
+        plate_v: f64,
+    ) -> f64 {
         let plate = PlateJob {
             up,
             y: plate_y,
             v: plate_v,
         };
-        let (law, friction, n) = (self.law, self.rotates(), self.p.len());
+        let (friction, n) = (self.rotates(), self.p.len());
         let p = &mut self.p;
         let (list, shear) = if up > 0.0 {
             (&self.nb.bottom, &mut self.nb.bottom_shear)
@@ -110,7 +118,7 @@ impl<L: ContactLaw> Simulation<L> {
         let mut fy = std::mem::take(&mut self.plate_fy);
         fy.clear();
         fy.resize(list.len(), 0.0);
-        let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, &self.law, self.dt);
+        let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, &law, self.dt);
         let mut f = Forces {
             fx: &mut p.fx[..n],
             fy: &mut p.fy[..n],

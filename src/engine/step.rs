@@ -6,9 +6,9 @@ use super::plan::Plan;
 use super::plates::PlateJob;
 use super::pool::busy_pool;
 use super::simd::compiled_for;
-use crate::model::contact::CundallStrack;
 use crate::model::integrate::{correct_block, correct_predict_block, predict_block, Integrator};
-use crate::model::law::ContactLaw;
+use crate::model::law::{ContactLaw, LawVisitor};
+use crate::model::laws::Law;
 use crate::model::state::Particles;
 use crate::model::wall::Plates;
 use std::time::Instant;
@@ -19,12 +19,12 @@ pub use super::profile::Profile;
 
 /// A running simulation: particles, plates, the law, the neighbour tables and the clock.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Simulation<L: ContactLaw = CundallStrack> {
+pub struct Simulation<L: ContactLaw = Law> {
     /// Particle state.
     pub(super) p: Particles,
     /// Plate motion.
     pub(super) plates: Plates,
-    /// Contact law (Cundall–Strack unless another [`ContactLaw`] is named).
+    /// Contact law (one of the registered [`Law`]s unless a concrete [`ContactLaw`] is named).
     pub(super) law: L,
     /// Verlet and contact tables.
     pub(super) nb: Neighbors,
@@ -628,30 +628,38 @@ impl<L: ContactLaw> Simulation<L> {
                 v: vb,
             },
         ];
+        let law = self.law;
+        (self.bottom_force, self.top_force) = law.visit(Forcing { sim: self, plates });
+    }
+
+    /// [`Simulation::forces`] with the law resolved to its concrete type `M`: the pair and
+    /// plate loops monomorphised for it. Returns the plates' vertical forces (bottom, top), dyn.
+    fn forces_with<M: ContactLaw>(&mut self, law: M, plates: [PlateJob; 2]) -> (f64, f64) {
         let with_plates = match (
             self.rotates(),
             self.ledger.is_some(),
-            self.law.onset_correction(),
+            law.onset_correction(),
         ) {
-            (true, false, false) => self.pair_forces::<true, false, false>(plates),
-            (false, false, false) => self.pair_forces::<false, false, false>(plates),
-            (true, true, false) => self.pair_forces::<true, true, false>(plates),
-            (false, true, false) => self.pair_forces::<false, true, false>(plates),
-            (true, false, true) => self.pair_forces::<true, false, true>(plates),
-            (false, false, true) => self.pair_forces::<false, false, true>(plates),
-            (true, true, true) => self.pair_forces::<true, true, true>(plates),
-            (false, true, true) => self.pair_forces::<false, true, true>(plates),
+            (true, false, false) => self.pair_forces::<M, true, false, false>(law, plates),
+            (false, false, false) => self.pair_forces::<M, false, false, false>(law, plates),
+            (true, true, false) => self.pair_forces::<M, true, true, false>(law, plates),
+            (false, true, false) => self.pair_forces::<M, false, true, false>(law, plates),
+            (true, false, true) => self.pair_forces::<M, true, false, true>(law, plates),
+            (false, false, true) => self.pair_forces::<M, false, false, true>(law, plates),
+            (true, true, true) => self.pair_forces::<M, true, true, true>(law, plates),
+            (false, true, true) => self.pair_forces::<M, false, true, true>(law, plates),
         };
         if let Some([bottom, top]) = with_plates {
-            (self.bottom_force, self.top_force) = (bottom, top);
-            return;
+            return (bottom, top);
         }
-        self.bottom_force = self.plate_forces(1.0, yb, vb);
-        self.top_force = if self.nb.top.is_empty() {
+        let [b, t] = plates;
+        let bottom = self.plate_forces(law, 1.0, b.y, b.v);
+        let top = if self.nb.top.is_empty() {
             0.0
         } else {
-            self.plate_forces(-1.0, self.plates.height + yb, vb)
+            self.plate_forces(law, -1.0, t.y, t.v)
         };
+        (bottom, top)
     }
 
     /// Velocity of particle `i`, cm/s.
@@ -662,6 +670,20 @@ impl<L: ContactLaw> Simulation<L> {
     /// Angular velocity of particle `i`, rad/s.
     pub fn spin(&self, i: usize) -> f64 {
         self.p.theta.rate(i, self.dt)
+    }
+}
+
+/// The force evaluation as work for a concrete law ([`ContactLaw::visit`]).
+struct Forcing<'a, L: ContactLaw> {
+    sim: &'a mut Simulation<L>,
+    plates: [PlateJob; 2],
+}
+
+impl<L: ContactLaw> LawVisitor for Forcing<'_, L> {
+    type Output = (f64, f64);
+    #[inline(always)]
+    fn visit<M: ContactLaw>(self, law: &M) -> (f64, f64) {
+        self.sim.forces_with(*law, self.plates)
     }
 }
 

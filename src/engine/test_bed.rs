@@ -40,7 +40,7 @@ pub(super) fn lattice_bed(n: usize, width: f64, seed: u64) -> Simulation {
         height: 1e4,
         drive_start: None,
     };
-    Simulation::new(p, plates, paper_law(), width, 981.0, dt, 0.04)
+    Simulation::new(p, plates, paper_law().into(), width, 981.0, dt, 0.04)
 }
 
 /// [`lattice_bed`] settled for 0.15 s with the plates at rest (the disks land: a fall of the

@@ -25,6 +25,7 @@ pub struct CundallStrack {
 
 pub use crate::model::law::ContactForce;
 use crate::model::law::ContactLaw;
+use crate::model::laws::{Constants, FromConstants};
 
 impl CundallStrack {
     /// Normal force of one contact along n̂ (positive = repulsive), dyn: eq. (fn), with the
@@ -195,10 +196,12 @@ impl ContactLaw for CundallStrack {
         self.gamma_n / dt
     }
 
+    /// The linear law does not use the effective radius.
     #[inline(always)]
     fn normal_force_step<const ONSET: bool>(
         &self,
         overlap: f64,
+        _r_e: f64,
         d_n: f64,
         m_e: f64,
         damp: f64,
@@ -210,6 +213,7 @@ impl ContactLaw for CundallStrack {
     fn force_step<const ONSET: bool>(
         &self,
         overlap: f64,
+        _r_e: f64,
         d_n: f64,
         d_s: f64,
         m_e: f64,
@@ -223,6 +227,7 @@ impl ContactLaw for CundallStrack {
     fn force(
         &self,
         overlap: f64,
+        _r_e: f64,
         v_n: f64,
         slip: f64,
         m_e: f64,
@@ -234,20 +239,20 @@ impl ContactLaw for CundallStrack {
 
     /// ½ k_n δ².
     #[inline(always)]
-    fn normal_energy(&self, overlap: f64) -> f64 {
+    fn normal_energy(&self, overlap: f64, _r_e: f64) -> f64 {
         0.5 * self.k_n * overlap * overlap
     }
 
-    /// ½ k_s δs².
+    /// ½ k_s δs² (whatever the overlap).
     #[inline(always)]
-    fn shear_energy(&self, shear: f64) -> f64 {
+    fn shear_energy(&self, _overlap: f64, _r_e: f64, shear: f64) -> f64 {
         0.5 * self.k_s * shear * shear
     }
 
     /// ½ k_n δ² and ½ k_s (δs²): the shear part squares δs first (as the energy always has), which
     /// may differ from [`ContactLaw::shear_energy`] in the last bit.
     #[inline(always)]
-    fn elastic_energy(&self, overlap: f64, shear: f64) -> (f64, f64) {
+    fn elastic_energy(&self, overlap: f64, _r_e: f64, shear: f64) -> (f64, f64) {
         (
             0.5 * self.k_n * overlap * overlap,
             0.5 * self.k_s * shear.powi(2),
@@ -260,6 +265,8 @@ impl ContactLaw for CundallStrack {
     #[inline(always)]
     fn dissipation(
         &self,
+        _overlap: f64,
+        _r_e: f64,
         m_e: f64,
         v_n: f64,
         slip: f64,
@@ -280,11 +287,25 @@ impl ContactLaw for CundallStrack {
     }
 }
 
+/// The linear law takes the constants as they are.
+impl FromConstants for CundallStrack {
+    fn from_constants(c: &Constants) -> Result<Self, (&'static str, String)> {
+        Ok(CundallStrack {
+            k_n: c.k_n,
+            k_s: c.k_s,
+            gamma_n: c.gamma_n,
+            mu: c.mu,
+            shear_truncation: c.shear_truncation,
+            onset_correction: c.onset_correction,
+        })
+    }
+}
+
 /// `x` limited to [−lim, lim] (lim ≥ 0) by two compare-selects, as x86's minsd/maxsd compute
 /// them: the same value as `x.max(-lim).min(lim)` for every number, without the extra NaN
 /// handling of `f64::max`/`min` (a NaN x stays NaN here; the health check then stops the run).
 #[inline(always)]
-fn clamp(x: f64, lim: f64) -> f64 {
+pub(crate) fn clamp(x: f64, lim: f64) -> f64 {
     let x = if x < -lim { -lim } else { x };
     if x > lim {
         lim
@@ -391,25 +412,27 @@ mod tests {
     #[test]
     fn the_engine_view_is_the_law() {
         let l = law(true);
-        let c = ContactLaw::force_step::<false>(&l, 1e-3, -2e-6, 1e-7, 0.5, 3e-6, l.damp(1e-6));
+        let c =
+            ContactLaw::force_step::<false>(&l, 1e-3, 0.05, -2e-6, 1e-7, 0.5, 3e-6, l.damp(1e-6));
         let d = l.force_step::<false>(1e-3, -2e-6, 1e-7, 0.5, 3e-6, l.gamma_n / 1e-6);
         assert_eq!(c, d);
         assert!(l.has_friction() && !law(false).onset_correction());
         let h = 1e-7;
         for x in [1e-4, 1e-3, 5e-3] {
-            let f_n = ContactLaw::normal_force_step::<false>(&l, x, 0.0, 1.0, 0.0);
-            let de = (l.normal_energy(x + h) - l.normal_energy(x - h)) / (2.0 * h);
+            let f_n = ContactLaw::normal_force_step::<false>(&l, x, 0.05, 0.0, 1.0, 0.0);
+            let de = (l.normal_energy(x + h, 0.05) - l.normal_energy(x - h, 0.05)) / (2.0 * h);
             assert!((f_n - de).abs() < 1e-6 * f_n, "normal {x}: {f_n} vs {de}");
-            let f_s = ContactLaw::force_step::<false>(&l, 1.0, 0.0, 0.0, 1.0, x, 0.0).f_s;
-            let de = (l.shear_energy(x + h) - l.shear_energy(x - h)) / (2.0 * h);
+            let f_s = ContactLaw::force_step::<false>(&l, 1.0, 0.05, 0.0, 0.0, 1.0, x, 0.0).f_s;
+            let de =
+                (l.shear_energy(1.0, 0.05, x + h) - l.shear_energy(1.0, 0.05, x - h)) / (2.0 * h);
             assert!((f_s + de).abs() < 1e-6 * de, "shear {x}: {f_s} vs {de}");
         }
-        let (n, s) = l.elastic_energy(1e-3, 2e-4);
-        assert_eq!(n, l.normal_energy(1e-3));
-        assert!((s - l.shear_energy(2e-4)).abs() <= 1e-15 * s);
+        let (n, s) = l.elastic_energy(1e-3, 0.05, 2e-4);
+        assert_eq!(n, l.normal_energy(1e-3, 0.05));
+        assert!((s - l.shear_energy(1e-3, 0.05, 2e-4)).abs() <= 1e-15 * s);
         // Sticking with no slip and no approach: nothing dissipated.
         assert_eq!(
-            l.dissipation(0.5, 0.0, 0.0, -1.0, 1e-5, 1e-5, 1e-6),
+            l.dissipation(1e-3, 0.05, 0.5, 0.0, 0.0, -1.0, 1e-5, 1e-5, 1e-6),
             (0.0, 0.0)
         );
     }

@@ -4,9 +4,14 @@
 //! A law is one file in `src/model/` with its type and an `impl ContactLaw` (as
 //! [`CundallStrack`](crate::model::contact::CundallStrack) in `contact.rs`).
 //!
-//! The caller reduces one contact's geometry to an overlap, this step's normal approach and
-//! slip, an effective mass and the shear history carried from the previous step (plates: a_j =
-//! 0, m_e = m_i). CGS units: forces in dyn, lengths in cm, energies in erg, times in s.
+//! The caller reduces one contact's geometry to an overlap, an effective radius, this step's
+//! normal approach and slip, an effective mass and the shear history carried from the previous
+//! step (plates: R_e = a_i, m_e = m_i). CGS units: forces in dyn, lengths in cm, energies in
+//! erg, times in s.
+//!
+//! The run layer holds a [`Law`](crate::model::laws::Law), the enum of the registered laws
+//! (`src/model/laws.rs`); the engine resolves it once per force evaluation
+//! ([`ContactLaw::visit`]) and runs its loops monomorphised for the law inside.
 
 use crate::model::contact::Collision;
 
@@ -45,9 +50,11 @@ pub trait ContactLaw: Copy + Send + Sync {
     /// Normal force of one contact along n̂ (positive = repulsive), dyn, from the overlap (cm),
     /// this step's normal approach `d_n` = v_n dt (cm), the effective mass `m_e` (g) and `damp`
     /// ([`ContactLaw::damp`]): the frictionless loops' law.
+    /// `r_e` is the effective radius a_i a_j/(a_i + a_j) (a_i for a plate), cm.
     fn normal_force_step<const ONSET: bool>(
         &self,
         overlap: f64,
+        r_e: f64,
         d_n: f64,
         m_e: f64,
         damp: f64,
@@ -55,10 +62,13 @@ pub trait ContactLaw: Copy + Send + Sync {
 
     /// Forces of one contact and its new shear history, from the overlap (cm), this step's
     /// normal approach `d_n` = v_n dt and slip `d_s` = (ds/dt) dt (cm), the effective mass `m_e`
-    /// (g), the history `shear` carried from the last step and `damp` ([`ContactLaw::damp`]).
+    /// (g), the history `shear` carried from the last step and `damp` ([`ContactLaw::damp`]);
+    /// `r_e` the effective radius (cm).
+    #[allow(clippy::too_many_arguments)]
     fn force_step<const ONSET: bool>(
         &self,
         overlap: f64,
+        r_e: f64,
         d_n: f64,
         d_s: f64,
         m_e: f64,
@@ -69,9 +79,11 @@ pub trait ContactLaw: Copy + Send + Sync {
     /// [`ContactLaw::force_step`] from rates: `v_n` = v·n̂ and `slip` = ds/dt (cm/s), the step
     /// `dt` (s), the variant taken from [`ContactLaw::onset_correction`] at run time (the plate
     /// law's form).
+    #[allow(clippy::too_many_arguments)]
     fn force(
         &self,
         overlap: f64,
+        r_e: f64,
         v_n: f64,
         slip: f64,
         m_e: f64,
@@ -79,29 +91,35 @@ pub trait ContactLaw: Copy + Send + Sync {
         dt: f64,
     ) -> ContactForce;
 
-    /// Elastic energy of the normal spring at `overlap` (cm), erg.
-    fn normal_energy(&self, overlap: f64) -> f64;
+    /// Elastic energy of the normal spring at `overlap` with effective radius `r_e` (cm), erg.
+    fn normal_energy(&self, overlap: f64, r_e: f64) -> f64;
 
-    /// Elastic energy held by the shear history `shear` (cm), erg: what is dissipated when the
-    /// contact opens and the history is forgotten.
-    fn shear_energy(&self, shear: f64) -> f64;
+    /// Elastic energy held by the shear history `shear` at `overlap`, effective radius `r_e`
+    /// (cm), erg: what is dissipated when the contact opens and the history is forgotten (the
+    /// engine then passes the overlap 0).
+    fn shear_energy(&self, overlap: f64, r_e: f64, shear: f64) -> f64;
 
     /// Elastic energy of a contact between two particles at `overlap` with the history `shear`
     /// (cm), erg, as (normal spring, shear spring): the terms the engine's `Simulation::energy`
     /// adds, in that order. By default [`ContactLaw::normal_energy`] and
     /// [`ContactLaw::shear_energy`].
-    fn elastic_energy(&self, overlap: f64, shear: f64) -> (f64, f64) {
-        (self.normal_energy(overlap), self.shear_energy(shear))
+    fn elastic_energy(&self, overlap: f64, r_e: f64, shear: f64) -> (f64, f64) {
+        (
+            self.normal_energy(overlap, r_e),
+            self.shear_energy(overlap, r_e, shear),
+        )
     }
 
     /// Energy dissipated by one contact in one step of `dt` (s), erg, as (normal damping,
-    /// friction): from the effective mass `m_e` (g), the normal rate `v_n` and slip rate `slip`
+    /// friction): from the overlap and effective radius (cm), the effective mass `m_e` (g), the normal rate `v_n` and slip rate `slip`
     /// (cm/s), the shear force `f_s` (dyn) and the history before (`shear_old`) and after
     /// (`shear_new`) the step (cm). Friction is the work of the shear force on the slip minus
     /// the change of the energy the history holds.
     #[allow(clippy::too_many_arguments)]
     fn dissipation(
         &self,
+        overlap: f64,
+        r_e: f64,
         m_e: f64,
         v_n: f64,
         slip: f64,
@@ -111,8 +129,45 @@ pub trait ContactLaw: Copy + Send + Sync {
         dt: f64,
     ) -> (f64, f64);
 
-    /// The analytic head-on collision of effective mass `m_e` (g), when the law has one.
+    /// The analytic head-on collision of effective mass `m_e` (g), when the law has one that
+    /// does not depend on the impact speed.
     fn collision(&self, _m_e: f64) -> Option<Collision> {
         None
     }
+
+    /// The head-on collision of effective mass `m_e` (g) and radius `r_e` (cm) at the impact
+    /// speed `v` (cm/s): contact time and restitution (the linear law's do not depend on v or
+    /// r_e: [`ContactLaw::collision`]).
+    fn impact(&self, m_e: f64, _r_e: f64, _v: f64) -> Collision {
+        self.collision(m_e)
+            .expect("a law without a speed-independent collision implements `impact`")
+    }
+
+    /// The time the stability limits are in units of ([`ContactLaw::impact`] at the speed `v`,
+    /// cm/s), s: the contact time of a linear spring as stiff as the law's stiffest moment of
+    /// that collision. For the linear law its own contact time (π/ω₀ when overdamped).
+    fn stability_time(&self, m_e: f64, r_e: f64, v: f64) -> f64 {
+        let c = self.impact(m_e, r_e, v);
+        if c.contact_time.is_finite() {
+            c.contact_time
+        } else {
+            std::f64::consts::PI / c.omega0
+        }
+    }
+
+    /// Call `v` with the concrete law: the law itself, or for the enum of registered laws
+    /// ([`Law`](crate::model::laws::Law)) the one it holds. The engine calls it once per force
+    /// evaluation, so that its loops run monomorphised for the concrete law.
+    #[inline(always)]
+    fn visit<V: LawVisitor>(&self, v: V) -> V::Output {
+        v.visit(self)
+    }
+}
+
+/// Work to be done with a concrete law ([`ContactLaw::visit`]): a generic closure.
+pub trait LawVisitor {
+    /// What the work returns.
+    type Output;
+    /// Do the work with `law`.
+    fn visit<M: ContactLaw>(self, law: &M) -> Self::Output;
 }

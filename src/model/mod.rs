@@ -2,8 +2,10 @@
 //! particles, no files and no configuration text. Every layer above may use it; it uses none.
 
 pub mod contact;
+pub mod hertz;
 pub mod integrate;
 pub mod law;
+pub mod laws;
 pub mod rng;
 pub mod state;
 pub mod wall;

@@ -82,7 +82,8 @@ pub fn plate_contact(
     // n̂ = (0, up); ŝ = n̂ turned clockwise = (up, 0); the plate has no horizontal motion.
     let v_n = up * (vy - plate_v);
     let slip = up * vx + a * omega;
-    let ContactForce { f_n, f_s, shear } = law.force(overlap, v_n, slip, m, shear, dt);
+    // The plate is a disk of infinite radius: R_e = a.
+    let ContactForce { f_n, f_s, shear } = law.force(overlap, a, v_n, slip, m, shear, dt);
     Some(PlateForce {
         fx: up * f_s,
         fy: up * f_n,

@@ -58,7 +58,7 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 /// Hashed, by name and IEEE-754 bits of the validated value (so `1` and `1.0`, a comment, the
 /// key order, a default written out, or a value moved between the file and `--set` do not
 /// matter): every `particles.*` (`count`, `density`, `radius.mean`, `radius.std`, `radius.min`,
-/// `radius.max`), every `contact.*` (`k_n`, `k_s`, `gamma_n`, `mu`, `shear_truncation`,
+/// `radius.max`), every `contact.*` (`law`, `k_n`, `k_s`, `gamma_n`, `mu`, `shear_truncation`,
 /// `onset_correction`), every `box.*` (`width`, `height`, `gravity`), every `drive.*`
 /// (`amplitude`, `frequency`), `run.dt`, `run.seed`, `run.relax_steps`, `run.warmup_cycles`,
 /// `run.measure_cycles`, `run.samples_per_cycle`, `run.skin`, `run.integrator`,
@@ -89,6 +89,7 @@ pub fn scene_fingerprint(scene: &Scene) -> u64 {
     let Scene {
         particles,
         contact,
+        law,
         geometry,
         drive,
         run,
@@ -210,6 +211,12 @@ pub fn scene_fingerprint(scene: &Scene) -> u64 {
     });
     e.bytes(b"output.y_max");
     e.opt_f64(*y_max);
+    // The default law adds nothing, so that checkpoints written before `contact.law` existed
+    // still resume.
+    if !matches!(law, crate::model::laws::Law::CundallStrack(_)) {
+        e.bytes(b"contact.law");
+        e.bytes(law.name().as_bytes());
+    }
     if let Some(state) = initial {
         e.bytes(b"particles.initial");
         for bits in state.bits() {
@@ -781,6 +788,7 @@ mod tests {
             ("particles.radius.min", "0.051", true),
             ("particles.radius.max", "0.151", true),
             ("particles.initial", "(below)", true),
+            ("contact.law", "\"hertz-mindlin\"", true),
             ("contact.k_n", "1.1e5", true),
             ("contact.k_s", "0.9e5", true),
             ("contact.gamma_n", "201", true),

@@ -5,8 +5,8 @@
 
 use crate::engine::neighbor::min_image;
 use crate::engine::step::Simulation;
-use crate::model::contact::CundallStrack;
 use crate::model::integrate::Integrator;
+use crate::model::laws::Law;
 use crate::model::state::Particles;
 use crate::model::wall::Plates;
 
@@ -74,7 +74,7 @@ pub struct Experiment {
 
 impl Experiment {
     /// The disks `bodies` in the box of `setup`, under `law`.
-    pub fn new(law: CundallStrack, bodies: &[Body], setup: Setup) -> Experiment {
+    pub fn new(law: impl Into<Law>, bodies: &[Body], setup: Setup) -> Experiment {
         let dt = setup.dt;
         let field = |f: fn(&Body) -> f64| bodies.iter().map(f).collect::<Vec<f64>>();
         let (a, x, y) = (field(|b| b.radius), field(|b| b.x), field(|b| b.y));
@@ -88,7 +88,7 @@ impl Experiment {
             height: setup.plate_gap,
             drive_start: None,
         };
-        let mut sim = Simulation::new(p, plates, law, setup.width, setup.gravity, dt, SKIN);
+        let mut sim = Simulation::new(p, plates, law.into(), setup.width, setup.gravity, dt, SKIN);
         sim.set_integrator(setup.integrator);
         Experiment { sim }
     }

@@ -3,6 +3,7 @@
 
 use crate::engine::step::{Simulation, Trouble, TroubleKind};
 use crate::model::contact::Collision;
+use crate::model::law::ContactLaw;
 use crate::model::rng::Rng;
 use crate::model::state::Particles;
 use crate::model::wall::Plates;
@@ -250,7 +251,7 @@ pub fn assemble(scene: &Scene, p: Particles) -> Simulation {
     let mut sim = Simulation::new(
         p,
         plates(scene),
-        scene.contact,
+        scene.law,
         scene.geometry.width,
         scene.geometry.gravity,
         scene.run.dt,
@@ -826,10 +827,13 @@ pub struct Derived {
     pub gamma: f64,
     /// Plate velocity amplitude v_w = 2π A f, cm/s.
     pub v_w: f64,
-    /// Particle–particle collision of two mean disks.
+    /// Particle–particle collision of two mean disks (at [`Derived::impact_speed`]).
     pub pp: Collision,
-    /// Particle–plate collision of a mean disk.
+    /// Particle–plate collision of a mean disk (at [`Derived::impact_speed`]).
     pub pw: Collision,
+    /// The speed the collisions are evaluated at, cm/s ([`Scene::impact_speed`]; the linear
+    /// law's do not depend on it).
+    pub impact_speed: f64,
     /// Steps per contact t_c/dt of two mean disks.
     pub steps_per_contact: f64,
     /// Steps per contact t_c/dt of the two smallest disks the seed draws (the worst resolved).
@@ -851,12 +855,16 @@ pub fn derive(scene: &Scene) -> Derived {
     let radii = draw_radii(&mut rng, r, scene.particles.count);
     let seeded_mass: f64 = radii.iter().map(|a| rho * pi * a * a).sum();
     let mean_mass = seeded_mass / scene.particles.count as f64;
-    let law = scene.contact;
-    let pp = Collision::of(&law, mean_mass / 2.0);
-    let pw = Collision::of(&law, mean_mass);
+    // The mean disk's radius: √⟨a²⟩ of the drawn radii (its mass is the mean mass).
+    let a_mean = (mean_mass / (rho * pi)).sqrt();
+    let (law, v) = (scene.law, scene.impact_speed());
+    let pp = law.impact(mean_mass / 2.0, a_mean / 2.0, v);
+    let pw = law.impact(mean_mass, a_mean, v);
     let steps_per_contact = pp.contact_time.min(pw.contact_time) / scene.run.dt;
     let a_min = radii.iter().cloned().fold(f64::INFINITY, f64::min);
-    let contact_time_min = Collision::of(&law, 0.5 * rho * pi * a_min * a_min).contact_time;
+    let contact_time_min = law
+        .impact(0.5 * rho * pi * a_min * a_min, a_min / 2.0, v)
+        .contact_time;
     let steps_per_contact_min = contact_time_min / scene.run.dt;
     let steps_per_cycle = 1.0 / (scene.drive.frequency * scene.run.dt);
     let total_steps = scene.run.relax_steps
@@ -913,6 +921,7 @@ pub fn derive(scene: &Scene) -> Derived {
         v_w,
         pp,
         pw,
+        impact_speed: scene.impact_speed(),
         steps_per_contact,
         steps_per_contact_min,
         contact_time_min,

@@ -26,6 +26,7 @@ pub use super::sections::{
 /// contact of three, a disk pressed between the plate and another).
 pub const AUTO_STABILITY_MARGIN: f64 = 0.5;
 use crate::model::contact::CundallStrack;
+use crate::model::laws::Law;
 
 /// Where a key's value came from, for error messages.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -123,6 +124,7 @@ const SCHEMA: &[(&str, Kind, Option<&str>)] = &[
     ("particles.radius.min", Kind::Float, None),
     ("particles.radius.max", Kind::Float, None),
     ("particles.initial", Kind::Str, Some("\"\"")),
+    ("contact.law", Kind::Str, Some("\"cundall-strack\"")),
     ("contact.k_n", Kind::Float, None),
     ("contact.k_s", Kind::Float, None),
     ("contact.gamma_n", Kind::Float, None),
@@ -741,6 +743,7 @@ struct RawRadius {
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawContact {
+    law: Option<String>,
     k_n: Option<f64>,
     k_s: Option<f64>,
     gamma_n: Option<f64>,
@@ -929,6 +932,28 @@ impl Scene {
         Scene::from_toml(&text, origin, sets)
     }
 
+    /// The scene's typical impact speed, cm/s ([`crate::scene::preflight::impact_speed`]): where
+    /// `check` evaluates a law whose collisions depend on the speed.
+    pub fn impact_speed(&self) -> f64 {
+        crate::scene::preflight::impact_speed(
+            self.drive.amplitude,
+            self.drive.frequency,
+            self.geometry.gravity,
+            self.particles.radius.mean,
+        )
+    }
+
+    /// The largest stable step of the scene's law and integrator ([`DtLimit`]).
+    pub fn dt_limit(&self) -> DtLimit {
+        DtLimit::of(
+            self.particles.density,
+            &self.particles.radius,
+            &self.law,
+            self.run.integrator,
+            self.impact_speed(),
+        )
+    }
+
     /// Validate TOML text (with `--set` overrides) into a scene. `origin` names the text in errors.
     /// A `particles.initial` file is read from the path as given (relative: to the current
     /// directory).
@@ -1020,6 +1045,23 @@ impl Scene {
             shear_truncation: c.given("contact.shear_truncation", k.shear_truncation)?,
             onset_correction: c.given("contact.onset_correction", k.onset_correction)?,
         };
+        let constants = crate::model::laws::Constants {
+            k_n: contact.k_n,
+            k_s: contact.k_s,
+            gamma_n: contact.gamma_n,
+            mu: contact.mu,
+            shear_truncation: contact.shear_truncation,
+            onset_correction: contact.onset_correction,
+        };
+        let law_name = c.string("contact.law", k.law)?;
+        let law = match Law::named(&law_name, &constants) {
+            Ok(Some(law)) => law,
+            Ok(None) => {
+                let names: Vec<String> = Law::NAMES.iter().map(|n| format!("\"{n}\"")).collect();
+                return Err(c.bad("contact.law", format!("expected {}", names.join(" or "))));
+            }
+            Err((key, reason)) => return Err(c.bad(key, reason)),
+        };
         let b = raw.geometry;
         let geometry = BoxGeom {
             width: c.positive("box.width", b.width)?,
@@ -1030,6 +1072,12 @@ impl Scene {
             amplitude: c.non_negative("drive.amplitude", raw.drive.amplitude)?,
             frequency: c.positive("drive.frequency", raw.drive.frequency)?,
         };
+        let impact = crate::scene::preflight::impact_speed(
+            drive.amplitude,
+            drive.frequency,
+            geometry.gravity,
+            radius.mean,
+        );
         let u = raw.run;
         let tolerance = c.positive("run.tolerance", u.tolerance)?;
         if tolerance >= 0.5 {
@@ -1063,10 +1111,20 @@ impl Scene {
             checkpoint_every: c.int("run.checkpoint_every", u.checkpoint_every, 0, 1 << 30)?,
             checkpoint_minutes: c.positive("run.checkpoint_minutes", u.checkpoint_minutes)?,
         };
+        if run.dt_rule == DtRule::Auto && !matches!(law, Law::CundallStrack(_)) {
+            return Err(c.bad(
+                "run.dt",
+                format!(
+                    "\"auto\" chooses the step of the cundall-strack law only; give run.dt in s \
+                     for contact.law = \"{}\" (grainbox check prints its contact time)",
+                    law.name()
+                ),
+            ));
+        }
         if run.dt_rule == DtRule::Auto {
             // Until the step is chosen (study::timestep), the checks below see the most it can
             // be: the chosen step never exceeds half the stability limit.
-            let limit = DtLimit::of(density, &radius, &contact, run.integrator);
+            let limit = DtLimit::of(density, &radius, &law, run.integrator, impact);
             if limit.dt_max.is_nan() {
                 return Err(c.bad("run.dt", limit.refusal(f64::NAN)));
             }
@@ -1211,7 +1269,7 @@ impl Scene {
             ));
         }
 
-        let limit = DtLimit::of(density, &radius, &contact, run.integrator);
+        let limit = DtLimit::of(density, &radius, &law, run.integrator, impact);
         if !ran && (limit.dt_max.is_nan() || run.dt > limit.dt_max) {
             return Err(c.bad("run.dt", limit.refusal(run.dt)));
         }
@@ -1246,6 +1304,7 @@ impl Scene {
                 initial,
             },
             contact,
+            law,
             geometry,
             drive,
             run,

@@ -4,8 +4,9 @@
 //! scene on these; `grainbox check` prints them.
 
 use super::sections::{OutputParams, RadiusDist, RunParams};
-use crate::model::contact::CundallStrack;
 use crate::model::integrate::Integrator;
+use crate::model::law::ContactLaw;
+use crate::model::laws::Law;
 
 /// Area fraction of the loose insertion band (random sequential insertion jams near 0.55).
 pub const INSERTION_PACKING: f64 = 0.3;
@@ -296,8 +297,10 @@ pub const MAX_STEPS: f64 = 9_007_199_254_740_992.0;
 
 /// The largest time step a scene accepts: the documented stability limit ([`GEAR5_STABLE_DT`],
 /// [`VERLET_STABLE_DT`]) times the contact time of the stiffest contact it can hold, two disks of
-/// the smallest radius the insertion can draw ([`RadiusDist::smallest`]; m_e = m/2, t_c from
-/// [`crate::model::contact::Collision::of`] as in `protocol::derive`; π/ω₀ if overdamped).
+/// the smallest radius the insertion can draw ([`RadiusDist::smallest`]; m_e = m/2, R_e = a/2,
+/// t_c from [`ContactLaw::stability_time`]: for the linear law its contact time as in
+/// `protocol::derive`, π/ω₀ if overdamped; for a law whose stiffness grows with the impact, at
+/// [`LARGEST_IMPACT`] × the scene's [`impact_speed`]).
 ///
 /// Steps above it are refused as unstable. Steps below it are not proven stable: the limit falls
 /// without damping (Gear-5: 0.180 t_c) and with strong damping, and the engine's health check
@@ -318,22 +321,18 @@ pub struct DtLimit {
 
 impl DtLimit {
     /// The limit for disks of areal density `density` (g/cm²) drawn from `radius` under the
-    /// contact law `contact`, integrated with `integrator`.
+    /// contact law `law`, integrated with `integrator`, in a scene of impact speed `impact`
+    /// (cm/s, [`impact_speed`]).
     pub fn of(
         density: f64,
         radius: &RadiusDist,
-        contact: &CundallStrack,
+        law: &Law,
         integrator: Integrator,
+        impact: f64,
     ) -> DtLimit {
-        use crate::model::contact::Collision;
         let a = radius.smallest();
         let m = density * std::f64::consts::PI * a * a;
-        let c = Collision::of(contact, 0.5 * m);
-        let contact_time = if c.contact_time.is_finite() {
-            c.contact_time
-        } else {
-            std::f64::consts::PI / c.omega0
-        };
+        let contact_time = law.stability_time(0.5 * m, 0.5 * a, LARGEST_IMPACT * impact);
         let ratio = match integrator {
             Integrator::Gear5 => GEAR5_STABLE_DT,
             Integrator::VelocityVerlet => VERLET_STABLE_DT,
@@ -363,6 +362,23 @@ impl DtLimit {
             dt / self.dt_max
         )
     }
+}
+
+/// The largest impact speed a scene is made stable for, in units of its impact speed
+/// ([`impact_speed`]): the engine's runaway bound is a disk thrown at 10× the plate's speed.
+pub const LARGEST_IMPACT: f64 = 10.0;
+
+/// A scene's typical impact speed, cm/s: the plate's speed amplitude v_w = 2π A f, or without a
+/// drive the speed of a disk of `mean_radius` (cm) falling one diameter, √(4 g a) (the
+/// settling bed's). At least 1 cm/s. What `check` evaluates a speed-dependent law at.
+pub fn impact_speed(amplitude: f64, frequency: f64, gravity: f64, mean_radius: f64) -> f64 {
+    let v_w = std::f64::consts::TAU * amplitude * frequency;
+    let v = if v_w > 0.0 {
+        v_w
+    } else {
+        (4.0 * gravity * mean_radius).sqrt()
+    };
+    v.max(1.0)
 }
 
 /// Standard normal CDF, |error| < 1.5e-7 (Abramowitz & Stegun 7.1.26 on erf).

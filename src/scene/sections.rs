@@ -5,6 +5,7 @@
 use std::path::PathBuf;
 
 use crate::model::contact::CundallStrack;
+use crate::model::laws::Law;
 
 /// Truncated Gaussian radius distribution, cm.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -196,8 +197,11 @@ pub struct TheoryParams {
 pub struct Scene {
     /// Particle population.
     pub particles: Particles,
-    /// Contact law constants.
+    /// Contact law constants as given (`[contact]`; the linear law's record, whatever
+    /// `contact.law` is: its units are the law's, see [`Scene::law`]).
     pub contact: CundallStrack,
+    /// The contact law the engine runs (`contact.law` with the constants of `contact`).
+    pub law: Law,
     /// Box geometry and gravity.
     pub geometry: BoxGeom,
     /// Plate drive.

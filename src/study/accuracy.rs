@@ -1067,7 +1067,13 @@ mod tests {
         let a = s.particles.radius.smallest();
         let m = s.particles.density * std::f64::consts::PI * a * a;
         for integ in [Integrator::Gear5, Integrator::VelocityVerlet] {
-            let lim = DtLimit::of(s.particles.density, &s.particles.radius, &s.contact, integ);
+            let lim = DtLimit::of(
+                s.particles.density,
+                &s.particles.radius,
+                &s.law,
+                integ,
+                s.impact_speed(),
+            );
             assert!(
                 resting_contact_bounded(&law, m, Partner::Disk, 0.9 * lim.dt_max, integ),
                 "{integ:?} unstable below the limit"

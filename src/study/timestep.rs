@@ -21,7 +21,6 @@ use std::sync::Mutex;
 use crate::model::contact::{Collision, CundallStrack};
 use crate::model::integrate::Integrator;
 use crate::scene::config::{DtRule, Scene, AUTO_STABILITY_MARGIN};
-use crate::scene::preflight::DtLimit;
 use crate::study::accuracy::{self, Disk, Partner};
 
 /// The step taken is this fraction of the largest step that met every tolerance: the phases
@@ -183,12 +182,7 @@ fn three_digits_down(x: f64) -> f64 {
 
 /// The step for `scene` at its `run.tolerance`, whatever its `run.dt` (what `check` prints).
 pub fn choose(scene: &Scene) -> Choice {
-    let limit = DtLimit::of(
-        scene.particles.density,
-        &scene.particles.radius,
-        &scene.contact,
-        scene.run.integrator,
-    );
+    let limit = scene.dt_limit();
     choose_for(
         &scene.contact,
         scene.run.integrator,
