@@ -8,36 +8,68 @@
 //! Settling 10⁵ disks from scratch would take minutes, so the N = 1,000 bed is settled once
 //! (10⁵ steps with fixed plates, as the protocol does) and tiled side by side: the box is
 //! periodic in x, so the copies join seamlessly into a settled bed of any multiple of W.
+//!
+//! Per law (`law_alone`, `pair_loop`): the paper's linear law (`cundall-strack`) against the
+//! Hertzian one of configs/lee_hertz.toml (`hertz-mindlin`), both in contacts per second, so a
+//! law's cost can be read apart from the loop's. Each law's beds are settled under that law
+//! (the same insertion, seed and protocol; the Hertzian constants give about the linear law's
+//! overlaps, not the same ones), so each bed is at rest under the law it is measured with.
+//! `RAYON_NUM_THREADS=1 cargo bench --bench kernels -- 'law_alone|pair_loop'` runs only these
+//! (the linear beds of `settled_bed` are still built: they are the linear law's beds here).
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use criterion::measurement::WallTime;
+use criterion::{
+    criterion_group, criterion_main, BenchmarkGroup, BenchmarkId, Criterion, Throughput,
+};
+use grainbox::engine::neighbor::min_image;
 use grainbox::engine::step::Simulation;
 use grainbox::model::contact::CundallStrack;
+use grainbox::model::law::{ContactForce, ContactLaw, LawVisitor};
 use grainbox::model::state::Particles;
 use grainbox::run::protocol;
+use grainbox::scene::config::Scene;
 use std::hint::black_box;
 use std::sync::OnceLock;
 
 const SIZES: [usize; 4] = [100, 1_000, 10_000, 100_000];
 
 mod common;
-use common::paper_scene;
+use common::{hertz_scene, paper_scene};
 
-fn settled(n: usize) -> Simulation {
-    let mut sim = protocol::build(&paper_scene(n)).expect("insertion");
+/// The laws compared (`law_alone`, `pair_loop`), each with the scene of `n` disks that carries
+/// its constants: the paper's linear law (index 0, the beds of `settled_bed`) and the Hertzian
+/// law of configs/lee_hertz.toml (index 1).
+const LAWS: [fn(usize) -> Scene; 2] = [paper_scene, hertz_scene];
+
+/// [`LAWS`]' index of the paper's linear law.
+const LINEAR: usize = 0;
+
+fn settled(scene: &Scene) -> Simulation {
+    let mut sim = protocol::build(scene).expect("insertion");
     for _ in 0..100_000 {
         sim.step();
     }
     sim
 }
 
-/// A settled bed of `n` disks: N = 100 settled directly, larger N tiled from the N = 1,000 bed.
-fn bed(n: usize) -> Simulation {
-    static SMALL: OnceLock<Simulation> = OnceLock::new();
-    static BASE: OnceLock<Simulation> = OnceLock::new();
+/// A settled bed of `n` disks (one of [`SIZES`]) under law `law` ([`LAWS`]): N = 100 settled
+/// directly, larger N tiled from the N = 1,000 bed. Built once per law and size (a bed of 10⁵
+/// disks takes ≈ 2,000 steps of 8 ms to knit), handed out as copies.
+fn bed(law: usize, n: usize) -> Simulation {
+    static BEDS: [[OnceLock<Simulation>; SIZES.len()]; LAWS.len()] =
+        [const { [const { OnceLock::new() }; SIZES.len()] }; LAWS.len()];
+    let size = SIZES.iter().position(|&s| s == n).expect("a bench size");
+    BEDS[law][size].get_or_init(|| build_bed(law, n)).clone()
+}
+
+/// [`bed`], built.
+fn build_bed(law: usize, n: usize) -> Simulation {
+    static SMALL: [OnceLock<Simulation>; LAWS.len()] = [const { OnceLock::new() }; LAWS.len()];
+    static BASE: [OnceLock<Simulation>; LAWS.len()] = [const { OnceLock::new() }; LAWS.len()];
     if n == 100 {
-        return SMALL.get_or_init(|| settled(100)).clone();
+        return SMALL[law].get_or_init(|| settled(&LAWS[law](100))).clone();
     }
-    let base = BASE.get_or_init(|| settled(1_000));
+    let base = BASE[law].get_or_init(|| settled(&LAWS[law](1_000)));
     let copies = n / 1_000;
     let w = base.width();
     let p = base.particles();
@@ -104,6 +136,140 @@ fn contact_law(c: &mut Criterion) {
     g.finish();
 }
 
+/// 1,024 contacts for the law alone, as (overlap δ, R_e, d_n = v_n dt, d_s = (ds/dt) dt, m_e,
+/// carried δs): δ log-spread over 10⁻⁵–10⁻³ cm (a settled 20-layer bed's top to its bottom, and
+/// impacts), R_e = 0.025–0.075 cm and m_e = 0.8–2.4 mg (the radii 0.05–0.15 cm of the paper's
+/// distribution), v_n = ±3 cm/s and slip ±1 cm/s (the bed's shaken grains; dt = 5 µs), the
+/// history up to 1.25 μδ either way, so that ≈ 1 in 5 contacts slides (for either law the
+/// Coulomb limit of δs is ≈ μδ at k_s = k_n). The variables are shuffled against each other (one
+/// stride each), so neighbouring contacts differ as in a table; both laws are branch-free.
+fn law_inputs(dt: f64) -> Vec<[f64; 6]> {
+    let u = |k: usize, stride: usize| ((k * stride) % 1024) as f64 / 1023.0;
+    (0..1024)
+        .map(|k| {
+            let overlap = 1e-5 * 100f64.powf(u(k, 1));
+            [
+                overlap,
+                0.025 + 0.05 * u(k, 389),
+                (-3.0 + 6.0 * u(k, 97)) * dt,
+                (-1.0 + 2.0 * u(k, 613)) * dt,
+                8e-4 + 1.6e-3 * u(k, 211),
+                0.25 * overlap * (2.0 * u(k, 851) - 1.0),
+            ]
+        })
+        .collect()
+}
+
+/// The law alone, monomorphised for it as the engine's loops are after
+/// [`ContactLaw::visit`]: [`ContactLaw::force_step`] (the pair loop's entry, `damp` computed once)
+/// over [`law_inputs`], each result stored (not summed: a sum would chain the contacts on the
+/// adder's latency and time that instead).
+struct LawAlone<'a, 'g> {
+    group: &'a mut BenchmarkGroup<'g, WallTime>,
+    name: &'static str,
+    dt: f64,
+}
+
+impl LawVisitor for LawAlone<'_, '_> {
+    type Output = ();
+    fn visit<M: ContactLaw>(self, law: &M) {
+        let law = *law;
+        let inputs = law_inputs(self.dt);
+        let mut out = vec![
+            ContactForce {
+                f_n: 0.0,
+                f_s: 0.0,
+                shear: 0.0,
+            };
+            inputs.len()
+        ];
+        let damp = law.damp(self.dt);
+        assert!(!law.onset_correction(), "the bench runs the plain variant");
+        self.group
+            .throughput(Throughput::Elements(inputs.len() as u64));
+        self.group
+            .bench_function(BenchmarkId::from_parameter(self.name), |b| {
+                b.iter(|| {
+                    for (o, &[ov, r_e, d_n, d_s, m_e, shear]) in
+                        out.iter_mut().zip(black_box(&inputs))
+                    {
+                        *o = law.force_step::<false>(ov, r_e, d_n, d_s, m_e, shear, damp);
+                    }
+                    black_box(&mut out);
+                })
+            });
+    }
+}
+
+/// Each law alone ([`LawAlone`]), in contacts per second: `law_alone/<contact.law>`.
+fn law_alone(c: &mut Criterion) {
+    let mut g = c.benchmark_group("law_alone");
+    for scene in LAWS.map(|s| s(100)) {
+        scene.law.visit(LawAlone {
+            group: &mut g,
+            name: scene.law.name(),
+            dt: scene.run.dt,
+        });
+    }
+    g.finish();
+}
+
+/// Disk pairs touching at the current positions (overlap > 0; the plates' contacts are not
+/// counted): the contacts the pair loop computes a force for. Every one is in the Verlet table.
+fn touching_pairs(sim: &Simulation) -> usize {
+    let (nb, p, w) = (sim.neighbors(), sim.particles(), sim.width());
+    let (start, nbr) = (nb.start(), nb.nbr());
+    let mut touching = 0;
+    for i in 0..p.len() {
+        for &j in &nbr[start[i] as usize..start[i + 1] as usize] {
+            let j = j as usize;
+            let dx = min_image(p.x.value(i) - p.x.value(j), w);
+            let dy = p.y.value(i) - p.y.value(j);
+            let reach = p.radius[i] + p.radius[j];
+            touching += usize::from(dx * dx + dy * dy < reach * reach);
+        }
+    }
+    touching
+}
+
+/// Disks touching the bottom plate (fixed at y = 0 in a settled bed, as the top one is far away).
+fn plate_contacts(sim: &Simulation) -> usize {
+    let (y_b, _) = sim.plates().bottom(sim.time());
+    let p = sim.particles();
+    (0..p.len())
+        .filter(|&i| p.y.value(i) - p.radius[i] < y_b)
+        .count()
+}
+
+/// The law inside the pair loop: one force evaluation [`Simulation::forces`] of each law's settled
+/// bed (plates fixed), in contacts per second = touching disk pairs (counted once, before the
+/// timing: [`touching_pairs`]) × evaluations per second; `pair_loop/<contact.law>/<N>`. The
+/// evaluation also runs the plate loop (≈ N/200 disks on the bottom plate, ≈ 1/400 of the
+/// pairs), booked to the pairs. Repeated evaluations at one state re-add the same slip to each
+/// stored δs, which the truncation keeps at the Coulomb limit; the cost does not depend on it.
+fn pair_loop(c: &mut Criterion) {
+    let mut g = c.benchmark_group("pair_loop");
+    g.sample_size(10);
+    for n in SIZES {
+        for law in 0..LAWS.len() {
+            let mut sim = bed(law, n);
+            let name = sim.law().name();
+            let touching = touching_pairs(&sim);
+            eprintln!(
+                "{name}, N = {n}: {} Verlet pairs, {touching} touching, {} on the bottom plate",
+                sim.neighbors().nbr().len(),
+                plate_contacts(&sim)
+            );
+            g.throughput(Throughput::Elements(touching as u64));
+            let t = sim.time();
+            g.bench_with_input(BenchmarkId::new(name, n), &n, |b, _| {
+                b.iter(|| sim.forces(t))
+            });
+        }
+    }
+    g.finish();
+}
+
 fn gear(c: &mut Criterion) {
     let mut g = c.benchmark_group("gear5");
     for n in [100usize, 10_000] {
@@ -128,7 +294,7 @@ fn bed_kernels(c: &mut Criterion) {
     let mut g = c.benchmark_group("settled_bed");
     g.sample_size(10);
     for n in SIZES {
-        let mut sim = bed(n);
+        let mut sim = bed(LINEAR, n);
         eprintln!(
             "N = {n}: {} Verlet pairs, {} in contact",
             sim.neighbors().nbr().len(),
@@ -150,5 +316,12 @@ fn bed_kernels(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, contact_law, gear, bed_kernels);
+criterion_group!(
+    benches,
+    contact_law,
+    gear,
+    bed_kernels,
+    law_alone,
+    pair_loop
+);
 criterion_main!(benches);

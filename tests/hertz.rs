@@ -1,4 +1,4 @@
-//! The Hertz–Mindlin law (`contact.law = "hertz-mindlin"`, docs/physics.md §15) in the engine,
+//! The Hertz–Mindlin law (`contact.law = "hertz-mindlin"`, docs/physics.md §17) in the engine,
 //! against independent truths: the closed-form elastic Hertz collision (contact time ∝ v^{−1/5}
 //! with its prefactor, largest overlap), the damped law's speed-dependent restitution from a
 //! separate Runge–Kutta integration of the one-dimensional contact (`HertzMindlin::impact`, no
@@ -78,6 +78,24 @@ fn pp_collision(l: HertzMindlin, v: f64, dt: f64, integrator: Integrator) -> (f6
     (end.unwrap() - start.unwrap(), max, u / v)
 }
 
+/// A disk of radius A falling at `v` (cm/s) onto the fixed bottom plate, no gravity: the
+/// restitution.
+fn plate_collision(l: HertzMindlin, v: f64, dt: f64) -> f64 {
+    let body = Body::moving(10.0, A + 20.0 * v * dt, A, 0.0, -v);
+    let mut e = Experiment::new(l, &[body], setup(dt, 0.0));
+    let mut ov = Vec::new();
+    let mut touched = false;
+    loop {
+        e.step();
+        e.overlaps(&mut ov);
+        touched |= ov[0] > 0.0;
+        if touched && ov[0] < -v * 5.0 * dt {
+            return e.velocity(0).1 / v;
+        }
+        assert!(e.steps() < 10_000_000, "no bounce");
+    }
+}
+
 fn mass(a: f64) -> f64 {
     RHO * PI * a * a
 }
@@ -116,7 +134,8 @@ fn elastic_contact_time_scales_as_v_to_the_minus_one_fifth() {
 
 /// Damped restitution at three impact speeds against the converged one-dimensional reference
 /// (Runge–Kutta, `HertzMindlin::impact`): within 2·10⁻⁴ with Gear-5 and with velocity Verlet at
-/// t_c/200, and falling with the speed as the damped Hertz law's does (1 − e ∝ v^{1/5}).
+/// t_c/200, for two disks and for a disk on a plate, and falling with the speed as the damped
+/// Hertz law's does (1 − e ∝ v^{1/5}).
 #[test]
 fn damped_restitution_follows_the_reference_at_three_speeds() {
     let l = law(4.4323e4, 0.0);
@@ -139,6 +158,17 @@ fn damped_restitution_follows_the_reference_at_three_speeds() {
         }
         assert!(truth.restitution < last, "e must fall with the speed");
         last = truth.restitution;
+        // A disk on a plate: m_e = m, R_e = a.
+        let wall = l.impact(mass(A), A, v);
+        let e_w = plate_collision(l, v, wall.contact_time / 200.0);
+        eprintln!(
+            "v = {v} cm/s, plate: e_w = {e_w:.6} (reference {:.6})",
+            wall.restitution
+        );
+        assert!(
+            (e_w - wall.restitution).abs() < 2e-4,
+            "plate v = {v}: {e_w} vs {wall:?}"
+        );
     }
     // The paper-matched constants: e ≈ 0.960 at the paper's plate speed 6.28 cm/s (mean disk).
     let e = l.impact(m_e, r_e, 2.0 * PI).restitution;

@@ -14,6 +14,20 @@ pub fn paper_scene(n: usize) -> Scene {
     .expect("bench scene is valid")
 }
 
+/// The paper's scene under the Hertz–Mindlin law (configs/lee_hertz.toml: k_n = k_s = 1.6667e7
+/// dyn/cm², γ_n = 4.4323e4 1/(cm·s), μ = 0.2, shear truncation on) with `n` disks in a box of
+/// width W = N/100 cm (at least 1), as [`paper_scene`].
+#[allow(dead_code)] // (not every bench compares the laws)
+pub fn hertz_scene(n: usize) -> Scene {
+    let w = (n as f64 / 100.0).max(1.0);
+    Scene::from_toml(
+        include_str!("../../configs/lee_hertz.toml"),
+        Origin::Default,
+        &[format!("particles.count={n}"), format!("box.width={w}")],
+    )
+    .expect("bench scene is valid")
+}
+
 /// The whole number in environment variable `key`, else `default` (panics on anything else).
 #[allow(dead_code)] // (not every bench reads the environment)
 pub fn number(key: &str, default: usize) -> usize {

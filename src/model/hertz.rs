@@ -1,6 +1,6 @@
 //! The Hertz–Mindlin law in the form of LAMMPS `pair gran/hertz/history` (and `fix wall/gran
 //! hertz/history` for the plates), with no tangential damping (γ_t = 0) and the Coulomb cap and
-//! shear truncation of the linear law (docs/physics.md §15).
+//! shear truncation of the linear law (docs/physics.md §17).
 //!
 //! With p = √(δ R_e) (R_e = a_i a_j/(a_i + a_j), a_i for a plate):
 //!
