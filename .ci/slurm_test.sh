@@ -8,7 +8,8 @@
 # It installs Debian's slurm-wlm and munge, writes a minimal slurm.conf for this host (node line
 # from `slurmd -C`), starts munged, slurmctld and slurmd with all state under a temporary
 # directory, submits the array twice (as emitted, --array=0-3, and rewritten to the 1-based
-# --array=1-4), waits with a timeout, checks, and stops the daemons it started.
+# --array=1-4), waits with a timeout for the array and the summary job its first task submits,
+# checks, and stops the daemons it started.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 repo=$(pwd)
@@ -148,6 +149,27 @@ submit_and_check() {
         cat "$out"/slurm-"$job"_*.out >&2 || true
         exit 1
     fi
+    # The array's first task submitted the summary as a job depending on the array: wait for it,
+    # then its log must report every point (its tables are rewritten below, by hand, the same).
+    t0=$SECONDS
+    while [ -n "$(squeue -h -n "grainbox-quick_sweep-summary" 2>/dev/null)" ]; do
+        if [ $((SECONDS - t0)) -gt 300 ]; then
+            echo "slurm_test: $label: summary job still queued after 300 s" >&2
+            squeue >&2 || true
+            exit 1
+        fi
+        sleep 2
+    done
+    local summary_logs
+    summary_logs=$(ls "$out"/slurm-*-summary.out 2>/dev/null | wc -l)
+    if [ "$summary_logs" != 1 ] ||
+        ! grep -q "^$points of $points points complete" "$out"/slurm-*-summary.out ||
+        [ ! -s "$out/summary.csv" ]; then
+        echo "slurm_test: $label: the dependent summary job did not report $points of $points points ($summary_logs logs):" >&2
+        cat "$out"/slurm-*-summary.out "$out"/slurm-"$job"_*.out >&2 || true
+        exit 1
+    fi
+    echo "slurm_test: $label: the dependent summary job reported $points of $points points"
     "$exe" sweep "$sweep" --out "$out" --summary >"$work/summary_$label.txt"
     grep -q "^$points of $points points complete" "$work/summary_$label.txt"
     # The summary: a header and one row per point, every name exactly once.

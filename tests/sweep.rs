@@ -345,6 +345,10 @@ fn emitted_slurm_script_has_the_array_resources_and_shard_line() {
         "#SBATCH --cpus-per-task=1",
         "--shard \"$SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT\"",
         "--jobs \"${SLURM_CPUS_PER_TASK:-1}\"",
+        // The summary: a job of its own after the whole array, submitted by its first task.
+        "if [ \"$SLURM_ARRAY_TASK_ID\" = \"${SLURM_ARRAY_TASK_MIN:-0}\" ]; then",
+        "sbatch --dependency=afterany:\"$SLURM_ARRAY_JOB_ID\"",
+        "--summary'",
     ] {
         assert!(s.contains(line), "missing {line}:\n{s}");
     }

@@ -774,7 +774,9 @@ fn sh_quote(s: &str) -> String {
 }
 
 /// The `sbatch` job-array script of a sweep: `array_tasks` tasks, task t running
-/// `grainbox sweep FILE --shard t/T` with `--jobs $SLURM_CPUS_PER_TASK` (1 when unset).
+/// `grainbox sweep FILE --shard t/T` with `--jobs $SLURM_CPUS_PER_TASK` (1 when unset); the
+/// array's first task submits `grainbox sweep FILE --summary` as a job that starts once every
+/// task has ended (`--dependency=afterany`).
 /// `exe` is the grainbox binary the cluster runs; `cwd` the directory it runs in (relative paths
 /// of the sweep resolve there). Creates the output directory (sbatch needs it for the logs).
 pub fn slurm_script(plan: &Plan, exe: &Path, cwd: &Path) -> Result<String, SweepError> {
@@ -806,8 +808,9 @@ pub fn slurm_script(plan: &Plan, exe: &Path, cwd: &Path) -> Result<String, Sweep
     }
     s.push_str(&format!(
         "# Written by grainbox {} (`grainbox sweep --emit-slurm`) from {}:\n\
-         # {} points in {n} array tasks; point k runs in task k mod {n}. Resubmitting is safe:\n\
-         # completed points are skipped.\n",
+         # {} points in {n} array tasks; point k runs in task k mod {n}; the first task submits\n\
+         # the summary (summary.csv, summary_mean.csv, summary.h5) as a job that waits for the\n\
+         # whole array. Resubmitting is safe: completed points are skipped.\n",
         crate::VERSION,
         sweep.display(),
         plan.points.len()
@@ -819,11 +822,34 @@ pub fn slurm_script(plan: &Plan, exe: &Path, cwd: &Path) -> Result<String, Sweep
         .iter()
         .map(|kv| format!(" --set {}", sh_quote(kv)))
         .collect();
-    s.push_str(&format!(
-        "exec {} sweep {} --out {}{sets} --shard \"$SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT\" --jobs \"${{SLURM_CPUS_PER_TASK:-1}}\"\n",
+    let (exe, sweep, out_q) = (
         sh_quote(&exe.display().to_string()),
         sh_quote(&sweep.display().to_string()),
         sh_quote(&out.display().to_string()),
+    );
+    // The summary as a job of its own that waits for the whole array (afterany: a failed point
+    // must not cancel it; the summary names the points it misses). Submitted once, by the task
+    // with the array's smallest index, whichever indexing the array uses.
+    let summary = format!("{exe} sweep {sweep} --out {out_q}{sets} --summary");
+    let options: String = plan
+        .slurm
+        .options
+        .iter()
+        .filter(|(k, _)| k.as_str() != "array")
+        .map(|(k, v)| format!(" --{k}={}", sh_quote(v)))
+        .collect();
+    s.push_str(&format!(
+        "if [ \"$SLURM_ARRAY_TASK_ID\" = \"${{SLURM_ARRAY_TASK_MIN:-0}}\" ]; then\n    \
+         sbatch --dependency=afterany:\"$SLURM_ARRAY_JOB_ID\" --job-name=grainbox-{stem}-summary{options} \
+         --output={}/slurm-%j-summary.out --wrap {} \\\n        \
+         || echo \"grainbox: the summary job was not submitted; when the array is done run: {}\" >&2\n\
+         fi\n",
+        sh_quote(&out.display().to_string()),
+        sh_quote(&format!("exec {summary}")),
+        summary.replace('\\', "\\\\").replace('"', "\\\"").replace('$', "\\$").replace('`', "\\`"),
+    ));
+    s.push_str(&format!(
+        "exec {exe} sweep {sweep} --out {out_q}{sets} --shard \"$SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT\" --jobs \"${{SLURM_CPUS_PER_TASK:-1}}\"\n",
     ));
     Ok(s)
 }
