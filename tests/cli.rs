@@ -357,7 +357,7 @@ fn quick_run_writes_the_whole_layout() {
             assert!(summary.attr(&format!("{q}_{s}")).is_ok(), "summary {q}_{s}");
         }
     }
-    for a in ["y_rest", "total_mass", "weight_per_width", "gamma"] {
+    for a in ["y_rest", "total_mass", "weight_per_width", "drive_Gamma"] {
         assert!(summary.attr(a).is_ok(), "summary {a}");
     }
 

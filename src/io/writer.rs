@@ -276,12 +276,13 @@ impl H5Writer {
         scalar_attr(&s, "y_rest", summary.y_rest)?;
         scalar_attr(&s, "total_mass", summary.total_mass)?;
         scalar_attr(&s, "weight_per_width", summary.weight_per_width)?;
-        scalar_attr(&s, "gamma", summary.gamma)?;
+        // Γ = A ω²/g under a name that cannot be read as γ_n or theory.gamma.
+        scalar_attr(&s, "drive_Gamma", summary.gamma)?;
         str_attr(
             &s,
             "units",
             "y_exp: cm; v_y: cm/s; tau: cm^2/s^2; p_o, p_o_inst, weight_per_width: dyn/cm; \
-             y_rest: cm; total_mass: g; gamma: 1",
+             y_rest: cm; total_mass: g; drive_Gamma: 1 (the drive's peak acceleration A w^2 / g)",
         )?;
         drop(s);
         scalar_attr(f, "steps", steps)?;

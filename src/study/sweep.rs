@@ -977,7 +977,8 @@ pub fn summary(plan: &Plan) -> Result<Summary, SweepError> {
             point: p,
             a: p.scene.drive.amplitude,
             f: p.scene.drive.frequency,
-            gamma: get("gamma")?,
+            // (`gamma` in files written before the attribute was renamed.)
+            gamma: get("drive_Gamma").or_else(|_| get("gamma"))?,
             seed: file.seed as f64,
             stats,
         });
