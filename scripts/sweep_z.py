@@ -14,8 +14,10 @@ STATS = ["y_exp_std", "v_y_std", "tau_std", "p_o_std", "y_exp_mean", "tau_mean",
 
 
 def load(path):
+    # Headers are "name [unit]" (older files: "name"): keyed by the name alone.
     with open(path, newline="") as f:
-        return {(r["A"], r["f"]): r for r in csv.DictReader(f)}
+        rows = [{k.split(" [")[0]: v for k, v in r.items()} for r in csv.DictReader(f)]
+    return {(r["A"], r["f"]): r for r in rows}
 
 
 def main(a_path, b_path):

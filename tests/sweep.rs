@@ -96,6 +96,32 @@ fn killed_sweep_resumes_running_only_the_missing_points() {
         );
     }
 
+    // A summary now flags the points it lacks: on stdout, in summary_missing.txt and in the
+    // HDF5 tables' descriptions.
+    let o = run(&["sweep", sweep_s, "--out", out_s, "--summary"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let k = before.len();
+    assert!(
+        text(&o).contains(&format!("{k} of 12 points complete")),
+        "{}",
+        text(&o)
+    );
+    let flag = std::fs::read_to_string(out.join("summary_missing.txt")).unwrap();
+    assert!(
+        flag.starts_with(&format!("INCOMPLETE: {} of 12 points missing:", 12 - k)),
+        "{flag}"
+    );
+    let h5 = hdf5::File::open(out.join("summary.h5")).unwrap();
+    let desc: hdf5::types::VarLenUnicode = h5
+        .group("mean")
+        .unwrap()
+        .attr("description")
+        .unwrap()
+        .read_scalar()
+        .unwrap();
+    assert!(desc.as_str().contains("INCOMPLETE"), "{}", desc.as_str());
+    drop(h5);
+
     // Resume: only the missing points run, the completed files are not touched.
     let o = run(&["sweep", sweep_s, "--out", out_s, "--jobs", "2", "--quiet"]);
     assert!(o.status.success(), "{}", text(&o));
@@ -194,16 +220,40 @@ fn summary_has_a_row_per_run_and_seed_means(out: &Path) {
         "{}",
         text(&o)
     );
+    assert!(
+        !out.join("summary_missing.txt").exists(),
+        "stale missing flag"
+    );
     let (h, rows) = read_csv(&out.join("summary.csv"));
+    // Headers carry their units, "name [unit]"; columns are looked up by name.
+    let bare = |c: &String| c.split(" [").next().unwrap().to_string();
     let col = |name: &str| {
         h.iter()
-            .position(|c| c == name)
+            .position(|c| bare(c) == name)
             .unwrap_or_else(|| panic!("no column {name}"))
     };
+    for (c, unit) in [
+        ("A", "cm"),
+        ("f", "Hz"),
+        ("x", "cm/s"),
+        ("y_exp_mean", "cm"),
+        ("tau_std", "cm^2/s^2"),
+        ("p_o_mean", "dyn/cm"),
+    ] {
+        assert!(
+            h.contains(&format!("{c} [{unit}]")),
+            "{c} [{unit}] in {h:?}"
+        );
+    }
+    // No column twice: the swept drive.amplitude, drive.frequency, run.seed are A, f, seed.
+    for dup in ["drive.amplitude", "drive.frequency", "run.seed"] {
+        assert!(!h.iter().any(|c| bare(c) == dup), "{dup} repeated in {h:?}");
+    }
+    let mut seen: Vec<String> = h.iter().map(bare).collect();
+    seen.sort();
+    seen.dedup();
+    assert_eq!(seen.len(), h.len(), "{h:?}");
     for c in [
-        "drive.amplitude",
-        "drive.frequency",
-        "run.seed",
         "A",
         "f",
         "x",
@@ -228,27 +278,36 @@ fn summary_has_a_row_per_run_and_seed_means(out: &Path) {
     assert_eq!(names.len(), 12);
     for r in &rows {
         let (a, fr) = (f(r, "A"), f(r, "f"));
-        assert_eq!(a, f(r, "drive.amplitude"));
-        assert_eq!(fr, f(r, "drive.frequency"));
+        let file = RunFile::open(&out.join(format!("{}.h5", r[col("name")]))).unwrap();
+        assert_eq!(a, file.scene.drive.amplitude);
+        assert_eq!(fr, file.scene.drive.frequency);
         assert_eq!(f(r, "x"), a * fr);
         // Γ = A ω² / g with g = 981 cm/s², computed here independently.
         let gamma = a * (std::f64::consts::TAU * fr).powi(2) / 981.0;
         assert!((f(r, "Gamma") / gamma - 1.0).abs() < 1e-12);
-        assert_eq!(f(r, "seed"), f(r, "run.seed"));
+        assert_eq!(f(r, "seed"), file.scene.run.seed as f64);
         // The row is the file's own /summary.
-        let file = RunFile::open(&out.join(format!("{}.h5", r[col("name")]))).unwrap();
         let s = &file.summary;
         assert_eq!(f(r, "tau_std"), s["tau_std"]);
         assert_eq!(f(r, "p_o_mean"), s["p_o_mean"]);
     }
     // Seed means: 6 groups of 2; mean = average of the two rows, se = |a - b| / 2 for n = 2.
     let (hm, means) = read_csv(&out.join("summary_mean.csv"));
-    let cm = |name: &str| hm.iter().position(|c| c == name).unwrap();
+    let cm = |name: &str| hm.iter().position(|c| bare(c) == name).unwrap();
     assert_eq!(means.len(), 6);
-    assert!(!hm.iter().any(|c| c == "run.seed"));
+    assert!(!hm.iter().any(|c| bare(c) == "run.seed"));
     for m in &means {
         let fm = |c: &str| m[cm(c)].parse::<f64>().unwrap();
         assert_eq!(fm("seeds"), 2.0);
+        // The group's name: its points' names without the seed.
+        let name = &m[cm("name")];
+        assert!(
+            rows.iter()
+                .filter(|r| r[col("name")].starts_with(&format!("{name}_seed")))
+                .count()
+                == 2,
+            "{name}"
+        );
         let pair: Vec<&Vec<String>> = rows
             .iter()
             .filter(|r| f(r, "A") == fm("A") && f(r, "f") == fm("f"))

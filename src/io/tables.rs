@@ -38,9 +38,14 @@ impl ColumnData {
 /// written with full precision (shortest round-trip form), NaN as an empty field.
 pub fn csv(columns: &[Column]) -> String {
     let rows = columns.first().map_or(0, |c| c.data.len());
+    // The header names each column with its unit, `name [unit]` (dimensionless and text
+    // columns by name alone), so that the file describes itself.
     let mut s = columns
         .iter()
-        .map(|c| c.name.as_str())
+        .map(|c| match c.units.as_str() {
+            "" | "1" => c.name.clone(),
+            u => format!("{} [{u}]", c.name),
+        })
         .collect::<Vec<_>>()
         .join(",");
     s.push('\n');
@@ -139,6 +144,6 @@ mod tests {
                 data: ColumnData::Num(vec![0.1, f64::NAN]),
             },
         ];
-        assert_eq!(csv(&cols), "name,x\na,0.1\n\"b,c\",\n");
+        assert_eq!(csv(&cols), "name,x [cm]\na,0.1\n\"b,c\",\n");
     }
 }

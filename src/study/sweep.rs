@@ -854,6 +854,9 @@ pub fn slurm_script(plan: &Plan, exe: &Path, cwd: &Path) -> Result<String, Sweep
     Ok(s)
 }
 
+/// Swept keys whose values the summary's fixed columns hold already (`A`, `f`, `seed`).
+const DUPLICATED_KEYS: [&str; 3] = ["drive.amplitude", "drive.frequency", "run.seed"];
+
 /// The statistics of the summary table: `/summary` attribute stems and their units.
 pub const SUMMARY_QUANTITIES: [(&str, &str); 4] = [
     ("y_exp", "cm"),
@@ -890,11 +893,12 @@ fn key_units(key: &str) -> &'static str {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Summary {
     /// A row per complete point of the same configuration, in index order: `index`, `name`,
-    /// every swept key, `A` (cm), `f` (Hz), `x` = Af (cm/s), `Gamma`, `seed`, then
-    /// `<q>_mean`, `<q>_std` (the fluctuation δq) for y_exp, v_y, tau, p_o.
+    /// every swept key but those `A`, `f` and `seed` hold, `A` (cm), `f` (Hz), `x` = Af (cm/s),
+    /// `Gamma`, `seed`, then `<q>_mean`, `<q>_std` (the fluctuation δq) for y_exp, v_y, tau, p_o.
     pub runs: Vec<Column>,
-    /// A row per group of runs that differ only in `run.seed`: the swept keys but the seed, A,
-    /// f, x, Gamma, `seeds` (runs averaged), then for each statistic its mean over the seeds and
+    /// A row per group of runs that differ only in `run.seed`: its `name` (the points' names
+    /// without the seed), the swept keys but the seed, A, f and those they hold, A, f, x, Gamma,
+    /// `seeds` (runs averaged), then for each statistic its mean over the seeds and
     /// `_se`, the standard error of that mean (sample std / √seeds; NaN for one seed).
     pub means: Vec<Column>,
     /// Indices of the points without a complete file.
@@ -1006,7 +1010,9 @@ pub fn summary(plan: &Plan) -> Result<Summary, SweepError> {
             data: ColumnData::Text(rows.iter().map(|r| r.point.name.clone()).collect()),
         },
     ];
-    for k in &plan.swept {
+    // A swept key that the fixed columns A, f and seed already hold is not repeated.
+    let own_column = |k: &str| !DUPLICATED_KEYS.contains(&k);
+    for k in plan.swept.iter().filter(|k| own_column(k)) {
         let vals: Vec<_> = rows.iter().map(|r| value_of(r.point, k)).collect();
         runs.push(key_column(k, &vals));
     }
@@ -1032,8 +1038,28 @@ pub fn summary(plan: &Plan) -> Result<Summary, SweepError> {
             None => groups.push((key, vec![r])),
         }
     }
-    let mut means = Vec::new();
-    for k in &group_keys {
+    // Each group named as its points are, without the seed.
+    let short = short_names(&plan.swept);
+    let group_name = |p: &Point| {
+        let parts: Vec<String> = group_keys
+            .iter()
+            .map(|k| match value_of(p, k) {
+                Some(v) => format!("{}{}", short[*k], name_value(&v)),
+                None => format!("{}base", short[*k]),
+            })
+            .collect();
+        if parts.is_empty() {
+            "point".to_string()
+        } else {
+            parts.join("_")
+        }
+    };
+    let mut means = vec![Column {
+        name: "name".into(),
+        units: String::new(),
+        data: ColumnData::Text(groups.iter().map(|(_, m)| group_name(m[0].point)).collect()),
+    }];
+    for k in group_keys.iter().filter(|k| own_column(k)) {
         let vals: Vec<_> = groups
             .iter()
             .map(|(_, m)| value_of(m[0].point, k))
@@ -1101,19 +1127,40 @@ pub fn write_summary(plan: &Plan, s: &Summary) -> Result<Vec<PathBuf>, SweepErro
     write(&csv_runs, tables::csv(&s.runs))?;
     write(&csv_mean, tables::csv(&s.means))?;
     let tmp = crate::io::publish::part_path(&h5);
+    // Points still missing are named in both tables' descriptions, and in summary_missing.txt
+    // beside the CSVs (removed once every point is complete).
+    let total = plan.points.len();
+    let missing_names: Vec<&str> = s
+        .missing
+        .iter()
+        .map(|&i| plan.points[i].name.as_str())
+        .collect();
+    let completeness = if missing_names.is_empty() {
+        format!("all {total} points complete")
+    } else {
+        format!(
+            "INCOMPLETE: {} of {total} points missing: {}",
+            missing_names.len(),
+            missing_names.join(" ")
+        )
+    };
+    let missing_txt = plan.out_dir.join("summary_missing.txt");
+    if missing_names.is_empty() {
+        let _ = std::fs::remove_file(&missing_txt);
+    } else {
+        write(&missing_txt, format!("{completeness}\n"))?;
+    }
+    let runs_desc = format!(
+        "one row per completed run of the sweep; <q>_std is the fluctuation of q over the measured samples; {completeness}"
+    );
+    let mean_desc = format!(
+        "runs averaged over run.seed; <col>_se = standard error of the mean over the seeds; {completeness}"
+    );
     tables::write_h5_tables(
         &tmp,
         &[
-            (
-                "runs",
-                "one row per completed run of the sweep; <q>_std is the fluctuation of q over the measured samples",
-                &s.runs,
-            ),
-            (
-                "mean",
-                "runs averaged over run.seed; <col>_se = standard error of the mean over the seeds",
-                &s.means,
-            ),
+            ("runs", &runs_desc, &s.runs),
+            ("mean", &mean_desc, &s.means),
         ],
     )
     .map_err(|e| {
