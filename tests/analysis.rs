@@ -73,13 +73,21 @@ fn analyze_prints_theory_and_writes_analysis_idempotently() {
         "wave speed from phi_max(y) of v_y",
         "decay length of peak v_y(y)",
         "decay length of peak T(y)",
-        // v_w = 2π A f = 2π · 0.01 · 100 (independent arithmetic).
-        "v_w = 6.2832 cm/s",
+        // v_w = 2π A f = 2π · 0.01 · 100 = 6.2832 (independent arithmetic), to four digits.
+        "v_w = 6.283 cm/s",
         "wrote /analysis",
     ] {
         assert!(out.contains(needle), "missing {needle:?} in\n{out}");
     }
     assert!(!out.contains("INCOMPLETE"));
+    // A table a terminal and a paper column hold: no line over 100 characters.
+    for l in out.lines() {
+        assert!(
+            l.chars().count() <= 100,
+            "{} columns: {l}",
+            l.chars().count()
+        );
+    }
     let members = |p: &Path| {
         let f = File::open(p).unwrap();
         let g = f.group("analysis").unwrap();

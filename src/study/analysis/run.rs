@@ -269,109 +269,145 @@ impl RunAnalysis {
             .map_or((f64::NAN, f64::NAN), |s| (s.1, s.2))
     }
 
-    /// The summary table: measurement beside the kinetic theory, one quantity per line.
+    /// The summary table: measurement beside the kinetic theory, one quantity per row, every
+    /// number to four significant digits ([`sig`]) with its unit, no line over
+    /// [`TABLE_WIDTH`] columns (a cell too long for its column continues on the next line).
     pub fn table(&self) -> String {
         let th = &self.theory;
         let mut o = String::new();
         let cyc = |ph: f64| ph / TAU;
-        let _ = writeln!(
-            o,
-            "drive: A = {} cm, f = {} Hz, Af = {:.4} cm/s, Gamma = {:.3}, v_w = {:.4} cm/s, Mg/W = {:.2} dyn/cm",
-            self.amplitude,
-            self.frequency,
-            self.amplitude * self.frequency,
-            th.accel,
-            th.v_w,
-            th.mean_p_o
-        );
-        let _ = writeln!(
-            o,
-            "data: {} samples = {:.2} cycles{}",
-            self.samples,
-            self.cycles,
-            if self.complete {
-                ""
-            } else {
-                " (INCOMPLETE run: complete = false; analysing the samples stored so far)"
+        let unit = |x: f64, u: &str| format!("{} {u}", sig(x));
+        let line = |o: &mut String, text: String| {
+            for l in wrap(&text, TABLE_WIDTH, "  ") {
+                let _ = writeln!(o, "{l}");
             }
-        );
-        let _ = writeln!(
-            o,
-            "{:<34} {:<40} kinetic theory (single block, L97 §3)",
-            "quantity", "measured"
-        );
-        let mut row = |q: &str, m: String, t: String| {
-            let _ = writeln!(o, "{q:<34} {m:<40} {t}");
         };
+        line(
+            &mut o,
+            format!(
+                "drive: A = {}, f = {}, Af = {}, Gamma = {}, v_w = {}, Mg/W = {}",
+                unit(self.amplitude, "cm"),
+                unit(self.frequency, "Hz"),
+                unit(self.amplitude * self.frequency, "cm/s"),
+                sig(th.accel),
+                unit(th.v_w, "cm/s"),
+                unit(th.mean_p_o, "dyn/cm")
+            ),
+        );
+        line(
+            &mut o,
+            format!(
+                "data: {} samples = {} cycles{}",
+                self.samples,
+                sig(self.cycles),
+                if self.complete {
+                    ""
+                } else {
+                    " (INCOMPLETE run: complete = false; analysing the samples stored so far)"
+                }
+            ),
+        );
+        let mut rows: Vec<(String, String, String)> = vec![(
+            "quantity".into(),
+            "measured".into(),
+            "kinetic theory (L97 §3)".into(),
+        )];
+        let mut row = |q: &str, m: String, t: String| rows.push((q.into(), m, t));
         row(
             "dominant frequency of y_exp",
-            format!("{:.2} Hz (bin {:.3} Hz)", self.dominant.0, self.spectrum.df),
-            format!("{} Hz (the driving mode)", self.frequency),
+            format!(
+                "{} (bin {})",
+                unit(self.dominant.0, "Hz"),
+                unit(self.spectrum.df, "Hz")
+            ),
+            format!("{} (the driving mode)", unit(self.frequency, "Hz")),
         );
         let r = &self.drive_ratio;
         row(
             "power at f / strongest other peak",
             format!(
-                "{:.3e} (other peak at {:.2} Hz)",
-                r.ratio, r.other_frequency
+                "{} (other peak at {})",
+                sig(r.ratio),
+                unit(r.other_frequency, "Hz")
             ),
             "-".into(),
         );
         let (vm, vs) = self.stat("v_y");
         row(
             "mean V_y, dV_y",
-            format!("{vm:.4} cm/s, {vs:.4} cm/s"),
-            format!("0, v_w/sqrt2 = {:.4} cm/s", th.dv_y),
+            format!("{}, {}", unit(vm, "cm/s"), unit(vs, "cm/s")),
+            format!("0 cm/s, v_w/sqrt2 = {}", unit(th.dv_y, "cm/s")),
         );
         let (v, ph) = self.v_y_phase.max();
         row(
             "max V_y(phi) at phase",
-            format!("{v:.4} cm/s at {ph:.3} rad ({:.3} cycle)", cyc(ph)),
             format!(
-                "v_w = {:.4} cm/s at {:.3} rad",
-                th.max_v_y, th.phase_max_v_y
+                "{} at {} ({} cycle)",
+                unit(v, "cm/s"),
+                unit(ph, "rad"),
+                sig(cyc(ph))
+            ),
+            format!(
+                "v_w = {} at {}",
+                unit(th.max_v_y, "cm/s"),
+                unit(th.phase_max_v_y, "rad")
             ),
         );
         row(
             "V_y(phi) power in fundamental",
-            format!("{:.3}", self.v_y_phase.fundamental_fraction()),
+            sig(self.v_y_phase.fundamental_fraction()),
             "1 (sinusoid)".into(),
         );
         let (pm, ps) = self.stat("p_o");
         row(
             "mean p_o, dp_o (interval avg)",
-            format!("{pm:.2} dyn/cm, {ps:.2} dyn/cm"),
-            format!("Mg/W = {:.2}, {:.2} dyn/cm", th.mean_p_o, th.dp_o),
+            format!("{}, {}", unit(pm, "dyn/cm"), unit(ps, "dyn/cm")),
+            format!(
+                "Mg/W = {}, {}",
+                unit(th.mean_p_o, "dyn/cm"),
+                unit(th.dp_o, "dyn/cm")
+            ),
         );
         let (p, pph) = self.p_o_phase.max();
         row(
             "max p_o(phi) at phase",
-            format!("{p:.2} dyn/cm at {pph:.3} rad ({:.3} cycle)", cyc(pph)),
             format!(
-                "(Mg/W)(1+Gamma) = {:.2} dyn/cm at {:.3} rad",
-                th.max_p_o, th.phase_max_p_o
+                "{} at {} ({} cycle)",
+                unit(p, "dyn/cm"),
+                unit(pph, "rad"),
+                sig(cyc(pph))
+            ),
+            format!(
+                "(Mg/W)(1+Gamma) = {} at {}",
+                unit(th.max_p_o, "dyn/cm"),
+                unit(th.phase_max_p_o, "rad")
             ),
         );
         let (pi, piph) = self.p_o_inst_phase.max();
         let (_, pis) = self.stat("p_o_inst");
         row(
             "max p_o_inst(phi), dp_o_inst",
-            format!("{pi:.2} dyn/cm at {piph:.3} rad, {pis:.2}"),
+            format!(
+                "{} at {}, {}",
+                unit(pi, "dyn/cm"),
+                unit(piph, "rad"),
+                unit(pis, "dyn/cm")
+            ),
             "(same)".into(),
         );
         let (ym, ys) = self.stat("y_exp");
         let (tm, ts) = self.stat("tau");
         row(
             "mean y_exp, dy_exp",
-            format!("{ym:.5} cm, {ys:.5} cm"),
+            format!("{}, {}", unit(ym, "cm"), unit(ys, "cm")),
             format!(
-                "-, rigid block A/sqrt2 = {:.5} cm",
-                self.amplitude / 2f64.sqrt()
+                "-, rigid block A/sqrt2 = {}",
+                unit(self.amplitude / 2f64.sqrt(), "cm")
             ),
         );
         row(
             "mean tau, dtau",
-            format!("{tm:.4}, {ts:.4} cm^2/s^2"),
+            format!("{}, {}", unit(tm, "cm^2/s^2"), unit(ts, "cm^2/s^2")),
             "-".into(),
         );
         match &self.fields {
@@ -386,7 +422,9 @@ impl RunAnalysis {
                     .fit_range
                     .map_or("none (no dense bins)".into(), |(a, b)| {
                         format!(
-                            "y in [{a:.3}, {b:.3}] cm (time-mean area fraction >= half its max)"
+                            "y in [{}, {}] (time-mean area fraction >= half its max)",
+                            sig(a),
+                            unit(b, "cm")
                         )
                     });
                 row("fit range of fronts and decays", range, String::new());
@@ -394,21 +432,22 @@ impl RunAnalysis {
                     row(
                         &format!("wave speed from phi_max(y) of {name}"),
                         ff.speed.map_or("no fit".into(), |(c, e, fit)| {
-                            format!("{c:.2} +- {e:.2} cm/s ({} bins)", fit.n)
+                            format!("{} +- {} ({} bins)", sig(c), unit(e, "cm/s"), fit.n)
                         }),
                         "infinite (block moves as one)".into(),
                     );
                     if let (Some((_, _, fit)), Some((lo, hi))) = (ff.speed, fa.fit_range) {
                         row(
                             &format!("  travel time over the range ({name})"),
-                            format!("{:.3} periods", fit.slope * (hi - lo) / TAU),
-                            "0".into(),
+                            format!("{} periods", sig(fit.slope * (hi - lo) / TAU)),
+                            "0 periods".into(),
                         );
                     }
                     row(
                         &format!("decay length of peak {name}(y)"),
-                        ff.decay
-                            .map_or("no fit".into(), |(l, e, _)| format!("{l:.3} +- {e:.3} cm")),
+                        ff.decay.map_or("no fit".into(), |(l, e, _)| {
+                            format!("{} +- {}", sig(l), unit(e, "cm"))
+                        }),
                         if name == "v_y" {
                             "infinite (v_y peak = v_w at all y)".into()
                         } else {
@@ -420,23 +459,45 @@ impl RunAnalysis {
         }
         let b2 = if th.b2 > 0.0 {
             format!(
-                "B^2 = {:.4}, T0(0) = B^2 v_w^2 = {:.4} cm^2/s^2",
-                th.b2,
-                th.b2 * th.v_w * th.v_w
+                "B^2 = {}, T0(0) = B^2 v_w^2 = {}",
+                sig(th.b2),
+                unit(th.b2 * th.v_w * th.v_w, "cm^2/s^2")
             )
         } else {
             format!(
-                "B^2 = {:.4} <= 0: no steady T0 with these constants (needs theory.a > {:.3})",
-                th.b2,
-                th.min_a_for_positive_b2().unwrap_or(f64::NAN)
+                "B^2 = {} <= 0: no steady T0 with these constants (needs theory.a > {})",
+                sig(th.b2),
+                sig(th.min_a_for_positive_b2().unwrap_or(f64::NAN))
             )
         };
         row(
             "time-averaged theory (L97 §3)",
-            format!("dissipation length l = d sqrt(r/gamma) = {:.4} cm", th.ell),
+            format!(
+                "dissipation length l = d sqrt(r/gamma) = {}",
+                unit(th.ell, "cm")
+            ),
             b2,
         );
-        let _ = writeln!(o, "theory constants: {}", self.theory_note);
+        for (q, m, t) in &rows {
+            let (q, m, t) = (
+                wrap(q, COLUMNS[0], ""),
+                wrap(m, COLUMNS[1], "  "),
+                wrap(t, COLUMNS[2], "  "),
+            );
+            for k in 0..q.len().max(m.len()).max(t.len()) {
+                let cell = |c: &[String]| c.get(k).cloned().unwrap_or_default();
+                let text = format!(
+                    "{:<w0$} {:<w1$} {}",
+                    cell(&q),
+                    cell(&m),
+                    cell(&t),
+                    w0 = COLUMNS[0],
+                    w1 = COLUMNS[1]
+                );
+                let _ = writeln!(o, "{}", text.trim_end());
+            }
+        }
+        line(&mut o, format!("theory constants: {}", self.theory_note));
         o
     }
 
@@ -555,5 +616,75 @@ impl RunAnalysis {
         r.notes
             .push(("theory_constants".into(), self.theory_note.clone()));
         r
+    }
+}
+/// The widest line of [`RunAnalysis::table`], columns.
+pub const TABLE_WIDTH: usize = 100;
+
+/// The table's columns: quantity, measured, theory (with the two separating spaces, 100).
+const COLUMNS: [usize; 3] = [34, 33, 31];
+
+/// `x` to four significant digits: plain between 10⁻³ and 10⁵, else as `1.234e-5`; `nan` and
+/// `inf` as Rust writes them.
+pub fn sig(x: f64) -> String {
+    if !x.is_finite() {
+        return format!("{x}");
+    }
+    if x == 0.0 {
+        return "0".into();
+    }
+    let e = x.abs().log10().floor() as i32;
+    if (-3..5).contains(&e) {
+        let decimals = (3 - e).max(0) as usize;
+        format!("{x:.decimals$}")
+    } else {
+        format!("{x:.3e}")
+    }
+}
+
+/// `text` in lines of at most `width` characters, broken at spaces (a word longer than the
+/// width stands alone); continuation lines start with `indent`.
+fn wrap(text: &str, width: usize, indent: &str) -> Vec<String> {
+    let mut lines = Vec::new();
+    // Leading spaces are kept (an indented label stays indented).
+    let body = text.trim_start_matches(' ');
+    let mut cur = " ".repeat(text.len() - body.len());
+    let lead = cur.clone();
+    for word in body.split(' ') {
+        let len = cur.chars().count();
+        if len > 0 && len + 1 + word.chars().count() > width {
+            lines.push(std::mem::take(&mut cur));
+            cur.push_str(indent);
+        } else if len > 0 && cur != indent && cur != lead {
+            cur.push(' ');
+        }
+        cur.push_str(word);
+    }
+    lines.push(cur);
+    lines
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{sig, wrap};
+
+    #[test]
+    fn four_significant_digits_plain_or_scientific() {
+        assert_eq!(sig(6.283_185), "6.283");
+        assert_eq!(sig(324.245), "324.2");
+        assert_eq!(sig(1629.11), "1629");
+        assert_eq!(sig(0.007_071), "0.007071");
+        assert_eq!(sig(-0.003_826), "-0.003826");
+        assert_eq!(sig(0.0), "0");
+        assert_eq!(sig(1.234e-5), "1.234e-5");
+        assert_eq!(sig(123_456.0), "1.235e5");
+        assert_eq!(sig(f64::NAN), "NaN");
+    }
+
+    #[test]
+    fn wrapping_keeps_words_and_indents() {
+        let w = wrap("  travel time over the range", 12, "  ");
+        assert_eq!(w, ["  travel", "  time over", "  the range"]);
+        assert!(wrap("a b c", 100, "").len() == 1);
     }
 }
