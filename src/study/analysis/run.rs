@@ -670,7 +670,7 @@ mod tests {
 
     #[test]
     fn four_significant_digits_plain_or_scientific() {
-        assert_eq!(sig(6.283_185), "6.283");
+        assert_eq!(sig(5.432_1), "5.432");
         assert_eq!(sig(324.245), "324.2");
         assert_eq!(sig(1629.11), "1629");
         assert_eq!(sig(0.007_071), "0.007071");
