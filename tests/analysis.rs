@@ -321,6 +321,15 @@ fn plot_writes_every_figure_of_a_run_and_of_a_directory() {
     }
     check_png(&figs.join("fig6_peak_decay.png"), (1600, 600));
     assert!(index.contains("dominant frequency"));
+    // The page shows the run's whole configuration, defaults included.
+    for key in [
+        "[contact]",
+        "law = \"cundall-strack\"",
+        "integrator = ",
+        "[theory]",
+    ] {
+        assert!(index.contains(key), "{key} not on the page");
+    }
 
     let sweep = dir.path().join("sweep_figs");
     let o = run(&[

@@ -785,6 +785,7 @@ pub fn plot_run(
         } else {
             String::new()
         },
+        &a.config,
     )?;
     Ok(figs)
 }
@@ -795,13 +796,15 @@ fn html_escape(s: &str) -> String {
         .replace('>', "&gt;")
 }
 
-/// Write `out/index.html`: the figures with captions and a preformatted block of key numbers.
+/// Write `out/index.html`: the figures with captions, a preformatted block of key numbers and,
+/// when `config` is not empty, the run's whole configuration (TOML).
 pub fn write_index(
     out: &Path,
     title: &str,
     figs: &[Figure],
     numbers: &str,
     note: &str,
+    config: &str,
 ) -> Result<(), String> {
     let mut h = String::new();
     h.push_str("<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>");
@@ -832,6 +835,11 @@ pub fn write_index(
             html_escape(&f.caption),
             html_escape(&f.file)
         ));
+    }
+    if !config.is_empty() {
+        h.push_str("<h2>Configuration (every key, defaults included)</h2>\n<pre>");
+        h.push_str(&html_escape(config));
+        h.push_str("</pre>\n");
     }
     h.push_str("</body></html>\n");
     let p = out.join("index.html");
@@ -1021,6 +1029,6 @@ pub fn plot_sweep(points: &[SweepPoint], title: &str, out: &Path) -> Result<Vec<
             p.dp_o
         ));
     }
-    write_index(out, title, &figs, &numbers, "")?;
+    write_index(out, title, &figs, &numbers, "", "")?;
     Ok(figs)
 }

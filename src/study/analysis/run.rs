@@ -76,6 +76,8 @@ pub struct RunAnalysis {
     pub theory: Theory,
     /// How the theory's γ and e_w were chosen, for the report.
     pub theory_note: String,
+    /// The run's stored configuration (every key, defaults included), TOML.
+    pub config: String,
 }
 
 fn front_fit(map: &crate::study::analysis::Map, f: f64, range: Option<(f64, f64)>) -> FrontFit {
@@ -258,6 +260,7 @@ impl RunAnalysis {
             fields,
             theory,
             theory_note,
+            config: run.config_text.clone(),
         })
     }
 
