@@ -16,6 +16,12 @@
 //! overlaps, not the same ones), so each bed is at rest under the law it is measured with.
 //! `RAYON_NUM_THREADS=1 cargo bench --bench kernels -- 'law_alone|pair_loop'` runs only these
 //! (the linear beds of `settled_bed` are still built: they are the linear law's beds here).
+//! These two groups are timed on the thread's CPU clock, not the wall clock (the other groups'),
+//! and each case also prints its fastest batch ([`CpuClock`]): on the shared 2-core VM, wall-clock
+//! repeats of one case differed by up to 1.6× and the laws' ratio ranged over 0.8–1.7 from run to
+//! run. The CPU clock leaves out the time the thread waits for its core, but not the slowdown
+//! while the other vCPU is busy (batches of one case cluster about 2× apart, in any share):
+//! compare the laws by their fastest batches, and repeat the run.
 
 use criterion::measurement::WallTime;
 use criterion::{
@@ -34,7 +40,7 @@ use std::sync::OnceLock;
 const SIZES: [usize; 4] = [100, 1_000, 10_000, 100_000];
 
 mod common;
-use common::{hertz_scene, paper_scene};
+use common::{hertz_scene, paper_scene, CpuClock};
 
 /// The laws compared (`law_alone`, `pair_loop`), each with the scene of `n` disks that carries
 /// its constants: the paper's linear law (index 0, the beds of `settled_bed`) and the Hertzian
@@ -140,8 +146,8 @@ fn contact_law(c: &mut Criterion) {
 /// carried δs): δ log-spread over 10⁻⁵–10⁻³ cm (a settled 20-layer bed's top to its bottom, and
 /// impacts), R_e = 0.025–0.075 cm and m_e = 0.8–2.4 mg (the radii 0.05–0.15 cm of the paper's
 /// distribution), v_n = ±3 cm/s and slip ±1 cm/s (the bed's shaken grains; dt = 5 µs), the
-/// history up to 1.25 μδ either way, so that ≈ 1 in 5 contacts slides (for either law the
-/// Coulomb limit of δs is ≈ μδ at k_s = k_n). The variables are shuffled against each other (one
+/// history up to 1.25 μδ either way (for either law the Coulomb limit of δs is ≈ μδ at
+/// k_s = k_n), so that ≈ 1 in 4 contacts slides (26 % linear, 27 % Hertzian). The variables are shuffled against each other (one
 /// stride each), so neighbouring contacts differ as in a table; both laws are branch-free.
 fn law_inputs(dt: f64) -> Vec<[f64; 6]> {
     let u = |k: usize, stride: usize| ((k * stride) % 1024) as f64 / 1023.0;
@@ -187,17 +193,29 @@ impl LawVisitor for LawAlone<'_, '_> {
         assert!(!law.onset_correction(), "the bench runs the plain variant");
         self.group
             .throughput(Throughput::Elements(inputs.len() as u64));
+        let mut clock = CpuClock::new();
         self.group
             .bench_function(BenchmarkId::from_parameter(self.name), |b| {
-                b.iter(|| {
-                    for (o, &[ov, r_e, d_n, d_s, m_e, shear]) in
-                        out.iter_mut().zip(black_box(&inputs))
-                    {
-                        *o = law.force_step::<false>(ov, r_e, d_n, d_s, m_e, shear, damp);
-                    }
-                    black_box(&mut out);
+                b.iter_custom(|iters| {
+                    clock.time(iters, || {
+                        for (o, &[ov, r_e, d_n, d_s, m_e, shear]) in
+                            out.iter_mut().zip(black_box(&inputs))
+                        {
+                            *o = law.force_step::<false>(ov, r_e, d_n, d_s, m_e, shear, damp);
+                        }
+                        black_box(&mut out);
+                    })
                 })
             });
+        if let Some(t) = clock.fastest() {
+            let per = t / inputs.len() as f64;
+            eprintln!(
+                "law_alone/{}: fastest batch {:.2} ns per contact, {:.4e} contacts/s",
+                self.name,
+                per * 1e9,
+                1.0 / per
+            );
+        }
     }
 }
 
@@ -247,12 +265,20 @@ fn plate_contacts(sim: &Simulation) -> usize {
 /// evaluation also runs the plate loop (≈ N/200 disks on the bottom plate, ≈ 1/400 of the
 /// pairs), booked to the pairs. Repeated evaluations at one state re-add the same slip to each
 /// stored δs, which the truncation keeps at the Coulomb limit; the cost does not depend on it.
+/// On one thread whatever the pool's size (the pair loop's cost per core, and all of it on the
+/// CPU clock of the thread that times it), otherwise the engine's defaults: below N = 2,000 the
+/// row loop evaluates the law contact by contact, as `law_alone` does; from N = 2,000 (touching
+/// pairs first) four contacts at a time in AVX2 lanes (src/engine/lanes.rs), where the Hertzian
+/// square root is one vector instruction for four, so the law's share of a contact differs.
 fn pair_loop(c: &mut Criterion) {
     let mut g = c.benchmark_group("pair_loop");
-    g.sample_size(10);
+    // Many short batches: more of them fall in a quiet moment of the other vCPU (N = 10⁵: ≈ 8 ms
+    // an evaluation, ≈ 12 a batch on average).
+    g.sample_size(30);
     for n in SIZES {
         for law in 0..LAWS.len() {
             let mut sim = bed(law, n);
+            sim.set_parallel_min(usize::MAX);
             let name = sim.law().name();
             let touching = touching_pairs(&sim);
             eprintln!(
@@ -262,9 +288,19 @@ fn pair_loop(c: &mut Criterion) {
             );
             g.throughput(Throughput::Elements(touching as u64));
             let t = sim.time();
+            let mut clock = CpuClock::new();
             g.bench_with_input(BenchmarkId::new(name, n), &n, |b, _| {
-                b.iter(|| sim.forces(t))
+                b.iter_custom(|iters| clock.time(iters, || sim.forces(t)))
             });
+            if let Some(e) = clock.fastest() {
+                eprintln!(
+                    "pair_loop/{name}/{n}: fastest batch {:.4e} s per evaluation, {:.2} ns per \
+                     contact, {:.4e} contacts/s",
+                    e,
+                    e / touching as f64 * 1e9,
+                    touching as f64 / e
+                );
+            }
         }
     }
     g.finish();
