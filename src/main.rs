@@ -10,7 +10,6 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use grainbox::io::publish::{self, OutputLock};
 use grainbox::io::runfile::{RunFile, Status};
 use grainbox::io::writer::H5Writer;
-use grainbox::model::laws::Law;
 use grainbox::run::protocol::{self, Phase, Progress};
 use grainbox::run::{checkpoint, lifecycle};
 use grainbox::scene::config::{self, DtRule, Scene};
@@ -303,14 +302,8 @@ fn check(scene: &Scene, choice: Option<timestep::Choice>, quiet: bool) {
         say!("Gamma = A w^2/g            undefined (box.gravity = 0)");
     }
     say!("v_w = 2 pi A f             {:.4} cm/s", d.v_w);
-    let linear = matches!(scene.law, Law::CundallStrack(_));
-    // The Hertzian constants multiply √(δ R_e) (cm): one length more in their units.
-    let (k_unit, g_unit) = if linear {
-        ("dyn/cm", "1/s")
-    } else {
-        ("dyn/cm^2", "1/(cm s)")
-    };
-    say!("contact.law                {}", scene.law.name());
+    let (linear, (k_unit, g_unit)) = (d.linear, d.units);
+    say!("contact.law                {}", d.law);
     say!(
         "k_n, k_s, gamma_n, mu      {:e} {k_unit}, {:e} {k_unit}, {} {g_unit}, {}",
         c.k_n,

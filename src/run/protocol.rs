@@ -834,6 +834,12 @@ pub struct Derived {
     /// The speed the collisions are evaluated at, cm/s ([`Scene::impact_speed`]; the linear
     /// law's do not depend on it).
     pub impact_speed: f64,
+    /// The law's `contact.law` name.
+    pub law: &'static str,
+    /// True for the paper's linear law (speed-independent collisions, `run.dt = "auto"`).
+    pub linear: bool,
+    /// Units of `contact.k_n`, `contact.k_s` and of `contact.gamma_n` under the law.
+    pub units: (&'static str, &'static str),
     /// Steps per contact t_c/dt of two mean disks.
     pub steps_per_contact: f64,
     /// Steps per contact t_c/dt of the two smallest disks the seed draws (the worst resolved).
@@ -858,6 +864,7 @@ pub fn derive(scene: &Scene) -> Derived {
     // The mean disk's radius: √⟨a²⟩ of the drawn radii (its mass is the mean mass).
     let a_mean = (mean_mass / (rho * pi)).sqrt();
     let (law, v) = (scene.law, scene.impact_speed());
+    let linear = matches!(law, crate::model::laws::Law::CundallStrack(_));
     let pp = law.impact(mean_mass / 2.0, a_mean / 2.0, v);
     let pw = law.impact(mean_mass, a_mean, v);
     let steps_per_contact = pp.contact_time.min(pw.contact_time) / scene.run.dt;
@@ -922,6 +929,14 @@ pub fn derive(scene: &Scene) -> Derived {
         pp,
         pw,
         impact_speed: scene.impact_speed(),
+        law: scene.law.name(),
+        linear,
+        // The Hertzian constants multiply √(δ R_e) (cm): one length more in their units.
+        units: if linear {
+            ("dyn/cm", "1/s")
+        } else {
+            ("dyn/cm^2", "1/(cm s)")
+        },
         steps_per_contact,
         steps_per_contact_min,
         contact_time_min,
