@@ -1,14 +1,28 @@
 #!/usr/bin/env bash
 # Few-disk collisions, grainbox against LAMMPS: the same initial states (through
-# `particles.initial` and a LAMMPS data file), the same law (Cundall–Strack: k_n = k_s = 1e5
-# dyn/cm, γ_n = 200 1/s, μ = 0.2, no tangential damping; LAMMPS `gran/hooke/history` and
-# `wall/gran hooke/history`, `nve/sphere disc`), no gravity, 0.01 s of simulated time. Prints a
-# markdown table of the velocities and spins after the collision from LAMMPS (velocity Verlet)
-# and from grainbox with each integrator, and their relative differences.
+# `particles.initial` and a LAMMPS data file), the same contact law in both codes, no gravity,
+# 0.01 s of simulated time, `nve/sphere disc` in LAMMPS. Prints a markdown table of the
+# velocities and spins after the collision from LAMMPS (velocity Verlet) and from grainbox with
+# each integrator, and their relative differences.
 #
 #   benches/collisions_lammps.sh            (DTS="5e-6 1.25e-6" by default; LMP=lmp)
+#   LAW=hertz-mindlin benches/collisions_lammps.sh
 #
-# Cases (ρ = 0.1 g/cm²):
+# LAW selects the contact law of both codes (no tangential damping in either):
+#   cundall-strack (default)  k_n = k_s = 1e5 dyn/cm, γ_n = 200 1/s, μ = 0.2; LAMMPS
+#                             `pair gran/hooke/history` and `fix wall/gran hooke/history`,
+#                             grainbox's default law.
+#   hertz-mindlin             configs/lee_hertz.toml's constants: k_n = k_s = 1.6667e7 dyn/cm²,
+#                             γ_n = 4.4323e4 1/(cm s), μ = 0.2; LAMMPS `pair gran/hertz/history`
+#                             and `fix wall/gran hertz/history`, grainbox
+#                             `--set contact.law="hertz-mindlin"` (units cgs: LAMMPS's pressure
+#                             to force/distance² factor nktv2p is 1, so the same numbers mean the
+#                             same forces).
+#
+# Other environment: GRAINBOX (the binary; default target/release/grainbox, built if missing),
+# KEEP_TMP=1 (keep the working folder).
+#
+# Cases (ρ = 0.1 g/cm², LAMMPS `set density/disc`: m = ρ π a²):
 #   pair-stick-slip  a = 0.1 at +20 cm/s spinning +50 rad/s meets a = 0.08 at rest, impact
 #                    parameter 0.5 (a₁ + a₂): the slip reverses during the contact.
 #   pair-head-on     two a = 0.1 disks at ±5 cm/s (normal restitution only).
@@ -18,6 +32,23 @@ set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 LMP=${LMP:-lmp}
 DTS=${DTS:-"5e-6 1.25e-6"}
+LAW=${LAW:-cundall-strack}
+# The law's constants (k_n k_s γ_n μ), the LAMMPS style name and dampflag (γ_t = 0 either way:
+# dampflag 0 only forces γ_t to 0), and grainbox's extra arguments.
+GB_LAW=()
+case $LAW in
+cundall-strack)
+    KN=1.0e5 KS=1.0e5 GN=200.0 MU=0.2 LSTYLE=hooke/history DF=0
+    ;;
+hertz-mindlin)
+    KN=1.6667e7 KS=1.6667e7 GN=4.4323e4 MU=0.2 LSTYLE=hertz/history DF=1
+    GB_LAW=(--set contact.law="hertz-mindlin")
+    ;;
+*)
+    echo "collisions_lammps.sh: LAW=$LAW: expected cundall-strack or hertz-mindlin" >&2
+    exit 1
+    ;;
+esac
 command -v "$LMP" >/dev/null || {
     echo "collisions_lammps.sh: $LMP not found (apt-get install lammps)" >&2
     exit 1
@@ -67,7 +98,7 @@ lammps_run() { # case dt → "vx vy omega" per disk, one line each
     local steps
     steps=$(python3 -c "print(round(0.01/$dt))")
     local wall=""
-    [[ $c == plate-* ]] && wall="fix wall all wall/gran hooke/history 1.0e5 1.0e5 200.0 0.0 0.2 0 yplane 0.0 NULL"
+    [[ $c == plate-* ]] && wall="fix wall all wall/gran $LSTYLE $KN $KS $GN 0.0 $MU $DF yplane 0.0 NULL"
     {
         echo "units cgs"
         echo "dimension 2"
@@ -77,7 +108,7 @@ lammps_run() { # case dt → "vx vy omega" per disk, one line each
         echo "comm_modify vel yes"
         echo "read_data in.data"
         echo "set group all density/disc 0.1"
-        echo "pair_style gran/hooke/history 1.0e5 1.0e5 200.0 0.0 0.2 0"
+        echo "pair_style gran/$LSTYLE $KN $KS $GN 0.0 $MU $DF"
         echo "pair_coeff * *"
         echo "neighbor 0.02 bin"
         echo "neigh_modify delay 0 every 1 check yes"
@@ -107,10 +138,10 @@ grainbox_run() { # case dt integrator → "vx vy omega" per disk
 density = 0.1
 initial = "state.csv"
 [contact]
-k_n = 1.0e5
-k_s = 1.0e5
-gamma_n = 200.0
-mu = 0.2
+k_n = $KN
+k_s = $KS
+gamma_n = $GN
+mu = $MU
 [box]
 width = 4.0
 height = 10.0
@@ -130,7 +161,7 @@ path = "run.h5"
 y_bins = 0
 final_state = "final.csv"
 EOF
-    (cd "$d" && "$GB" run scene.toml --quiet >/dev/null)
+    (cd "$d" && "$GB" run scene.toml "${GB_LAW[@]}" --quiet >/dev/null)
     grep -v '^#' "$d/final.csv" | tail -n +2 | awk -F, '{print $4, $5, $6}'
 }
 

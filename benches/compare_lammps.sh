@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Side-by-side single-core speed comparison of LAMMPS and grainbox on the same scene: J. Lee's
 # vibrating box (A = 0.01 cm, f = 100 Hz, dt = 5e-6 s), N disks in a box of width W = N/100
-# (a ~20-layer bed for every N).
+# (a ~20-layer bed for every N), under one contact law in both codes (LAW below).
 #
 # usage: benches/compare_lammps.sh            (from anywhere; see BENCHMARKS.md)
 #
@@ -12,7 +12,23 @@
 #                        Defaults: STEPS_100=200000, STEPS_1000=20000, STEPS_10000=2000, and
 #                        2e7/N rounded to whole cycles for any other N (a few seconds a run).
 #   PAIRS=3              alternating pairs per N: LAMMPS, grainbox, LAMMPS, grainbox, ...
+#   LAW=cundall-strack   the contact law of both codes:
+#                          cundall-strack  the anchor deck as it is (`gran/hooke/history` and
+#                                          `wall/gran hooke/history`, k_n = k_s = 1e5 dyn/cm,
+#                                          γ_n = 200 1/s, μ = 0.2) and configs/lee_A0.01_f100.toml;
+#                          hertz-mindlin   configs/lee_hertz.toml's constants (k_n = k_s =
+#                                          1.6667e7 dyn/cm², γ_n = 4.4323e4 1/(cm s), μ = 0.2):
+#                                          LAMMPS runs a copy of the deck written into the
+#                                          temporary folder with `gran/hertz/history` and
+#                                          `wall/gran hertz/history` (same constants, γ_t = 0),
+#                                          grainbox the same config with --set contact.law=
+#                                          "hertz-mindlin" --set contact.k_n=... k_s, gamma_n.
 #   LMP=lmp              the LAMMPS binary (installed with apt-get if `lmp` is missing)
+#   GRAINBOX             a grainbox binary to time; then nothing is built (default: cargo build
+#                        --release in the repository and its target/release/grainbox)
+#   TIMING_LOCK          a lock file: every timed program run (LAMMPS's settle + timed run, one
+#                        grainbox run) is taken under `flock TIMING_LOCK`, so that runs of
+#                        other jobs holding the same lock do not overlap ours (default: no lock)
 #   LAMMPS_ANCHOR_DIR    folder holding run_bench.sh; overrides the default location
 #                        $(git rev-parse --show-toplevel)/../shared/anchors/lammps (outside the
 #                        repository: a clone does not hold the LAMMPS deck)
@@ -49,6 +65,26 @@ AMP=0.01          # cm, = drive.amplitude in the config
 FREQ=100          # Hz, = drive.frequency in the config
 SPC=2000          # steps per drive cycle: 1/(f*dt) = 1/(100 * 5e-6)
 export LMP=${LMP:-lmp}
+LAW=${LAW:-cundall-strack}
+# The law's LAMMPS style and constants (k_n k_s γ_n γ_t μ dampflag), and grainbox's --set's.
+# dampflag 0 only forces γ_t to 0; γ_t is 0 for both laws here.
+case $LAW in
+    cundall-strack)
+        LMP_STYLE="hooke/history 1.0e5 1.0e5 200.0 0.0 0.2 0"
+        GB_LAW=()
+        ;;
+    hertz-mindlin)
+        LMP_STYLE="hertz/history 1.6667e7 1.6667e7 4.4323e4 0.0 0.2 1"
+        GB_LAW=(--set contact.law="hertz-mindlin" --set contact.k_n=1.6667e7
+            --set contact.k_s=1.6667e7 --set contact.gamma_n=4.4323e4)
+        ;;
+    *) die "LAW must be cundall-strack or hertz-mindlin (got '$LAW')" ;;
+esac
+LOCK=()
+if [ -n "${TIMING_LOCK:-}" ]; then
+    command -v flock >/dev/null || die "TIMING_LOCK is set but flock is not installed"
+    LOCK=(flock "$TIMING_LOCK")
+fi
 
 is_uint() { [[ $1 =~ ^[0-9]+$ ]]; }
 is_uint "$NSETTLE" || die "NSETTLE must be a whole number of steps (got '$NSETTLE')"
@@ -99,6 +135,8 @@ else
         die "LAMMPS anchor driver not found at $ANCHOR; set LAMMPS_ANCHOR_DIR to the folder holding run_bench.sh"
 fi
 ANCHOR=$(cd "$(dirname "$ANCHOR")" && pwd)/run_bench.sh
+ANCHOR_DECK=$(dirname "$ANCHOR")/vibrating_box.in
+[ -f "$ANCHOR_DECK" ] || die "LAMMPS deck $ANCHOR_DECK not found next to run_bench.sh"
 
 PIN=()
 if [ -n "${BENCH_CPU:-}" ]; then
@@ -131,10 +169,16 @@ fi
 # ---------------------------------------------------------------------------------------------
 # grainbox
 # ---------------------------------------------------------------------------------------------
-note "building grainbox (cargo build --release in $REPO)"
-(cd "$REPO" && cargo build --release) || die "cargo build --release failed"
-GRAINBOX=${CARGO_TARGET_DIR:-$REPO/target}/release/grainbox
-[ -x "$GRAINBOX" ] || die "built binary $GRAINBOX not found"
+if [ -n "${GRAINBOX:-}" ]; then
+    [ -x "$GRAINBOX" ] || die "GRAINBOX=$GRAINBOX is not an executable"
+    GRAINBOX=$(cd "$(dirname "$GRAINBOX")" && pwd)/$(basename "$GRAINBOX")
+    note "timing $GRAINBOX (GRAINBOX; not built)"
+else
+    note "building grainbox (cargo build --release in $REPO)"
+    (cd "$REPO" && cargo build --release) || die "cargo build --release failed"
+    GRAINBOX=${CARGO_TARGET_DIR:-$REPO/target}/release/grainbox
+    [ -x "$GRAINBOX" ] || die "built binary $GRAINBOX not found"
+fi
 
 WORK=$(mktemp -d -t compare_lammps.XXXXXX)
 finish() {
@@ -147,6 +191,27 @@ finish() {
 }
 trap finish EXIT
 
+# The LAMMPS deck: the anchor's own under the linear law; under Hertz–Mindlin a copy in $WORK
+# with the pair style and both wall fixes switched (run_bench.sh takes it as DECK, and still
+# finds gen_init.py next to itself).
+DECK=$ANCHOR_DECK
+if [ "$LAW" != cundall-strack ]; then
+    DECK=$WORK/vibrating_box.$LAW.in
+    # the linear law's style and constants, however the deck spaces them
+    sp='[[:space:]]+'
+    hooke="hooke/history${sp}1\\.0e5${sp}1\\.0e5${sp}200\\.0${sp}0\\.0${sp}0\\.2${sp}0([[:space:]]|\$)"
+    nhooke=$(grep -cE "$hooke" "$ANCHOR_DECK" || true)
+    [ "$nhooke" = 3 ] ||
+        die "expected the deck $ANCHOR_DECK to name gran/hooke/history 1.0e5 1.0e5 200.0 0.0 0.2 0 on 3 lines (pair_style, two wall fixes), found $nhooke"
+    {
+        echo "# $ANCHOR_DECK with gran/$LMP_STYLE for the pair style and both wall fixes"
+        echo "# (written by benches/compare_lammps.sh, LAW=$LAW; the comments below are the original's)"
+        sed -E "s#${hooke}#${LMP_STYLE}\\1#" "$ANCHOR_DECK"
+    } >"$DECK"
+    [ "$(grep -v '^#' "$DECK" | grep -cF "$LMP_STYLE")" = 3 ] || die "could not write the $LAW deck $DECK"
+    grep -v '^#' "$DECK" | grep -q 'hooke' && die "the $LAW deck $DECK still names a hooke style"
+fi
+
 # ---------------------------------------------------------------------------------------------
 # Machine
 # ---------------------------------------------------------------------------------------------
@@ -157,12 +222,14 @@ GB_REV=$(git -C "$REPO" rev-parse --short HEAD 2>/dev/null || echo unknown)
 if [ "$GB_REV" != unknown ] && [ -n "$(git -C "$REPO" status --porcelain --untracked-files=no 2>/dev/null)" ]; then
     GB_REV="$GB_REV (uncommitted changes)"
 fi
+GB_VER=$("$GRAINBOX" --version 2>/dev/null || echo '?')
 MACHINE=(
     "date: $(date -u '+%Y-%m-%d %H:%M UTC')"
     "host: $(hostname 2>/dev/null || echo '?'), nproc = $NPROC, load average at start $LOAD1"
     "CPU: ${CPU_MODEL:-unknown}"
     "LAMMPS: $(command -v "$LMP"), ${LMP_BANNER:-version unknown}${LMP_DEB:+ (Debian package $LMP_DEB)}"
-    "grainbox: $GB_REV, $(rustc -V 2>/dev/null || echo 'rustc ?')"
+    "grainbox: $GRAINBOX ($GB_VER; repository at $GB_REV), $(rustc -V 2>/dev/null || echo 'rustc ?')"
+    "law: $LAW (LAMMPS gran/${LMP_STYLE%% *}, deck $DECK${GB_LAW[*]:+; grainbox ${GB_LAW[*]}})"
     "one core each: OMP_NUM_THREADS=1, RAYON_NUM_THREADS=1, serial lmp${BENCH_CPU:+, both pinned to CPU $BENCH_CPU}"
     "settle $NSETTLE steps (not timed), then the timed vibrating steps; $PAIRS alternating pair(s) per N"
 )
@@ -180,7 +247,7 @@ run_lammps() { # N W STEPS TAG
     local n=$1 w=$2 steps=$3 tag=$4 log line got_n got_steps t rate
     note "N=$n: LAMMPS ($tag)"
     log=$WORK/$tag.out
-    if ! WORKDIR=$WORK/$tag "${PIN[@]}" "$ANCHOR" "$n" "$steps" "$w" "$NSETTLE" 1 "$AMP" "$FREQ" >"$log" 2>&1; then
+    if ! WORKDIR=$WORK/$tag DECK=$DECK "${LOCK[@]}" "${PIN[@]}" "$ANCHOR" "$n" "$steps" "$w" "$NSETTLE" 1 "$AMP" "$FREQ" >"$log" 2>&1; then
         tail -n 20 "$log" >&2
         die "LAMMPS failed (N=$n W=$w STEPS=$steps); driver output $log, LAMMPS log in $WORK/$tag/"
     fi
@@ -200,8 +267,8 @@ run_grainbox() { # N W STEPS TAG
     local n=$1 w=$2 steps=$3 tag=$4 out line
     note "N=$n: grainbox ($tag)"
     out=$WORK/$tag.out
-    if ! (cd "$REPO" && "${PIN[@]}" "$GRAINBOX" run "$CONFIG" --quiet --out "$WORK/$tag.h5" \
-        --set particles.count="$n" --set box.width="$w" --set run.relax_steps="$NSETTLE" \
+    if ! (cd "$REPO" && "${LOCK[@]}" "${PIN[@]}" "$GRAINBOX" run "$CONFIG" --quiet --out "$WORK/$tag.h5" \
+        "${GB_LAW[@]}" --set particles.count="$n" --set box.width="$w" --set run.relax_steps="$NSETTLE" \
         --set run.warmup_cycles=0 --set run.measure_cycles=$((steps / SPC))) >"$out" 2>&1; then
         tail -n 20 "$out" >&2
         die "grainbox failed (N=$n W=$w STEPS=$steps); output in $out"
