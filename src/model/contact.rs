@@ -289,6 +289,8 @@ impl ContactLaw for CundallStrack {
 
 /// The linear law takes the constants as they are.
 impl FromConstants for CundallStrack {
+    const UNITS: (&'static str, &'static str) = ("dyn/cm", "1/s");
+
     fn from_constants(c: &Constants) -> Result<Self, (&'static str, String)> {
         Ok(CundallStrack {
             k_n: c.k_n,

@@ -259,6 +259,9 @@ impl ContactLaw for HertzMindlin {
 
 /// The Hertzian law has no onset variant: `contact.onset_correction = true` is refused.
 impl FromConstants for HertzMindlin {
+    /// The constants multiply √(δ R_e) (cm): one length more in their units.
+    const UNITS: (&'static str, &'static str) = ("dyn/cm^2", "1/(cm s)");
+
     fn from_constants(c: &Constants) -> Result<Self, (&'static str, String)> {
         if c.onset_correction {
             return Err((

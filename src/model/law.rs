@@ -111,8 +111,8 @@ pub trait ContactLaw: Copy + Send + Sync {
     }
 
     /// Energy dissipated by one contact in one step of `dt` (s), erg, as (normal damping,
-    /// friction): from the overlap and effective radius (cm), the effective mass `m_e` (g), the normal rate `v_n` and slip rate `slip`
-    /// (cm/s), the shear force `f_s` (dyn) and the history before (`shear_old`) and after
+    /// friction): from the overlap and effective radius (cm), the effective mass `m_e` (g), the
+    /// normal rate `v_n` and slip rate `slip` (cm/s), the shear force `f_s` (dyn) and the history before (`shear_old`) and after
     /// (`shear_new`) the step (cm). Friction is the work of the shear force on the slip minus
     /// the change of the energy the history holds.
     #[allow(clippy::too_many_arguments)]

@@ -26,6 +26,9 @@ pub struct Constants {
 
 /// A law built from the scene's constants.
 pub trait FromConstants: Sized {
+    /// Units of `contact.k_n` (and `k_s`) and of `contact.gamma_n` under the law, as printed.
+    const UNITS: (&'static str, &'static str);
+
     /// The law with constants `c`, or why `c` does not fit it: (the key, the reason).
     fn from_constants(c: &Constants) -> Result<Self, (&'static str, String)>;
 }
@@ -54,6 +57,14 @@ macro_rules! laws {
                     $($name => Some(Law::$variant(<$ty as FromConstants>::from_constants(c)?)),)+
                     _ => None,
                 })
+            }
+
+            /// Units of the stiffnesses and of the damping under the law
+            /// ([`FromConstants::UNITS`]).
+            pub fn units(&self) -> (&'static str, &'static str) {
+                match self {
+                    $(Law::$variant(_) => <$ty as FromConstants>::UNITS,)+
+                }
             }
 
             /// The law's `contact.law` name.

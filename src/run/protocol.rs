@@ -928,15 +928,10 @@ pub fn derive(scene: &Scene) -> Derived {
         v_w,
         pp,
         pw,
-        impact_speed: scene.impact_speed(),
-        law: scene.law.name(),
+        impact_speed: v,
+        law: law.name(),
         linear,
-        // The Hertzian constants multiply √(δ R_e) (cm): one length more in their units.
-        units: if linear {
-            ("dyn/cm", "1/s")
-        } else {
-            ("dyn/cm^2", "1/(cm s)")
-        },
+        units: law.units(),
         steps_per_contact,
         steps_per_contact_min,
         contact_time_min,

@@ -943,7 +943,8 @@ impl Scene {
         )
     }
 
-    /// The largest stable step of the scene's law and integrator ([`DtLimit`]).
+    /// The largest stable step of the scene's law and integrator
+    /// ([`crate::scene::preflight::DtLimit`]).
     pub fn dt_limit(&self) -> DtLimit {
         DtLimit::of(
             self.particles.density,

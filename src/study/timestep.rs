@@ -11,7 +11,7 @@
 //!   positions: [`accuracy::stick_slip_error`]);
 //!
 //! then a margin: the step taken is [`TOLERANCE_MARGIN`] of the smallest of those, and at most
-//! [`AUTO_STABILITY_MARGIN`] of the stability limit the scene already checks ([`DtLimit`]).
+//! [`AUTO_STABILITY_MARGIN`] of the stability limit the scene already checks ([`DtLimit`](crate::scene::preflight::DtLimit)).
 //! The search is deterministic, so a resumed run chooses the same step; choices are kept for
 //! the process ([`resolve`]), since a sweep's points share them.
 
