@@ -11,7 +11,8 @@ use std::sync::OnceLock;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::colors::colormaps::ViridisRGB;
-use plotters::style::FontStyle;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+use plotters::style::{FontStyle, FontTransform};
 
 use crate::io::runfile::RunFile;
 use crate::study::analysis::run::RunAnalysis;
@@ -141,8 +142,172 @@ fn span(v: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
     }
 }
 
+/// Tick positions for a log axis over [lo, hi]: powers of ten where the range spans many
+/// decades, 1-2-5 or every mantissa 1…9 where it spans few, and evenly spaced round values where it
+/// spans less than a factor of about three — so that every curve has labelled ticks beside it
+/// (plotters' own log ticks start at the first power of ten inside the range).
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    if !(lo > 0.0 && hi > lo && lo.is_finite() && hi.is_finite()) {
+        return Vec::new();
+    }
+    let (k0, k1) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+    let within = |m: &[f64], step: i32| -> Vec<f64> {
+        (k0..=k1)
+            .filter(|k| (k - k0) % step == 0)
+            .flat_map(|k| m.iter().map(move |m| m * 10f64.powi(k)))
+            .filter(|v| *v >= lo * (1.0 - 1e-9) && *v <= hi * (1.0 + 1e-9))
+            .collect()
+    };
+    const MAX: usize = 10;
+    for m in [
+        &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0][..],
+        &[1.0, 2.0, 5.0][..],
+        &[1.0][..],
+    ] {
+        let t = within(m, 1);
+        if t.len() <= MAX {
+            if t.len() >= 3 {
+                return t;
+            }
+            // Too narrow a range for mantissas: round values on a linear step.
+            return linear_ticks(lo, hi);
+        }
+    }
+    let step = ((k1 - k0) as usize).div_ceil(MAX) as i32;
+    within(&[1.0], step.max(1))
+}
+
+/// Evenly spaced round ticks (step 1, 2 or 5 × 10^k) inside [lo, hi], 3 to about 8 of them.
+fn linear_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let raw = (hi - lo) / 5.0;
+    let p = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 5.0, 10.0]
+        .iter()
+        .map(|m| m * p)
+        .find(|s| (hi - lo) / s <= 8.0)
+        .unwrap_or(10.0 * p);
+    let first = (lo / step).ceil() as i64;
+    let last = (hi / step).floor() as i64;
+    (first..=last).map(|i| i as f64 * step).collect()
+}
+
+/// Legend font size, pixels.
+const LEGEND_FONT: u32 = 15;
+
+/// The legend box's size in pixels, as plotters lays it out (text block + a 30 px sample column
+/// + 10 px margins).
+fn legend_px(curves: &[Curve]) -> Result<(u32, u32), String> {
+    let font = ("sans-serif", LEGEND_FONT).into_font();
+    let style: TextStyle = font.into();
+    let mut text = MultiLineText::<_, &str>::new((0, 0), &style);
+    for c in curves {
+        text.push_line(c.label.as_str());
+    }
+    let (w, h) = text
+        .estimate_dimension()
+        .map_err(|e| format!("cannot measure the legend: {e:?}"))?;
+    Ok((w as u32 + 30 + 20, h as u32 + 20))
+}
+
+/// A data value as a fraction of its axis, 0 at `lo`, 1 at `hi` (log or linear).
+fn frac(v: f64, (lo, hi): (f64, f64), log: bool) -> f64 {
+    if log {
+        (v.ln() - lo.ln()) / (hi.ln() - lo.ln())
+    } else {
+        (v - lo) / (hi - lo)
+    }
+}
+
+/// Where a legend of `size` pixels goes in a plotting area of `plot` pixels, and the y range to
+/// draw: the first corner (upper right, upper left, lower right, lower left) whose box holds no
+/// data — markers and the lines between them, with a marker's radius to spare — or, when every
+/// corner holds some, the upper right with the y range raised so that all data lie below the box.
+fn plan_legend(
+    curves: &[Curve],
+    x: (f64, f64),
+    logx: bool,
+    y: (f64, f64),
+    logy: bool,
+    plot: (u32, u32),
+    size: (u32, u32),
+) -> (SeriesLabelPosition, (f64, f64)) {
+    // Box extent as fractions of the plot, with the 5 px inset plotters uses and 8 px to spare.
+    let (bw, bh) = (
+        (size.0 as f64 + 5.0 + 8.0) / plot.0.max(1) as f64,
+        (size.1 as f64 + 5.0 + 8.0) / plot.1.max(1) as f64,
+    );
+    let mut pts: Vec<(f64, f64)> = Vec::new();
+    for c in curves {
+        let f: Vec<(f64, f64)> = c
+            .pts
+            .iter()
+            .filter(|p| (!logx || p.0 > 0.0) && (!logy || p.1 > 0.0))
+            .map(|p| (frac(p.0, x, logx), frac(p.1, y, logy)))
+            .collect();
+        pts.extend(f.iter().copied());
+        if !matches!(c.style, Style::Points(_)) {
+            for w in f.windows(2) {
+                for k in 1..16 {
+                    let t = k as f64 / 16.0;
+                    pts.push((
+                        w[0].0 + t * (w[1].0 - w[0].0),
+                        w[0].1 + t * (w[1].1 - w[0].1),
+                    ));
+                }
+            }
+        }
+    }
+    let inside = |p: &&(f64, f64)| (0.0..=1.0).contains(&p.0) && (0.0..=1.0).contains(&p.1);
+    let pts: Vec<(f64, f64)> = pts.iter().filter(inside).copied().collect();
+    let corners = [
+        (
+            SeriesLabelPosition::UpperRight,
+            (1.0 - bw, 1.0),
+            (1.0 - bh, 1.0),
+        ),
+        (SeriesLabelPosition::UpperLeft, (0.0, bw), (1.0 - bh, 1.0)),
+        (SeriesLabelPosition::LowerRight, (1.0 - bw, 1.0), (0.0, bh)),
+        (SeriesLabelPosition::LowerLeft, (0.0, bw), (0.0, bh)),
+    ];
+    for (pos, (x0, x1), (y0, y1)) in corners {
+        if !pts
+            .iter()
+            .any(|p| p.0 >= x0 && p.0 <= x1 && p.1 >= y0 && p.1 <= y1)
+        {
+            return (pos, y);
+        }
+    }
+    // Raise the top so the highest datum sits at 1 − bh of the new range.
+    let top = pts.iter().map(|p| p.1).fold(0.0, f64::max).max(1e-9);
+    let scale = top / (1.0 - bh).max(0.2);
+    let y1 = if logy {
+        (y.0.ln() + scale * (y.1.ln() - y.0.ln())).exp()
+    } else {
+        y.0 + scale * (y.1 - y.0)
+    };
+    (SeriesLabelPosition::UpperRight, (y.0, y1))
+}
+
+/// Plotting-area size in pixels of a chart laid out on `area` with these label areas and
+/// margin (independent of the ranges).
+fn plot_px(
+    area: &DrawingArea<BitMapBackend, Shift>,
+    margin: u32,
+    x_label: u32,
+    y_label: u32,
+    path: &Path,
+) -> Result<(u32, u32), String> {
+    let chart = ChartBuilder::on(area)
+        .margin(margin)
+        .x_label_area_size(x_label)
+        .y_label_area_size(y_label)
+        .build_cartesian_2d(0f64..1.0, 0f64..1.0)
+        .map_err(|e| gerr(e, path))?;
+    Ok(chart.plotting_area().dim_in_pixel())
+}
+
 macro_rules! draw_curves {
-    ($chart:expr, $curves:expr, $path:expr) => {{
+    ($chart:expr, $curves:expr, $path:expr, $pos:expr) => {{
         for c in $curves {
             let color = c.color;
             match c.style {
@@ -169,7 +334,10 @@ macro_rules! draw_curves {
                         .map_err(|e| gerr(e, $path))?
                         .label(c.label.clone())
                         .legend(move |(x, y)| {
-                            PathElement::new([(x, y), (x + 8, y)], color.stroke_width(2))
+                            // Two dashes, as wide as a solid line's sample.
+                            EmptyElement::at((x, y))
+                                + PathElement::new([(0, 0), (8, 0)], color.stroke_width(2))
+                                + PathElement::new([(12, 0), (20, 0)], color.stroke_width(2))
                         });
                 }
                 Style::Points(k) => {
@@ -225,13 +393,15 @@ macro_rules! draw_curves {
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .label_font(("sans-serif", 15))
-            .position(SeriesLabelPosition::UpperRight)
+            .position($pos)
             .draw()
             .map_err(|e| gerr(e, $path))?;
     }};
 }
 
-/// A line/marker figure with optional log axes.
+/// A line/marker figure with optional log axes; `xrange`/`yrange` fix an axis's range (else
+/// padded from the data). The legend goes where no data are ([`plan_legend`]).
+#[allow(clippy::too_many_arguments)]
 fn line_figure(
     path: &Path,
     title: &str,
@@ -240,24 +410,31 @@ fn line_figure(
     curves: &[Curve],
     axes: Axes,
     xrange: Option<(f64, f64)>,
+    yrange: Option<(f64, f64)>,
 ) -> Result<(), String> {
     let root = BitMapBackend::new(path, SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(|e| gerr(e, path))?;
+    let area = root
+        .margin(8, 0, 0, 0)
+        .titled(title, ("sans-serif", 22))
+        .map_err(|e| gerr(e, path))?;
     let logx = axes == Axes::LogLog;
     let logy = axes != Axes::LinLin;
     let (x0, x1) =
         xrange.unwrap_or_else(|| span(curves.iter().flat_map(|c| c.pts.iter().map(|p| p.0)), logx));
-    let (y0, y1) = span(
-        curves
-            .iter()
-            .flat_map(|c| c.pts.iter().filter(|p| p.0 >= x0 && p.0 <= x1).map(|p| p.1)),
-        logy,
-    );
-    let mut b = ChartBuilder::on(&root);
-    b.caption(title, ("sans-serif", 22))
-        .margin(15)
-        .x_label_area_size(55)
-        .y_label_area_size(90);
+    let y = yrange.unwrap_or_else(|| {
+        span(
+            curves
+                .iter()
+                .flat_map(|c| c.pts.iter().filter(|p| p.0 >= x0 && p.0 <= x1).map(|p| p.1)),
+            logy,
+        )
+    });
+    let (margin, xl, yl) = (15, 55, 90);
+    let plot = plot_px(&area, margin, xl, yl, path)?;
+    let (pos, (y0, y1)) = plan_legend(curves, (x0, x1), logx, y, logy, plot, legend_px(curves)?);
+    let mut b = ChartBuilder::on(&area);
+    b.margin(margin).x_label_area_size(xl).y_label_area_size(yl);
     macro_rules! finish {
         ($chart:expr) => {{
             let mut chart = $chart.map_err(|e| gerr(e, path))?;
@@ -272,13 +449,19 @@ fn line_figure(
                 .y_label_formatter(&tick)
                 .draw()
                 .map_err(|e| gerr(e, path))?;
-            draw_curves!(chart, curves, path);
+            draw_curves!(chart, curves, path, pos);
         }};
     }
     match axes {
         Axes::LinLin => finish!(b.build_cartesian_2d(x0..x1, y0..y1)),
-        Axes::LinLog => finish!(b.build_cartesian_2d(x0..x1, (y0..y1).log_scale())),
-        Axes::LogLog => finish!(b.build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())),
+        Axes::LinLog => finish!(b.build_cartesian_2d(
+            x0..x1,
+            (y0..y1).log_scale().with_key_points(log_ticks(y0, y1))
+        )),
+        Axes::LogLog => finish!(b.build_cartesian_2d(
+            (x0..x1).log_scale().with_key_points(log_ticks(x0, x1)),
+            (y0..y1).log_scale().with_key_points(log_ticks(y0, y1))
+        )),
     }
     root.present().map_err(|e| gerr(e, path))
 }
@@ -341,7 +524,9 @@ fn heatmap(path: &Path, title: &str, map: &Map, quantity: &str, y_top: f64) -> R
 }
 
 /// A vertical colour bar from `lo` to `hi` in `area`, labelled with `quantity` (name and unit),
-/// each value drawn in `colour(v)`.
+/// each value drawn in `colour(v)`. Drawn in pixels rather than as a chart so that the tick
+/// labels sit to the right of the bar at a readable size and the quantity's label beside them,
+/// never clipped by the bar.
 pub(crate) fn colour_bar(
     area: &DrawingArea<BitMapBackend, Shift>,
     lo: f64,
@@ -350,29 +535,40 @@ pub(crate) fn colour_bar(
     path: &Path,
     colour: &dyn Fn(f64) -> RGBColor,
 ) -> Result<(), String> {
-    let mut bar = ChartBuilder::on(area)
-        .margin_top(50)
-        .margin_bottom(70)
-        .margin_right(10)
-        .y_label_area_size(95)
-        .build_cartesian_2d(0.0..1.0, lo..hi)
+    let (w, h) = area.dim_in_pixel();
+    let (w, h) = (w as i32, h as i32);
+    let (top, bottom) = (50.min(h / 6), (h - 70.min(h / 5)).max(50.min(h / 6) + 10));
+    let (x0, x1) = (8, 8 + 26.min(w / 5));
+    let n = (bottom - top).max(1);
+    let y_of = |v: f64| bottom - ((v - lo) / (hi - lo) * n as f64).round() as i32;
+    for k in 0..n {
+        let v = lo + (hi - lo) * (k as f64 + 0.5) / n as f64;
+        area.draw(&Rectangle::new(
+            [(x0, bottom - k - 1), (x1, bottom - k)],
+            colour(v).filled(),
+        ))
         .map_err(|e| gerr(e, path))?;
-    bar.configure_mesh()
-        .disable_mesh()
-        .disable_x_axis()
-        .y_desc(quantity)
-        .axis_desc_style(("sans-serif", 16))
-        .label_style(("sans-serif", 13))
-        .y_label_formatter(&tick)
-        .draw()
+    }
+    area.draw(&Rectangle::new([(x0, top), (x1, bottom)], BLACK))
         .map_err(|e| gerr(e, path))?;
-    let n = 200;
-    bar.draw_series((0..n).map(|k| {
-        let a = lo + (hi - lo) * k as f64 / n as f64;
-        let b = lo + (hi - lo) * (k + 1) as f64 / n as f64;
-        Rectangle::new([(0.0, a), (1.0, b)], colour(0.5 * (a + b)).filled())
-    }))
-    .map_err(|e| gerr(e, path))?;
+    let font = ("sans-serif", 15)
+        .into_font()
+        .color(&BLACK)
+        .pos(Pos::new(HPos::Left, VPos::Center));
+    for v in linear_ticks(lo, hi) {
+        let y = y_of(v);
+        area.draw(&PathElement::new([(x1, y), (x1 + 5, y)], BLACK))
+            .map_err(|e| gerr(e, path))?;
+        area.draw_text(&tick(&v), &font, (x1 + 8, y))
+            .map_err(|e| gerr(e, path))?;
+    }
+    let label = ("sans-serif", 16)
+        .into_font()
+        .transform(FontTransform::Rotate270)
+        .color(&BLACK)
+        .pos(Pos::new(HPos::Center, VPos::Center));
+    area.draw_text(quantity, &label, (w - 18, (top + bottom) / 2))
+        .map_err(|e| gerr(e, path))?;
     Ok(())
 }
 
@@ -421,7 +617,8 @@ pub fn plot_run(
         .map(|(f, p)| (*f, *p))
         .filter(|(f, _)| *f <= fmax)
         .collect();
-    let top = spec.iter().map(|p| p.1).fold(0.0, f64::max);
+    // The marker spans the whole y axis: the axis is fixed to the spectrum's range.
+    let yr = span(spec.iter().map(|p| p.1), true);
     line_figure(
         &p,
         &format!("Fig. 2: power spectrum of y_exp − mean ({tag})"),
@@ -431,7 +628,7 @@ pub fn plot_run(
             // The marker first, so the spectrum is drawn over it.
             curve(
                 format!("drive frequency {} Hz", a.frequency),
-                vec![(a.frequency, top * 1e-8), (a.frequency, top)],
+                vec![(a.frequency, yr.0), (a.frequency, yr.1)],
                 RGBColor(255, 160, 160),
                 Style::Dashed,
             ),
@@ -444,6 +641,7 @@ pub fn plot_run(
         ],
         Axes::LinLog,
         Some((0.0, fmax)),
+        Some(yr),
     )?;
     add(
         "fig2_spectrum.png",
@@ -476,6 +674,7 @@ pub fn plot_run(
         ],
         Axes::LinLin,
         Some((0.0, TAU)),
+        None,
     )?;
     let (v, ph) = a.v_y_phase.max();
     add(
@@ -515,6 +714,7 @@ pub fn plot_run(
         ],
         Axes::LinLin,
         Some((0.0, TAU)),
+        None,
     )?;
     let (pm, pph) = a.p_o_phase.max();
     add(
@@ -562,7 +762,7 @@ pub fn plot_run(
                     "fig4c_density_map.png",
                     "Fig. 4c",
                     &m.density,
-                    "area fraction ρ (1)",
+                    "area fraction ρ",
                     "ρ(y, φ)",
                 ),
             ] {
@@ -580,7 +780,9 @@ pub fn plot_run(
                     format!(
                         "phase-averaged {name}; range {lo:.3} … {hi:.3} {}",
                         q.split('(').nth(1).unwrap_or(")").trim_end_matches(')')
-                    ),
+                    )
+                    .trim_end()
+                    .to_string(),
                 );
             }
 
@@ -634,6 +836,7 @@ pub fn plot_run(
                 &curves,
                 Axes::LinLin,
                 Some((m.v_y.y_edges[0], y_top)),
+                None,
             )?;
             add(
                 "fig5_phase_of_max.png",
@@ -730,13 +933,23 @@ pub fn plot_run(
                                 .map(|p| p.1)
                         })
                         .collect();
-                    let (y0, y1) = span(ys.into_iter(), true);
-                    let mut chart = ChartBuilder::on(area)
-                        .caption(format!("{title} ({tag})"), ("sans-serif", 20))
+                    let y = span(ys.into_iter(), true);
+                    let area = area
+                        .margin(8, 0, 0, 0)
+                        .titled(&format!("{title} ({tag})"), ("sans-serif", 20))
+                        .map_err(|e| gerr(e, &p))?;
+                    let plot = plot_px(&area, 15, 55, 90, &p)?;
+                    let x = (m.v_y.y_edges[0], y_top);
+                    let (pos, (y0, y1)) =
+                        plan_legend(&curves, x, false, y, true, plot, legend_px(&curves)?);
+                    let mut chart = ChartBuilder::on(&area)
                         .margin(15)
                         .x_label_area_size(55)
                         .y_label_area_size(90)
-                        .build_cartesian_2d(m.v_y.y_edges[0]..y_top, (y0..y1).log_scale())
+                        .build_cartesian_2d(
+                            x.0..x.1,
+                            (y0..y1).log_scale().with_key_points(log_ticks(y0, y1)),
+                        )
                         .map_err(|e| gerr(e, &p))?;
                     chart
                         .configure_mesh()
@@ -749,7 +962,7 @@ pub fn plot_run(
                         .y_label_formatter(&tick)
                         .draw()
                         .map_err(|e| gerr(e, &p))?;
-                    draw_curves!(chart, &curves, &p);
+                    draw_curves!(chart, &curves, &p, pos);
                 }
                 root.present().map_err(|e| gerr(e, &p))?;
             }
@@ -1002,6 +1215,7 @@ pub fn plot_sweep(points: &[SweepPoint], title: &str, out: &Path) -> Result<Vec<
             &curves,
             Axes::LogLog,
             Some((x0, x1)),
+            None,
         )?;
         figs.push(Figure {
             file: file.into(),
@@ -1010,12 +1224,19 @@ pub fn plot_sweep(points: &[SweepPoint], title: &str, out: &Path) -> Result<Vec<
         });
     }
     let mut numbers = format!(
-        "{:<40} {:>8} {:>8} {:>5} {:>12} {:>12} {:>12} {:>12}\n",
-        "file", "A (cm)", "f (Hz)", "seed", "dy_exp (cm)", "dtau", "dV_y (cm/s)", "dp_o"
+        "{:<40} {:>8} {:>8} {:>5} {:>12} {:>14} {:>12} {:>14}\n",
+        "file",
+        "A (cm)",
+        "f (Hz)",
+        "seed",
+        "dy_exp (cm)",
+        "dtau (cm²/s²)",
+        "dV_y (cm/s)",
+        "dp_o (dyn/cm)"
     );
     for p in points {
         numbers.push_str(&format!(
-            "{:<40} {:>8} {:>8} {:>5} {:>12.5e} {:>12.5e} {:>12.5e} {:>12.5e}\n",
+            "{:<40} {:>8} {:>8} {:>5} {:>12.5e} {:>14.5e} {:>12.5e} {:>14.5e}\n",
             p.path
                 .file_name()
                 .map(|s| s.to_string_lossy().to_string())
@@ -1031,4 +1252,148 @@ pub fn plot_sweep(points: &[SweepPoint], title: &str, out: &Path) -> Result<Vec<
     }
     write_index(out, title, &figs, &numbers, "", "")?;
     Ok(figs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn labelled_below(t: &[f64], v: f64) -> bool {
+        t.iter().any(|x| *x <= v)
+    }
+
+    #[test]
+    fn log_ticks_label_every_curve() {
+        // Fig. 6b's case: a curve over 2–8 must have ticks below 10.
+        let t = log_ticks(1.5, 12.0);
+        assert!(labelled_below(&t, 3.0), "{t:?}");
+        assert!(t.len() >= 3 && t.len() <= 10, "{t:?}");
+        // Fig. 1d's case: all points 250–400, no power of ten inside.
+        let t = log_ticks(250.0, 400.0);
+        assert!(t.len() >= 3, "{t:?}");
+        assert!(t.iter().all(|v| (250.0..=400.0).contains(v)), "{t:?}");
+        // Many decades: powers of ten only, at most ten labels.
+        let t = log_ticks(1e-13, 1e-5);
+        assert!(t.len() <= 10 && t.len() >= 3, "{t:?}");
+        for v in &t {
+            let m = v / 10f64.powf(v.log10().floor());
+            assert!((m - 1.0).abs() < 1e-9 || (m - 10.0).abs() < 1e-9, "{v}");
+        }
+        // Every tick is inside its range.
+        for (lo, hi) in [(0.3, 0.9), (2.0, 8.0), (1e-3, 1e4), (37.0, 41.0)] {
+            let t = log_ticks(lo, hi);
+            assert!(t.len() >= 3, "{lo}..{hi}: {t:?}");
+            assert!(t.iter().all(|v| *v >= lo * 0.999 && *v <= hi * 1.001));
+        }
+    }
+
+    #[test]
+    fn linear_ticks_are_round_and_inside() {
+        let t = linear_ticks(0.0, 0.907);
+        assert_eq!(t.first(), Some(&0.0));
+        assert!(t.len() >= 3 && t.len() <= 9, "{t:?}");
+        assert!(t.iter().all(|v| *v <= 0.907));
+    }
+
+    /// Does the legend box at `pos` (size in fractions) hold any of `pts`?
+    fn covered(pos: &SeriesLabelPosition, pts: &[(f64, f64)], bw: f64, bh: f64) -> bool {
+        let (x0, x1, y0, y1) = match pos {
+            SeriesLabelPosition::UpperRight => (1.0 - bw, 1.0, 1.0 - bh, 1.0),
+            SeriesLabelPosition::UpperLeft => (0.0, bw, 1.0 - bh, 1.0),
+            SeriesLabelPosition::LowerRight => (1.0 - bw, 1.0, 0.0, bh),
+            SeriesLabelPosition::LowerLeft => (0.0, bw, 0.0, bh),
+            _ => unreachable!(),
+        };
+        pts.iter()
+            .any(|p| p.0 >= x0 && p.0 <= x1 && p.1 >= y0 && p.1 <= y1)
+    }
+
+    #[test]
+    fn legends_go_where_no_data_are() {
+        let plot = (780, 480);
+        let size = (300, 80);
+        let (bw, bh) = (300.0 / 780.0, 80.0 / 480.0);
+        // A rising line fills the upper right and lower left: the legend goes upper left.
+        let rising = curve(
+            "a",
+            (0..=50).map(|k| (k as f64, k as f64)).collect(),
+            COLORS[0],
+            Style::Line,
+        );
+        let (pos, y) = plan_legend(
+            std::slice::from_ref(&rising),
+            (0.0, 50.0),
+            false,
+            (0.0, 50.0),
+            false,
+            plot,
+            size,
+        );
+        assert_eq!(y, (0.0, 50.0));
+        let f: Vec<(f64, f64)> = rising
+            .pts
+            .iter()
+            .map(|p| (p.0 / 50.0, p.1 / 50.0))
+            .collect();
+        assert!(!covered(&pos, &f, bw, bh), "{pos:?}");
+        // Fig. 3b's case: a curve through every corner: the y range is raised so that no datum
+        // lies under the legend.
+        let full = curve(
+            "b",
+            (0..=100)
+                .map(|k| {
+                    let x = k as f64 / 100.0 * TAU;
+                    (x, x.cos())
+                })
+                .chain((0..=100).map(|k| {
+                    let x = k as f64 / 100.0 * TAU;
+                    (x, -x.cos())
+                }))
+                .collect(),
+            COLORS[0],
+            Style::Points(0),
+        );
+        let (pos, (y0, y1)) = plan_legend(
+            std::slice::from_ref(&full),
+            (0.0, TAU),
+            false,
+            (-1.0, 1.0),
+            false,
+            plot,
+            size,
+        );
+        assert_eq!(y0, -1.0);
+        assert!(y1 > 1.0);
+        let f: Vec<(f64, f64)> = full
+            .pts
+            .iter()
+            .map(|p| (p.0 / TAU, (p.1 - y0) / (y1 - y0)))
+            .collect();
+        assert!(!covered(&pos, &f, bw, bh), "{pos:?} y1 = {y1}");
+        // The same on a log axis.
+        let logc = curve(
+            "c",
+            (0..=40)
+                .map(|k| (k as f64, 10f64.powf(((k % 2) as f64) * 3.0)))
+                .collect(),
+            COLORS[0],
+            Style::Points(0),
+        );
+        let (pos, (y0, y1)) = plan_legend(
+            std::slice::from_ref(&logc),
+            (0.0, 40.0),
+            false,
+            (1.0, 1000.0),
+            true,
+            plot,
+            size,
+        );
+        assert!(y1 > 1000.0 && y0 == 1.0);
+        let f: Vec<(f64, f64)> = logc
+            .pts
+            .iter()
+            .map(|p| (p.0 / 40.0, frac(p.1, (y0, y1), true)))
+            .collect();
+        assert!(!covered(&pos, &f, bw, bh));
+    }
 }
