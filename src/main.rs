@@ -191,7 +191,9 @@ enum Command {
         quiet: bool,
     },
     /// Compare two runs: sample by sample within a tolerance, and summary statistics within
-    /// their statistical error. Exit 0 agree, 1 differ (with a table), 2 unusable input.
+    /// their statistical error. "Same run?" is the default; "same physics?" is --statistical
+    /// (same scene and seed, another build). Exit 0 agree, 1 differ (with a table), 2 unusable
+    /// input.
     Compare {
         /// Reference run (HDF5).
         a: PathBuf,
@@ -209,7 +211,8 @@ enum Command {
         /// Statistics agree within this many combined standard errors.
         #[arg(long, default_value_t = 5.0)]
         sigmas: f64,
-        /// Only the statistical comparison (for builds that change round-off).
+        /// Only the statistical comparison: "same physics?" for builds that change round-off
+        /// (y_exp, V_y, τ, p_o/(Mg/W): quantities comparable across packings).
         #[arg(long)]
         statistical: bool,
         /// Print every compared quantity, not only those that differ.
@@ -1061,6 +1064,12 @@ fn main() -> ExitCode {
                     for d in &r.config_differences {
                         println!("config differs: {d}");
                     }
+                    if let Some(keys) = &r.packings {
+                        println!(
+                            "note: A and B are different packings ({keys}): their statistics differ by the spread between packings, which one run's errors do not hold"
+                        );
+                    }
+                    println!("modes: {}", compare::MODES);
                     let n = r.samples.len() + r.statistics.len();
                     if r.agree() {
                         if all {

@@ -188,3 +188,37 @@ fn unusable_inputs_exit_2_with_one_line() {
         }
     }
 }
+
+/// Two seeds are two packings: the statistical mode compares what is comparable across packings
+/// (the expansion y_exp, not the height y; the pressures in units of the bed's weight per width,
+/// whose time mean is 1 by the momentum balance of the bed) and names the pair as different
+/// packings; a same-seed comparison does not.
+#[test]
+fn seeds_are_compared_on_quantities_comparable_across_packings() {
+    let dir = tempfile::tempdir().unwrap();
+    let name = "n20_f100_A0.01";
+    let stored = reference_dir().join(format!("{name}.h5"));
+    let other = run_scene(dir.path(), name, &["run.seed=7"]);
+    let o = compare(&stored, &other, &["--statistical", "--all"]);
+    let t = text(&o);
+    assert!(t.contains("different packings (run.seed)"), "{t}");
+    assert!(t.contains("\"same physics?\" is --statistical"), "{t}");
+    assert!(t.contains("mean y_exp"), "{t}");
+    assert!(!t.contains("y_rest"), "{t}");
+    // mean p_o/(Mg/W) = 1 in both runs: the plates carry the bed's weight on time average.
+    let row = t
+        .lines()
+        .find(|l| l.starts_with("mean p_o/(Mg/W)"))
+        .unwrap_or_else(|| panic!("no p_o row: {t}"));
+    let v: Vec<f64> = row
+        .split_whitespace()
+        .filter_map(|w| w.parse().ok())
+        .collect();
+    assert!(v.len() >= 2, "{row}");
+    for x in &v[..2] {
+        assert!((x - 1.0).abs() < 0.02, "{row}");
+    }
+    let same = compare(&stored, &stored, &["--statistical"]);
+    assert_eq!(same.status.code(), Some(0));
+    assert!(!text(&same).contains("different packings"));
+}

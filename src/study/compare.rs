@@ -10,17 +10,28 @@
 //!   collisions, so this level is expected to fail across such changes.
 //! * **Statistical** — the summary statistics of each series, mean and fluctuation
 //!   δq = √(⟨q²⟩ − ⟨q⟩²) of y_exp, V_y, τ, p_o and p_o_inst, computed from the series, must
-//!   agree within their statistical error (the mean of y_exp is compared as the mean height
-//!   y = y_exp + y_rest, since y_rest is one packing's draw). The error is a jackknife over
-//!   `B` ≤ [`MAX_BATCHES`] contiguous batches of whole cycles. A and B agree on a statistic when
+//!   agree within their statistical error. Only quantities comparable across packings are
+//!   compared: the expansion y_exp = y − y_rest, not the height y, which carries its packing's
+//!   rest height; the bottom pressures in units of the bed's weight per width, p_o/(Mg/W), since
+//!   M is drawn with the radii. The error is a jackknife over `B` ≤ [`MAX_BATCHES`] contiguous
+//!   batches of whole cycles. A and B agree on a statistic when
 //!   `|s_A − s_B| ≤ sigmas · √(se_A² + se_B²)`. This is the test for builds that change
 //!   round-off but not the physics.
 //!
-//! By default both levels must agree; `statistical_only` asks only for the second.
+//! By default both levels must agree; `statistical_only` asks only for the second. Which answers
+//! what is [`MODES`]: two seeds are two packings, whose statistics differ by more than one run's
+//! error (the spread between packings, VALIDATION.md), so a pair of seeds is reported as such
+//! ([`Report::packings`]) rather than judged by one run's error bars.
 
 use std::path::Path;
 
 use crate::io::runfile::RunFile;
+
+/// Which mode answers which question, in one line (printed by `grainbox compare`).
+pub const MODES: &str =
+    "\"same run?\" is the default (sample by sample: same build, scene and seed); \
+\"same physics?\" is --statistical (same scene and seed under another build, compiler or \
+round-off); two seeds are two packings: compare seed ensembles (sweep --summary), not one pair";
 
 /// Comparison settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -71,6 +82,10 @@ pub struct Report {
     pub config_differences: Vec<String>,
     /// Batches used for the statistical errors.
     pub batches: usize,
+    /// When A and B are different packings (their seeds, particle counts or radius
+    /// distributions differ), which keys say so: their statistics then differ by the packing
+    /// spread, which one run's error bars do not contain.
+    pub packings: Option<String>,
 }
 
 impl Report {
@@ -82,13 +97,13 @@ impl Report {
     /// A text table of the rows that disagree (all rows with `all`).
     pub fn table(&self, all: bool) -> String {
         let mut s = format!(
-            "{:<24} {:>14} {:>14}  {:<10} {}\n",
+            "{:<28} {:>14} {:>14}  {:<10} {}\n",
             "quantity", "A", "B", "units", "distance"
         );
         for r in self.samples.iter().chain(&self.statistics) {
             if all || !r.agree {
                 s.push_str(&format!(
-                    "{:<24} {:>14.6e} {:>14.6e}  {:<10} {}{}\n",
+                    "{:<28} {:>14.6e} {:>14.6e}  {:<10} {}{}\n",
                     r.what,
                     r.a,
                     r.b,
@@ -310,13 +325,16 @@ pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
         ));
     }
     let batches = c.min(MAX_BATCHES);
-    let y_rest = |f: &RunFile| -> Result<f64, String> {
-        f.summary
-            .get("y_rest")
+    // The bed's weight per width M g / W, dyn/cm: the scale of the bottom pressure.
+    let weight = |f: &RunFile| -> Result<f64, String> {
+        let m = f
+            .summary
+            .get("total_mass")
             .copied()
-            .ok_or_else(|| format!("{}: /summary has no y_rest", f.path.display()))
+            .ok_or_else(|| format!("{}: /summary has no total_mass", f.path.display()))?;
+        Ok(m * f.scene.geometry.gravity / f.scene.geometry.width)
     };
-    let rest = [y_rest(&fa)?, y_rest(&fb)?];
+    let weights = [weight(&fa)?, weight(&fb)?];
     let mut statistics = Vec::new();
     for name in ["y_exp", "v_y", "tau", "p_o", "p_o_inst"] {
         let mut est = Vec::new();
@@ -328,20 +346,27 @@ pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
                 .1;
             // Whole cycles only, the same number in every batch.
             let keep = (x.len() / spc(f) / batches) * batches * spc(f);
-            // The mean of y_exp = y − y_rest carries the rest height of one relaxed packing, a
-            // single draw whose spread no batch of the measured cycles sees: compare the mean
-            // centre-of-mass height y = y_exp + y_rest instead.
-            let offset = if name == "y_exp" { rest[k] } else { 0.0 };
-            let x: Vec<f64> = x[..keep].iter().map(|v| v + offset).collect();
+            // Pressures in units of M g / W: the mass is one packing's draw of the radii.
+            let scale = if name.starts_with("p_o") && weights[k] > 0.0 {
+                1.0 / weights[k]
+            } else {
+                1.0
+            };
+            let x: Vec<f64> = x[..keep].iter().map(|v| v * scale).collect();
             est.push(jackknife(&x, batches));
         }
-        let (mean_label, fluct_label) = if name == "y_exp" {
+        let (mean_label, fluct_label, unit) = if name.starts_with("p_o") {
             (
-                "mean y = y_exp + y_rest".to_string(),
-                "fluctuation y_exp".to_string(),
+                format!("mean {name}/(Mg/W)"),
+                format!("fluctuation {name}/(Mg/W)"),
+                "1",
             )
         } else {
-            (format!("mean {name}"), format!("fluctuation {name}"))
+            (
+                format!("mean {name}"),
+                format!("fluctuation {name}"),
+                units(name),
+            )
         };
         for (what, j) in [(mean_label, 0usize), (fluct_label, 1)] {
             let (x, ex) = est[0][j];
@@ -358,7 +383,7 @@ pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
             };
             statistics.push(Row {
                 what,
-                units: units(name),
+                units: unit,
                 a: x,
                 b: y,
                 distance,
@@ -366,11 +391,22 @@ pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
             });
         }
     }
+    // Keys that draw the packing: a difference in any makes A and B two packings.
+    let packing_keys = ["run.seed", "particles."];
+    let differing: Vec<&str> = config_differences
+        .iter()
+        .filter(|d| {
+            packing_keys.iter().any(|k| d.starts_with(k)) && !d.starts_with("particles.density")
+        })
+        .map(|d| d.split(':').next().unwrap_or(d))
+        .collect();
+    let packings = (!differing.is_empty()).then(|| differing.join(", "));
     Ok(Report {
         samples,
         statistics,
         config_differences,
         batches,
+        packings,
     })
 }
 
