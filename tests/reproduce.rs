@@ -4,6 +4,8 @@
 use std::path::Path;
 use std::process::Command;
 
+mod common;
+
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
@@ -68,6 +70,26 @@ fn reproduce_runs_everything_writes_the_report_and_resumes() {
     // Figs. 2–6 (8 files) for each single run, Fig. 1a–d once.
     assert_eq!(images, 2 * 8 + 4, "{index}");
     assert!(out.join("fig1/runs/summary.csv").exists());
+    // The report and one run's figures page, as a reader sees them in a browser.
+    common::assert_page_reads(&out.join("index.html"), 20);
+    let one = std::fs::read_dir(out.join("fig1/runs"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| {
+            p.extension().is_some_and(|x| x == "h5")
+                && p.file_name().is_none_or(|n| n != "summary.h5")
+        })
+        .expect("a run file");
+    let figs = d.join("figs");
+    let o = common::bin()
+        .args(["plot", "--quiet", "--out"])
+        .arg(&figs)
+        .arg(&one)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::assert_page_reads(&figs.join("index.html"), 8);
     // Resumable: a second call runs nothing.
     let o = run();
     let stdout = String::from_utf8_lossy(&o.stdout);
@@ -99,4 +121,32 @@ fn a_bad_paper_file_is_refused_with_one_line() {
         assert!(err.contains(needle), "{needle}: {err}");
         assert_eq!(err.trim().lines().count(), 1, "{err}");
     }
+}
+
+/// The test of the browser check: a page with a missing image and a line wider than the window
+/// is caught on both counts (and a real image counts as loaded).
+#[test]
+fn the_browser_check_sees_a_broken_image_and_a_too_wide_page() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    image::RgbImage::from_pixel(40, 30, image::Rgb([200, 30, 30]))
+        .save(d.join("ok.png"))
+        .unwrap();
+    std::fs::write(
+        d.join("index.html"),
+        format!(
+            "<!DOCTYPE html><html><body><h1>probe</h1><img src=\"ok.png\"><img src=\"missing.png\">\
+             <pre>{}</pre></body></html>",
+            "x".repeat(400)
+        ),
+    )
+    .unwrap();
+    let Some(c) = common::check_page(&d.join("index.html")) else {
+        eprintln!("skipped: no chromium");
+        return;
+    };
+    assert_eq!(c.images, 2, "{c:?}");
+    assert_eq!(c.broken, vec!["missing.png".to_string()], "{c:?}");
+    assert!(c.scroll_width > c.inner_width, "{c:?}");
+    assert!(c.ink > 0.0, "{c:?}");
 }
