@@ -178,7 +178,7 @@ struct LawAlone<'a, 'g> {
 
 impl LawVisitor for LawAlone<'_, '_> {
     type Output = ();
-    fn visit<M: ContactLaw>(self, law: &M) {
+    fn visit<M: ContactLaw>(self, law: &M, _wall: &M) {
         let law = *law;
         let inputs = law_inputs(self.dt);
         let mut out = vec![
@@ -223,11 +223,14 @@ impl LawVisitor for LawAlone<'_, '_> {
 fn law_alone(c: &mut Criterion) {
     let mut g = c.benchmark_group("law_alone");
     for scene in LAWS.map(|s| s(100)) {
-        scene.law.visit(LawAlone {
-            group: &mut g,
-            name: scene.law.name(),
-            dt: scene.run.dt,
-        });
+        scene.law.visit(
+            &scene.law,
+            LawAlone {
+                group: &mut g,
+                name: scene.law.name(),
+                dt: scene.run.dt,
+            },
+        );
     }
     g.finish();
 }

@@ -105,6 +105,18 @@ impl<L: ContactLaw> Simulation<L> {
         &self.law
     }
 
+    /// The law between particles and plates: the particles' law with the plates' constants
+    /// (`[contact.wall]`; the particles' own unless [`Simulation::set_wall`] changed them).
+    pub fn wall(&self) -> &L {
+        &self.wall
+    }
+
+    /// Use `wall` between particles and plates. It must be the same law as the particles' (a
+    /// [`Law`](crate::model::laws::Law) of the same variant), with its own constants.
+    pub fn set_wall(&mut self, wall: L) {
+        self.wall = wall;
+    }
+
     /// Verlet table, plate candidates and contact history (read only; the engine builds them).
     pub fn neighbors(&self) -> &Neighbors {
         &self.nb

@@ -28,7 +28,8 @@ impl<L: ContactLaw> Simulation<L> {
     /// [`Simulation::plate_forces`] would after the loop, in the same order) and the plates'
     /// total forces (bottom, top; dyn) are returned; otherwise `None`, the plates left to the
     /// caller.
-    /// `law` is the simulation's own, resolved to its concrete type ([`ContactLaw::visit`]).
+    /// `law` is the simulation's own, resolved to its concrete type ([`ContactLaw::visit`]);
+    /// `wall` the same law with the plates' constants.
     pub(super) fn pair_forces<
         M: ContactLaw,
         const FRICTION: bool,
@@ -37,6 +38,7 @@ impl<L: ContactLaw> Simulation<L> {
     >(
         &mut self,
         law: M,
+        wall: M,
         plates: [PlateJob; 2],
     ) -> Option<[f64; 2]> {
         use rayon::prelude::*;
@@ -208,7 +210,7 @@ impl<L: ContactLaw> Simulation<L> {
                 ]
                 .map(|(plate, list, shear, fy)| {
                     let job = PlateRows { list, shear, fy };
-                    plate_rows(&v, &law, mass, plate, FRICTION, job, &mut f, None)
+                    plate_rows(&v, &wall, mass, plate, FRICTION, job, &mut f, None)
                 });
                 (pairs, bottom, top)
             })

@@ -95,7 +95,7 @@ impl<L: ContactLaw> Simulation<L> {
                 let ov = p.radius[i] - up * (p.y.value(i) - plate_y);
                 if ov > 0.0 {
                     let a = p.radius[i];
-                    e.elastic += self.law.normal_energy(ov, a) + self.law.shear_energy(ov, a, s);
+                    e.elastic += self.wall.normal_energy(ov, a) + self.wall.shear_energy(ov, a, s);
                 }
             }
         }

@@ -95,7 +95,8 @@ impl<L: ContactLaw> Simulation<L> {
     /// One plate's contacts with its candidate list, added to the forces; returns the plate's
     /// total normal force on the particles (dyn, the bottom pressure's numerator). `up` = +1 for
     /// the bottom plate at `plate_y` (cm), −1 for the top; `plate_v` its speed, cm/s.
-    /// `law` is the simulation's, resolved to its concrete type ([`ContactLaw::visit`]).
+    /// `law` is the plates' law (the simulation's `wall`), resolved to its concrete type
+    /// ([`ContactLaw::visit`]).
     pub(super) fn plate_forces<M: ContactLaw>(
         &mut self,
         law: M,

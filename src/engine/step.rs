@@ -26,6 +26,8 @@ pub struct Simulation<L: ContactLaw = Law> {
     pub(super) plates: Plates,
     /// Contact law (one of the registered [`Law`]s unless a concrete [`ContactLaw`] is named).
     pub(super) law: L,
+    /// The same law with the plates' constants (`[contact.wall]`; the particles' by default).
+    pub(super) wall: L,
     /// Verlet and contact tables.
     pub(super) nb: Neighbors,
     /// Periodic width W, cm.
@@ -124,6 +126,7 @@ impl<L: ContactLaw> Simulation<L> {
             p,
             plates,
             law,
+            wall: law,
             nb: Neighbors::new(n, skin),
             width,
             gravity,
@@ -523,7 +526,7 @@ impl<L: ContactLaw> Simulation<L> {
     /// Cundall–Strack μ > 0 and k_s > 0): otherwise the rotation is not integrated at all (ω
     /// stays as it is and θ enters no force).
     pub fn rotates(&self) -> bool {
-        self.law.has_friction()
+        self.law.has_friction() || self.wall.has_friction()
     }
 
     fn step_gear(&mut self) {
@@ -628,36 +631,37 @@ impl<L: ContactLaw> Simulation<L> {
                 v: vb,
             },
         ];
-        let law = self.law;
-        (self.bottom_force, self.top_force) = law.visit(Forcing { sim: self, plates });
+        let (law, wall) = (self.law, self.wall);
+        (self.bottom_force, self.top_force) = law.visit(&wall, Forcing { sim: self, plates });
     }
 
-    /// [`Simulation::forces`] with the law resolved to its concrete type `M`: the pair and
-    /// plate loops monomorphised for it. Returns the plates' vertical forces (bottom, top), dyn.
-    fn forces_with<M: ContactLaw>(&mut self, law: M, plates: [PlateJob; 2]) -> (f64, f64) {
+    /// [`Simulation::forces`] with the law resolved to its concrete type `M` (`wall`: with the
+    /// plates' constants): the pair and plate loops monomorphised for it. Returns the plates'
+    /// vertical forces (bottom, top), dyn.
+    fn forces_with<M: ContactLaw>(&mut self, law: M, wall: M, plates: [PlateJob; 2]) -> (f64, f64) {
         let with_plates = match (
             self.rotates(),
             self.ledger.is_some(),
             law.onset_correction(),
         ) {
-            (true, false, false) => self.pair_forces::<M, true, false, false>(law, plates),
-            (false, false, false) => self.pair_forces::<M, false, false, false>(law, plates),
-            (true, true, false) => self.pair_forces::<M, true, true, false>(law, plates),
-            (false, true, false) => self.pair_forces::<M, false, true, false>(law, plates),
-            (true, false, true) => self.pair_forces::<M, true, false, true>(law, plates),
-            (false, false, true) => self.pair_forces::<M, false, false, true>(law, plates),
-            (true, true, true) => self.pair_forces::<M, true, true, true>(law, plates),
-            (false, true, true) => self.pair_forces::<M, false, true, true>(law, plates),
+            (true, false, false) => self.pair_forces::<M, true, false, false>(law, wall, plates),
+            (false, false, false) => self.pair_forces::<M, false, false, false>(law, wall, plates),
+            (true, true, false) => self.pair_forces::<M, true, true, false>(law, wall, plates),
+            (false, true, false) => self.pair_forces::<M, false, true, false>(law, wall, plates),
+            (true, false, true) => self.pair_forces::<M, true, false, true>(law, wall, plates),
+            (false, false, true) => self.pair_forces::<M, false, false, true>(law, wall, plates),
+            (true, true, true) => self.pair_forces::<M, true, true, true>(law, wall, plates),
+            (false, true, true) => self.pair_forces::<M, false, true, true>(law, wall, plates),
         };
         if let Some([bottom, top]) = with_plates {
             return (bottom, top);
         }
         let [b, t] = plates;
-        let bottom = self.plate_forces(law, 1.0, b.y, b.v);
+        let bottom = self.plate_forces(wall, 1.0, b.y, b.v);
         let top = if self.nb.top.is_empty() {
             0.0
         } else {
-            self.plate_forces(law, -1.0, t.y, t.v)
+            self.plate_forces(wall, -1.0, t.y, t.v)
         };
         (bottom, top)
     }
@@ -682,8 +686,8 @@ struct Forcing<'a, L: ContactLaw> {
 impl<L: ContactLaw> LawVisitor for Forcing<'_, L> {
     type Output = (f64, f64);
     #[inline(always)]
-    fn visit<M: ContactLaw>(self, law: &M) -> (f64, f64) {
-        self.sim.forces_with(*law, self.plates)
+    fn visit<M: ContactLaw>(self, law: &M, wall: &M) -> (f64, f64) {
+        self.sim.forces_with(*law, *wall, self.plates)
     }
 }
 

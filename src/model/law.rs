@@ -155,12 +155,13 @@ pub trait ContactLaw: Copy + Send + Sync {
         }
     }
 
-    /// Call `v` with the concrete law: the law itself, or for the enum of registered laws
-    /// ([`Law`](crate::model::laws::Law)) the one it holds. The engine calls it once per force
+    /// Call `v` with the concrete law and `wall`, the same law with the plates' constants
+    /// (`[contact.wall]`): the laws themselves, or for the enum of registered laws
+    /// ([`Law`](crate::model::laws::Law)) the ones it holds. The engine calls it once per force
     /// evaluation, so that its loops run monomorphised for the concrete law.
     #[inline(always)]
-    fn visit<V: LawVisitor>(&self, v: V) -> V::Output {
-        v.visit(self)
+    fn visit<V: LawVisitor>(&self, wall: &Self, v: V) -> V::Output {
+        v.visit(self, wall)
     }
 }
 
@@ -168,6 +169,6 @@ pub trait ContactLaw: Copy + Send + Sync {
 pub trait LawVisitor {
     /// What the work returns.
     type Output;
-    /// Do the work with `law`.
-    fn visit<M: ContactLaw>(self, law: &M) -> Self::Output;
+    /// Do the work with `law` between particles and `wall` between particles and plates.
+    fn visit<M: ContactLaw>(self, law: &M, wall: &M) -> Self::Output;
 }

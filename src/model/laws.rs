@@ -201,9 +201,12 @@ macro_rules! laws {
             }
 
             #[inline(always)]
-            fn visit<V: LawVisitor>(&self, v: V) -> V::Output {
-                match self {
-                    $(Law::$variant(l) => v.visit(l),)+
+            fn visit<V: LawVisitor>(&self, wall: &Law, v: V) -> V::Output {
+                match (self, wall) {
+                    $((Law::$variant(l), Law::$variant(w)) => v.visit(l, w),)+
+                    // A scene builds both from one `contact.law` ([`Law::named`]).
+                    #[allow(unreachable_patterns)]
+                    _ => unreachable!("the plates' law is the particles' law with other constants"),
                 }
             }
         }
