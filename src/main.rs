@@ -314,6 +314,16 @@ fn check(scene: &Scene, choice: Option<timestep::Choice>, quiet: bool) {
         c.gamma_n,
         c.mu
     );
+    let w = &scene.wall;
+    if w != c {
+        say!(
+            "contact.wall k_n, k_s, gamma_n, mu {:e} {k_unit}, {:e} {k_unit}, {} {g_unit}, {}   (the plates')",
+            w.k_n,
+            w.k_s,
+            w.gamma_n,
+            w.mu
+        );
+    }
     let at = if linear {
         String::new()
     } else {
@@ -338,9 +348,10 @@ fn check(scene: &Scene, choice: Option<timestep::Choice>, quiet: bool) {
     if !linear {
         let limit = scene.dt_limit();
         say!(
-            "stability limit            {:.3e} s   ({} t_c of the stiffest moment of two smallest disks at {} x the impact speed)",
+            "stability limit            {:.3e} s   ({} t_c of the stiffest moment of {} of the smallest radius at {} x the impact speed)",
             limit.dt_max,
             limit.ratio,
+            limit.partner,
             grainbox::scene::preflight::LARGEST_IMPACT
         );
         say!(

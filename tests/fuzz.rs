@@ -547,7 +547,7 @@ fn a_value_for_a_table_is_refused_as_expected_a_table() {
             "contact=1",
             "contact",
             "1",
-            "expected a table (keys law, k_n, k_s, gamma_n, mu, shear_truncation, onset_correction)",
+            "expected a table (keys law, k_n, k_s, gamma_n, mu, shear_truncation, onset_correction, restitution, wall)",
         ),
         ("drive=true", "drive", "true", "expected a table (keys amplitude, frequency)"),
         ("run=\"x\"", "run", "\"x\"", "expected a table (keys dt, tolerance, seed, relax_steps, warmup_cycles, measure_cycles, samples_per_cycle, skin, integrator, max_overlap, checkpoint_every, checkpoint_minutes)"),

@@ -51,6 +51,36 @@ impl Rng {
         let u2 = self.uniform();
         (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
     }
+
+    /// A Gaussian of `mean` and `std` truncated to [min, max] by redrawing every value outside
+    /// (the radius distribution).
+    pub fn truncated_normal(&mut self, mean: f64, std: f64, min: f64, max: f64) -> f64 {
+        loop {
+            let a = mean + std * self.normal();
+            if a >= min && a <= max {
+                return a;
+            }
+        }
+    }
+}
+
+/// Mean mass (g) of the `n` disks of areal density `density` (g/cm²) whose radii (cm) seed `seed`
+/// draws first from the truncated Gaussian `(mean, std, min, max)`: the run's own mean disk,
+/// known before the run.
+pub fn mean_disk_mass(
+    seed: u64,
+    (mean, std, min, max): (f64, f64, f64, f64),
+    n: usize,
+    density: f64,
+) -> f64 {
+    let mut rng = Rng::new(seed);
+    let sum: f64 = (0..n)
+        .map(|_| {
+            let a = rng.truncated_normal(mean, std, min, max);
+            a * a
+        })
+        .sum();
+    density * std::f64::consts::PI * sum / n.max(1) as f64
 }
 
 #[cfg(test)]

@@ -90,6 +90,8 @@ pub fn scene_fingerprint(scene: &Scene) -> u64 {
         particles,
         contact,
         law,
+        wall,
+        wall_law: _, // the wall's constants are hashed below; its law is `law`
         geometry,
         drive,
         run,
@@ -216,6 +218,14 @@ pub fn scene_fingerprint(scene: &Scene) -> u64 {
     if !matches!(law, crate::model::laws::Law::CundallStrack(_)) {
         e.bytes(b"contact.law");
         e.bytes(law.name().as_bytes());
+    }
+    // Plates of their own constants add them, so that checkpoints written before
+    // `[contact.wall]` existed still resume.
+    if wall != contact {
+        e.bytes(b"contact.wall");
+        for v in [wall.k_n, wall.k_s, wall.gamma_n, wall.mu] {
+            e.f64(v);
+        }
     }
     if let Some(state) = initial {
         e.bytes(b"particles.initial");
@@ -795,6 +805,13 @@ mod tests {
             ("contact.mu", "0.3", true),
             ("contact.shear_truncation", "false", true),
             ("contact.onset_correction", "true", true),
+            // A restitution given by --set replaces the file's γ_n.
+            ("contact.restitution", "0.9", true),
+            ("contact.wall.k_n", "2e5", true),
+            ("contact.wall.k_s", "0.9e5", true),
+            ("contact.wall.gamma_n", "201", true),
+            ("contact.wall.mu", "0.3", true),
+            ("contact.wall.restitution", "0.9", true),
             ("box.width", "1.1", true),
             ("box.height", "1.1e4", true),
             ("box.gravity", "980", true),

@@ -26,12 +26,7 @@ const INSERTION_FLOOR: f64 = 1.5;
 /// Draw `n` radii from the truncated Gaussian (draws outside [min, max] are redrawn).
 pub fn draw_radii(rng: &mut Rng, r: &RadiusDist, n: usize) -> Vec<f64> {
     (0..n)
-        .map(|_| loop {
-            let a = r.mean + r.std * rng.normal();
-            if a >= r.min && a <= r.max {
-                break a;
-            }
-        })
+        .map(|_| rng.truncated_normal(r.mean, r.std, r.min, r.max))
         .collect()
 }
 
@@ -257,6 +252,7 @@ pub fn assemble(scene: &Scene, p: Particles) -> Simulation {
         scene.run.dt,
         scene.run.skin,
     );
+    sim.set_wall(scene.wall_law);
     sim.set_integrator(scene.run.integrator);
     // Large beds: keep memory order close to spatial order (measured: see BENCHMARKS.md).
     if scene.particles.count >= SORT_MIN_PARTICLES {
@@ -844,7 +840,8 @@ pub struct Derived {
     pub steps_per_contact: f64,
     /// Steps per contact t_c/dt of the two smallest disks the seed draws (the worst resolved).
     pub steps_per_contact_min: f64,
-    /// Contact time of the two smallest disks, s.
+    /// Shortest contact time of a smallest disk: with another, or with a plate stiffer than the
+    /// disks, s.
     pub contact_time_min: f64,
     /// Total steps of the protocol.
     pub total_steps: u64,
@@ -866,12 +863,18 @@ pub fn derive(scene: &Scene) -> Derived {
     let (law, v) = (scene.law, scene.impact_speed());
     let linear = matches!(law, crate::model::laws::Law::CundallStrack(_));
     let pp = law.impact(mean_mass / 2.0, a_mean / 2.0, v);
-    let pw = law.impact(mean_mass, a_mean, v);
+    let pw = scene.wall_law.impact(mean_mass, a_mean, v);
     let steps_per_contact = pp.contact_time.min(pw.contact_time) / scene.run.dt;
     let a_min = radii.iter().cloned().fold(f64::INFINITY, f64::min);
-    let contact_time_min = law
-        .impact(0.5 * rho * pi * a_min * a_min, a_min / 2.0, v)
-        .contact_time;
+    let m_min = rho * pi * a_min * a_min;
+    let pair_min = law.impact(0.5 * m_min, a_min / 2.0, v).contact_time;
+    // A plate stiffer than the disks (`[contact.wall]`) makes its contact the shorter one.
+    let plate_min = scene.wall_law.impact(m_min, a_min, v).contact_time;
+    let (contact_time_min, shortest) = if plate_min < pair_min {
+        (plate_min, "a smallest disk on a plate")
+    } else {
+        (pair_min, "the two smallest disks")
+    };
     let steps_per_contact_min = contact_time_min / scene.run.dt;
     let steps_per_cycle = 1.0 / (scene.drive.frequency * scene.run.dt);
     let total_steps = scene.run.relax_steps
@@ -880,7 +883,7 @@ pub fn derive(scene: &Scene) -> Derived {
     let mut warnings = Vec::new();
     if steps_per_contact_min < 20.0 {
         warnings.push(format!(
-            "t_c/dt = {steps_per_contact_min:.1} < 20 for the two smallest disks (a = {a_min:.4} cm; \
+            "t_c/dt = {steps_per_contact_min:.1} < 20 for {shortest} (a = {a_min:.4} cm; \
              {steps_per_contact:.1} for mean disks): contacts are under-resolved (lower run.dt)"
         ));
     }

@@ -26,7 +26,8 @@ pub use super::sections::{
 /// contact of three, a disk pressed between the plate and another).
 pub const AUTO_STABILITY_MARGIN: f64 = 0.5;
 use crate::model::contact::CundallStrack;
-use crate::model::laws::Law;
+use crate::model::law::ContactLaw;
+use crate::model::laws::{Constants, Law};
 
 /// Where a key's value came from, for error messages.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -131,6 +132,12 @@ const SCHEMA: &[(&str, Kind, Option<&str>)] = &[
     ("contact.mu", Kind::Float, None),
     ("contact.shear_truncation", Kind::Bool, Some("true")),
     ("contact.onset_correction", Kind::Bool, Some("false")),
+    ("contact.restitution", Kind::Float, None),
+    ("contact.wall.k_n", Kind::Float, None),
+    ("contact.wall.k_s", Kind::Float, None),
+    ("contact.wall.gamma_n", Kind::Float, None),
+    ("contact.wall.mu", Kind::Float, None),
+    ("contact.wall.restitution", Kind::Float, None),
     ("box.width", Kind::Float, None),
     ("box.height", Kind::Float, None),
     ("box.gravity", Kind::Float, Some("981.0")),
@@ -163,6 +170,24 @@ const SCHEMA: &[(&str, Kind, Option<&str>)] = &[
     ("theory.e_w", Kind::Float, Some("-1.0")),
     ("theory.a", Kind::Float, Some("1.0")),
 ];
+
+/// Keys without a literal default that are not required either: the restitutions (instead of
+/// the dampings) and the plates' constants, which default to the particles' values. The stored
+/// config holds each one resolved.
+const OPTIONAL: [&str; 6] = [
+    "contact.restitution",
+    "contact.wall.k_n",
+    "contact.wall.k_s",
+    "contact.wall.gamma_n",
+    "contact.wall.mu",
+    "contact.wall.restitution",
+];
+
+/// The keys a stored config holds resolved rather than as given or defaulted (the
+/// restitutions and the plates' constants): configs written before they existed lack them.
+pub fn resolved_keys() -> impl Iterator<Item = &'static str> {
+    OPTIONAL.into_iter()
+}
 
 /// `t` (a stored or effective config) with every schema default written in where the key is
 /// absent: configs written before their defaults were stored compare equal to today's.
@@ -618,7 +643,7 @@ impl Sourced {
             let required: Vec<&str> = lost
                 .iter()
                 .copied()
-                .filter(|k| matches!(schema_leaf(k), Some((_, None))))
+                .filter(|k| matches!(schema_leaf(k), Some((_, None))) && !OPTIONAL.contains(k))
                 .collect();
             let what = if required.is_empty() {
                 format!(
@@ -750,6 +775,20 @@ struct RawContact {
     mu: Option<f64>,
     shear_truncation: Option<bool>,
     onset_correction: Option<bool>,
+    restitution: Option<f64>,
+    #[serde(default)]
+    wall: RawWall,
+}
+
+/// `[contact.wall]` as given.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawWall {
+    k_n: Option<f64>,
+    k_s: Option<f64>,
+    gamma_n: Option<f64>,
+    mu: Option<f64>,
+    restitution: Option<f64>,
 }
 
 /// `[box]` as given.
@@ -848,6 +887,139 @@ impl RawScene {
 
 /// The validation pass's checks of one value read from a [`RawScene`]: each names the key, and
 /// its message the value as written and who set it.
+/// The constants' record of the linear law (the scene's `contact` and `wall`): the values as
+/// given, whatever law runs.
+fn record(c: &Constants) -> CundallStrack {
+    use crate::model::laws::FromConstants;
+    // The linear law takes any constants as they are.
+    CundallStrack::from_constants(c).unwrap_or_else(|_| unreachable!("the linear law refuses none"))
+}
+
+/// Radii drawn for the mean disk of a restitution: the seed's first this many (all of them in
+/// any bed up to a million disks; beyond, their mean mass is within ~10⁻⁴ of the whole bed's).
+const MEAN_DISK_DRAWS: usize = 1_000_000;
+
+/// The scene's law by name and the mean disk its restitutions refer to: two mean disks
+/// (m_e = m/2, R_e = a/2) for the particles, a mean disk on a plate (m_e = m, R_e = a) for the
+/// walls, at the scene's impact speed (the Hertzian restitution depends on it).
+struct Laws<'a> {
+    name: &'a str,
+    /// Areal density, g/cm².
+    density: f64,
+    /// Impact speed, cm/s.
+    impact: f64,
+    /// Mean disk mass, g, once drawn.
+    mean_mass: std::cell::OnceCell<f64>,
+    /// Draws it (or refuses the radius interval).
+    draw_mean_mass: &'a dyn Fn() -> Result<f64, ConfigError>,
+}
+
+impl Laws<'_> {
+    /// The law with constants `k`, or the refusal of the key the law names.
+    fn build(&self, c: &Check, k: &Constants) -> Result<Law, ConfigError> {
+        match Law::named(self.name, k) {
+            Ok(Some(law)) => Ok(law),
+            Ok(None) => Err(c.bad("contact.law", "not a registered law")),
+            Err((key, reason)) => Err(c.bad(key, reason)),
+        }
+    }
+
+    /// (m_e, R_e) of the mean collision: two mean disks, or one on a plate.
+    fn mean_pair(&self, wall: bool) -> Result<(f64, f64), ConfigError> {
+        let m = match self.mean_mass.get() {
+            Some(m) => *m,
+            None => {
+                let m = (self.draw_mean_mass)()?;
+                *self.mean_mass.get_or_init(|| m)
+            }
+        };
+        let a = (m / (self.density * std::f64::consts::PI)).sqrt();
+        Ok(if wall { (m, a) } else { (0.5 * m, 0.5 * a) })
+    }
+
+    /// Normal restitution of the mean collision under `law`.
+    fn restitution(&self, law: &Law, wall: bool) -> Result<f64, ConfigError> {
+        let (m_e, r_e) = self.mean_pair(wall)?;
+        Ok(law.impact(m_e, r_e, self.impact).restitution)
+    }
+
+    /// The damping γ_n: as given (`gamma`), or the one whose mean collision has the given
+    /// restitution (`e`), found by bisection (e falls monotonically with γ_n under both laws).
+    /// Both given: a `--set` of one replaces the file's other (the stored config holds both);
+    /// from the same source they must agree, and the given γ_n is kept.
+    fn damping(
+        &self,
+        c: &Check,
+        k: &Constants,
+        (gkey, gamma): (&str, Option<f64>),
+        (ekey, e): (&str, Option<f64>),
+        wall: bool,
+    ) -> Result<f64, ConfigError> {
+        let set = |key: &str| c.src.origin(key) == Origin::Set;
+        let (gamma, e) = match (gamma, e) {
+            (Some(g), Some(_)) if set(gkey) && !set(ekey) => (Some(g), None),
+            (Some(_), Some(e)) if set(ekey) && !set(gkey) => (None, Some(e)),
+            other => other,
+        };
+        let Some(e) = e else {
+            return c.non_negative(gkey, gamma);
+        };
+        let e = c.number(ekey, Some(e))?;
+        if !(0.0..=1.0).contains(&e) {
+            return Err(c.bad(ekey, "a restitution: must be in [0, 1]"));
+        }
+        let at = |g: f64| -> Result<f64, ConfigError> {
+            self.restitution(&self.build(c, &Constants { gamma_n: g, ..*k })?, wall)
+        };
+        if let Some(g) = gamma {
+            // Both from one source (a stored config): compared in e, where a damping near 0
+            // (e near 1) is well conditioned.
+            let g = c.non_negative(gkey, Some(g))?;
+            let eg = at(g)?;
+            if (eg - e).abs() <= 1e-9 {
+                return Ok(g);
+            }
+            return Err(c.bad(
+                gkey,
+                format!(
+                    "disagrees with {ekey} = {e} (it gives e = {eg:.6} here): give one of them"
+                ),
+            ));
+        }
+        if e == 1.0 {
+            return Ok(0.0);
+        }
+        if e == 0.0 {
+            // Overdamped: every γ_n beyond the critical one gives e = 0.
+            return Err(c.bad(
+                ekey,
+                format!("0 (overdamped) does not determine {gkey}: give {gkey}"),
+            ));
+        }
+        let (mut lo, mut hi) = (0.0, 1.0);
+        let mut doublings = 0;
+        while at(hi)? > e {
+            (lo, hi) = (hi, 2.0 * hi);
+            doublings += 1;
+            if doublings > 200 {
+                return Err(c.bad(ekey, "no damping reaches this restitution"));
+            }
+        }
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + hi);
+            if mid <= lo || mid >= hi {
+                break;
+            }
+            if at(mid)? > e {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        Ok(0.5 * (lo + hi))
+    }
+}
+
 struct Check<'a> {
     src: &'a Sourced,
 }
@@ -950,6 +1122,7 @@ impl Scene {
             self.particles.density,
             &self.particles.radius,
             &self.law,
+            &self.wall_law,
             self.run.integrator,
             self.impact_speed(),
         )
@@ -1038,31 +1211,11 @@ impl Scene {
         };
         let max = radius.max;
         let k = raw.contact;
-        let contact = CundallStrack {
-            k_n: c.positive("contact.k_n", k.k_n)?,
-            k_s: c.non_negative("contact.k_s", k.k_s)?,
-            gamma_n: c.non_negative("contact.gamma_n", k.gamma_n)?,
-            mu: c.non_negative("contact.mu", k.mu)?,
-            shear_truncation: c.given("contact.shear_truncation", k.shear_truncation)?,
-            onset_correction: c.given("contact.onset_correction", k.onset_correction)?,
-        };
-        let constants = crate::model::laws::Constants {
-            k_n: contact.k_n,
-            k_s: contact.k_s,
-            gamma_n: contact.gamma_n,
-            mu: contact.mu,
-            shear_truncation: contact.shear_truncation,
-            onset_correction: contact.onset_correction,
-        };
         let law_name = c.string("contact.law", k.law)?;
-        let law = match Law::named(&law_name, &constants) {
-            Ok(Some(law)) => law,
-            Ok(None) => {
-                let names: Vec<String> = Law::NAMES.iter().map(|n| format!("\"{n}\"")).collect();
-                return Err(c.bad("contact.law", format!("expected {}", names.join(" or "))));
-            }
-            Err((key, reason)) => return Err(c.bad(key, reason)),
-        };
+        if !Law::NAMES.contains(&law_name.as_str()) {
+            let names: Vec<String> = Law::NAMES.iter().map(|n| format!("\"{n}\"")).collect();
+            return Err(c.bad("contact.law", format!("expected {}", names.join(" or "))));
+        }
         let b = raw.geometry;
         let geometry = BoxGeom {
             width: c.positive("box.width", b.width)?,
@@ -1079,6 +1232,105 @@ impl Scene {
             geometry.gravity,
             radius.mean,
         );
+        // The mean disk the restitutions are given for: the mean mass of the radii the seed
+        // draws (or the initial state's), as `grainbox check` reports its collisions; drawn
+        // only when needed, after the interval is known to hold mass.
+        let seed = c.int("run.seed", raw.run.seed, 0, i64::MAX as u64)?;
+        let draw_mean_mass = || -> Result<f64, ConfigError> {
+            Ok(match &initial {
+                Some(state) => {
+                    let n = state.len().max(1) as f64;
+                    density * std::f64::consts::PI * state.radius.iter().map(|a| a * a).sum::<f64>()
+                        / n
+                }
+                None => {
+                    radius
+                        .check_mass(count)
+                        .map_err(|reason| c.bad("particles.radius.mean", reason))?;
+                    crate::model::rng::mean_disk_mass(
+                        seed,
+                        (radius.mean, radius.std, radius.min, radius.max),
+                        count.min(MEAN_DISK_DRAWS),
+                        density,
+                    )
+                }
+            })
+        };
+        let laws = Laws {
+            name: &law_name,
+            density,
+            impact,
+            mean_mass: std::cell::OnceCell::new(),
+            draw_mean_mass: &draw_mean_mass,
+        };
+        let shear_truncation = c.given("contact.shear_truncation", k.shear_truncation)?;
+        let onset_correction = c.given("contact.onset_correction", k.onset_correction)?;
+        let k_n = c.positive("contact.k_n", k.k_n)?;
+        let k_s = c.non_negative("contact.k_s", k.k_s)?;
+        let mu = c.non_negative("contact.mu", k.mu)?;
+        let particles_set = Constants {
+            k_n,
+            k_s,
+            gamma_n: 0.0,
+            mu,
+            shear_truncation,
+            onset_correction,
+        };
+        let gamma_n = laws.damping(
+            &c,
+            &particles_set,
+            ("contact.gamma_n", k.gamma_n),
+            ("contact.restitution", k.restitution),
+            false,
+        )?;
+        let contact = record(&Constants {
+            gamma_n,
+            ..particles_set
+        });
+        let law = laws.build(
+            &c,
+            &Constants {
+                gamma_n,
+                ..particles_set
+            },
+        )?;
+        let w = k.wall;
+        let wall_set = Constants {
+            k_n: match w.k_n {
+                None => k_n,
+                v => c.positive("contact.wall.k_n", v)?,
+            },
+            k_s: match w.k_s {
+                None => k_s,
+                v => c.non_negative("contact.wall.k_s", v)?,
+            },
+            gamma_n: 0.0,
+            mu: match w.mu {
+                None => mu,
+                v => c.non_negative("contact.wall.mu", v)?,
+            },
+            shear_truncation,
+            onset_correction,
+        };
+        // The plates' damping: given, from their restitution, or (neither given, and no other
+        // wall constant either) the particles' own γ_n.
+        let wall_gamma = if w.gamma_n.is_none() && w.restitution.is_none() {
+            gamma_n
+        } else {
+            laws.damping(
+                &c,
+                &wall_set,
+                ("contact.wall.gamma_n", w.gamma_n),
+                ("contact.wall.restitution", w.restitution),
+                true,
+            )?
+        };
+        let wall_set = Constants {
+            gamma_n: wall_gamma,
+            ..wall_set
+        };
+        let wall = record(&wall_set);
+        let wall_law = laws.build(&c, &wall_set)?;
         let u = raw.run;
         let tolerance = c.positive("run.tolerance", u.tolerance)?;
         if tolerance >= 0.5 {
@@ -1097,7 +1349,7 @@ impl Scene {
             dt,
             dt_rule,
             tolerance,
-            seed: c.int("run.seed", u.seed, 0, i64::MAX as u64)?,
+            seed,
             relax_steps: c.int("run.relax_steps", u.relax_steps, 0, 1 << 40)?,
             warmup_cycles: c.int("run.warmup_cycles", u.warmup_cycles, 0, 1 << 30)?,
             measure_cycles: c.int("run.measure_cycles", u.measure_cycles, 1, 1 << 30)?,
@@ -1125,7 +1377,7 @@ impl Scene {
         if run.dt_rule == DtRule::Auto {
             // Until the step is chosen (study::timestep), the checks below see the most it can
             // be: the chosen step never exceeds half the stability limit.
-            let limit = DtLimit::of(density, &radius, &law, run.integrator, impact);
+            let limit = DtLimit::of(density, &radius, &law, &wall_law, run.integrator, impact);
             if limit.dt_max.is_nan() {
                 return Err(c.bad("run.dt", limit.refusal(f64::NAN)));
             }
@@ -1270,7 +1522,7 @@ impl Scene {
             ));
         }
 
-        let limit = DtLimit::of(density, &radius, &law, run.integrator, impact);
+        let limit = DtLimit::of(density, &radius, &law, &wall_law, run.integrator, impact);
         if !ran && (limit.dt_max.is_nan() || run.dt > limit.dt_max) {
             return Err(c.bad("run.dt", limit.refusal(run.dt)));
         }
@@ -1293,9 +1545,33 @@ impl Scene {
         }
 
         // Every key with its value, defaults included: the file still describes its run after a
-        // default changes.
-        let effective_toml =
-            toml::to_string(&src.with_defaults()).unwrap_or_else(|_| text.to_string());
+        // default changes. The dampings and restitutions both, and the plates' constants,
+        // resolved (a stored config gives both dampings and restitutions, which then agree).
+        let mut table = src.with_defaults();
+        // A restitution as given where it is the one the damping was found for (not
+        // recomputed: a round trip may move its last bit).
+        let resolved = |given: Option<f64>, e: f64| match given {
+            Some(g) if (g - e).abs() <= 1e-9 => g,
+            _ => e,
+        };
+        if let Some(toml::Value::Table(t)) = table.get_mut("contact") {
+            let e = resolved(k.restitution, laws.restitution(&law, false)?);
+            t.insert("gamma_n".into(), toml::Value::Float(gamma_n));
+            t.insert("restitution".into(), toml::Value::Float(e));
+            let e_w = resolved(w.restitution, laws.restitution(&wall_law, true)?);
+            let mut wt = toml::Table::new();
+            for (key, v) in [
+                ("k_n", wall.k_n),
+                ("k_s", wall.k_s),
+                ("gamma_n", wall.gamma_n),
+                ("mu", wall.mu),
+                ("restitution", e_w),
+            ] {
+                wt.insert(key.into(), toml::Value::Float(v));
+            }
+            t.insert("wall".into(), toml::Value::Table(wt));
+        }
+        let effective_toml = toml::to_string(&table).unwrap_or_else(|_| text.to_string());
 
         Ok(Scene {
             particles: Particles {
@@ -1306,6 +1582,8 @@ impl Scene {
             },
             contact,
             law,
+            wall,
+            wall_law,
             geometry,
             drive,
             run,
@@ -1593,6 +1871,17 @@ mod tests {
         let mut older = with_schema_defaults(&older);
         // quick.toml's output.path as effective (paths are compared without it anyway).
         older["output"]["path"] = today["output"]["path"].clone();
+        // The resolved keys are derived from the others, not defaults: an older file lacks them.
+        let mut today = today;
+        for key in resolved_keys() {
+            let (table, leaf) = key.rsplit_once('.').unwrap();
+            let parts: Vec<&str> = table.split('.').collect();
+            if let Some(t) = table_at(&mut today, &parts) {
+                t.remove(leaf);
+            }
+        }
+        today["contact"].as_table_mut().unwrap().remove("wall");
+        assert!(today["contact"].get("gamma_n").is_some());
         assert_eq!(with_schema_defaults(&today), older);
         let mut other = older.clone();
         other["run"]["skin"] = toml::Value::Float(0.05);

@@ -317,22 +317,34 @@ pub struct DtLimit {
     pub radius: f64,
     /// The integrator the ratio belongs to.
     pub integrator: Integrator,
+    /// Which contact sets it: `"two disks"` or, when the plates are stiff enough,
+    /// `"a disk on a plate"` (each of the smallest radius).
+    pub partner: &'static str,
 }
 
 impl DtLimit {
     /// The limit for disks of areal density `density` (g/cm²) drawn from `radius` under the
-    /// contact law `law`, integrated with `integrator`, in a scene of impact speed `impact`
-    /// (cm/s, [`impact_speed`]).
+    /// contact law `law` (`wall` between disks and plates), integrated with `integrator`, in a
+    /// scene of impact speed `impact` (cm/s, [`impact_speed`]). The shorter of the two contacts
+    /// sets it: a disk on a plate (m_e = m) only when the plates are stiffer than the disks
+    /// (for the linear law, k_wall > 2 k_n).
     pub fn of(
         density: f64,
         radius: &RadiusDist,
         law: &Law,
+        wall: &Law,
         integrator: Integrator,
         impact: f64,
     ) -> DtLimit {
         let a = radius.smallest();
         let m = density * std::f64::consts::PI * a * a;
-        let contact_time = law.stability_time(0.5 * m, 0.5 * a, LARGEST_IMPACT * impact);
+        let pair = law.stability_time(0.5 * m, 0.5 * a, LARGEST_IMPACT * impact);
+        let plate = wall.stability_time(m, a, LARGEST_IMPACT * impact);
+        let (contact_time, partner) = if plate < pair {
+            (plate, "a disk on a plate")
+        } else {
+            (pair, "two disks")
+        };
         let ratio = match integrator {
             Integrator::Gear5 => GEAR5_STABLE_DT,
             Integrator::VelocityVerlet => VERLET_STABLE_DT,
@@ -343,6 +355,7 @@ impl DtLimit {
             contact_time,
             radius: a,
             integrator,
+            partner,
         }
     }
 
@@ -353,10 +366,11 @@ impl DtLimit {
             Integrator::VelocityVerlet => "verlet",
         };
         format!(
-            "above the {name} stability limit {} t_c = {:.3e} s (t_c = {:.3e} s for two disks of the smallest radius {:.4} cm; BENCHMARKS.md \"Stability limits\"): lower run.dt below {:.3e} s ({:.2}x too large)",
+            "above the {name} stability limit {} t_c = {:.3e} s (t_c = {:.3e} s for {} of the smallest radius {:.4} cm; README \"When a run goes wrong\"): lower run.dt below {:.3e} s ({:.2}x too large)",
             self.ratio,
             self.dt_max,
             self.contact_time,
+            self.partner,
             self.radius,
             self.dt_max,
             dt / self.dt_max

@@ -202,6 +202,11 @@ pub struct Scene {
     pub contact: CundallStrack,
     /// The contact law the engine runs (`contact.law` with the constants of `contact`).
     pub law: Law,
+    /// The plates' constants (`[contact.wall]`; each one the particles' value unless given),
+    /// in the same record as [`Scene::contact`].
+    pub wall: CundallStrack,
+    /// The law between particles and plates: `contact.law` with the constants of `wall`.
+    pub wall_law: Law,
     /// Box geometry and gravity.
     pub geometry: BoxGeom,
     /// Plate drive.

@@ -1071,6 +1071,7 @@ mod tests {
                 s.particles.density,
                 &s.particles.radius,
                 &s.law,
+                &s.wall_law,
                 integ,
                 s.impact_speed(),
             );

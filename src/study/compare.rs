@@ -269,6 +269,12 @@ pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
         }
         let va = la.iter().find(|(q, _)| q == k).map(|(_, v)| v.as_str());
         let vb = lb.iter().find(|(q, _)| q == k).map(|(_, v)| v.as_str());
+        // A key resolved from the others that an older file lacks is no difference of its own.
+        if (va.is_none() || vb.is_none())
+            && crate::scene::config::resolved_keys().any(|r| r == k.as_str())
+        {
+            continue;
+        }
         if va != vb {
             config_differences.push(format!(
                 "{k}: {} vs {}",

@@ -106,10 +106,12 @@ fn first_try(tolerance: f64) -> f64 {
     tolerance.min(1e-3)
 }
 
-/// Measure every limit of the module comment for `law` with `integrator` and `disks`, at
+/// Measure every limit of the module comment for `law` (and `wall`, the plates' constants) with
+/// `integrator` and `disks`, at
 /// relative `tolerance`; `stability` is the scene's stability limit, s.
 pub fn choose_for(
     law: &CundallStrack,
+    wall: &CundallStrack,
     integrator: Integrator,
     disks: &[(&str, Disk)],
     tolerance: f64,
@@ -119,6 +121,11 @@ pub fn choose_for(
     let mut limits = Vec::new();
     for &(label, disk) in disks {
         for partner in [Partner::Disk, Partner::Plate] {
+            // A disk on a plate collides by the plates' constants (`[contact.wall]`).
+            let law = match partner {
+                Partner::Disk => law,
+                Partner::Plate => wall,
+            };
             let c = Collision::of(law, partner.effective_mass(disk.mass()));
             let what = |kind| format!("{kind}, {label}, {}", partner.label());
             let start = c.contact_time * first_try(tolerance);
@@ -185,6 +192,7 @@ pub fn choose(scene: &Scene) -> Choice {
     let limit = scene.dt_limit();
     choose_for(
         &scene.contact,
+        &scene.wall,
         scene.run.integrator,
         &disks(scene),
         scene.run.tolerance,
@@ -208,6 +216,8 @@ fn key(scene: &Scene) -> Vec<u64> {
     .iter()
     .map(|x| x.to_bits())
     .collect();
+    let w = &scene.wall;
+    k.extend([w.k_n, w.k_s, w.gamma_n, w.mu].map(f64::to_bits));
     k.push(u64::from(c.shear_truncation) | u64::from(c.onset_correction) << 1);
     k.push(scene.run.integrator as u64);
     let r = &scene.particles.radius;
