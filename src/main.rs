@@ -340,7 +340,7 @@ fn check(scene: &Scene, choice: Option<timestep::Choice>, quiet: bool) {
         d.pw.restitution
     );
     say!(
-        "steps per contact t_c/dt   {:.1}   (two smallest disks: {:.1})",
+        "steps per contact t_c/dt   {:.1}   (shortest contact of the smallest disks: {:.1})",
         d.steps_per_contact,
         d.steps_per_contact_min
     );

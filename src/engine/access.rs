@@ -114,6 +114,10 @@ impl<L: ContactLaw> Simulation<L> {
     /// Use `wall` between particles and plates. It must be the same law as the particles' (a
     /// [`Law`](crate::model::laws::Law) of the same variant), with its own constants.
     pub fn set_wall(&mut self, wall: L) {
+        assert!(
+            self.law.same_law(&wall),
+            "the plates' law must be the particles' law (with its own constants)"
+        );
         self.wall = wall;
     }
 

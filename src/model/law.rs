@@ -155,6 +155,12 @@ pub trait ContactLaw: Copy + Send + Sync {
         }
     }
 
+    /// Whether `other` is the same law (possibly with other constants): what a simulation's
+    /// plates may run beside it. Always true for a concrete law type.
+    fn same_law(&self, _other: &Self) -> bool {
+        true
+    }
+
     /// Call `v` with the concrete law and `wall`, the same law with the plates' constants
     /// (`[contact.wall]`): the laws themselves, or for the enum of registered laws
     /// ([`Law`](crate::model::laws::Law)) the ones it holds. The engine calls it once per force

@@ -200,6 +200,10 @@ macro_rules! laws {
                 }
             }
 
+            fn same_law(&self, other: &Law) -> bool {
+                std::mem::discriminant(self) == std::mem::discriminant(other)
+            }
+
             #[inline(always)]
             fn visit<V: LawVisitor>(&self, wall: &Law, v: V) -> V::Output {
                 match (self, wall) {

@@ -99,10 +99,9 @@ pub fn describe(scene: &Scene, t: &Trouble) -> String {
     };
     let hint = if d.steps_per_contact_min < 20.0 {
         format!(
-            "run.dt = {:e} s is above t_c/20 = {:.3e} s of the smallest disks for k_n = {:e}: lower run.dt",
+            "run.dt = {:e} s is above t_c/20 = {:.3e} s of the shortest contact of the smallest disks: lower run.dt",
             scene.run.dt,
             d.contact_time_min / 20.0,
-            scene.contact.k_n
         )
     } else if sim_driving(t, scene) {
         format!(
@@ -854,8 +853,11 @@ pub fn derive(scene: &Scene) -> Derived {
     let r = &scene.particles.radius;
     let rho = scene.particles.density;
     let pi = std::f64::consts::PI;
-    let mut rng = Rng::new(scene.run.seed);
-    let radii = draw_radii(&mut rng, r, scene.particles.count);
+    // The disks the run has: an initial state's own, else the seed's draw.
+    let radii = match &scene.particles.initial {
+        Some(state) => state.radius.clone(),
+        None => draw_radii(&mut Rng::new(scene.run.seed), r, scene.particles.count),
+    };
     let seeded_mass: f64 = radii.iter().map(|a| rho * pi * a * a).sum();
     let mean_mass = seeded_mass / scene.particles.count as f64;
     // The mean disk's radius: √⟨a²⟩ of the drawn radii (its mass is the mean mass).

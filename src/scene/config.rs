@@ -183,10 +183,30 @@ const OPTIONAL: [&str; 6] = [
     "contact.wall.restitution",
 ];
 
-/// The keys a stored config holds resolved rather than as given or defaulted (the
-/// restitutions and the plates' constants): configs written before they existed lack them.
-pub fn resolved_keys() -> impl Iterator<Item = &'static str> {
-    OPTIONAL.into_iter()
+/// `t` (a stored or effective config) as two configs of one run compare equal: every schema
+/// default written in ([`with_schema_defaults`]), each plate constant a file written before
+/// `[contact.wall]` lacks taken from the particles' (what such a run used), and the
+/// restitutions left out (the stored config also holds the dampings they determine, and they
+/// depend on the seed's mean disk).
+pub fn comparable(t: &toml::Table) -> toml::Table {
+    let mut table = with_schema_defaults(t);
+    if let Some(toml::Value::Table(c)) = table.get_mut("contact") {
+        c.remove("restitution");
+        let particles: Vec<(String, toml::Value)> = ["k_n", "k_s", "gamma_n", "mu"]
+            .iter()
+            .filter_map(|k| c.get(*k).map(|v| (k.to_string(), v.clone())))
+            .collect();
+        let wall = c
+            .entry("wall")
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        if let toml::Value::Table(w) = wall {
+            w.remove("restitution");
+            for (k, v) in particles {
+                w.entry(k).or_insert(v);
+            }
+        }
+    }
+    table
 }
 
 /// `t` (a stored or effective config) with every schema default written in where the key is
@@ -972,9 +992,13 @@ impl Laws<'_> {
             self.restitution(&self.build(c, &Constants { gamma_n: g, ..*k })?, wall)
         };
         if let Some(g) = gamma {
-            // Both from one source (a stored config): compared in e, where a damping near 0
-            // (e near 1) is well conditioned.
             let g = c.non_negative(gkey, Some(g))?;
+            // A stored config records the damping that ran: it wins.
+            if matches!(c.src.origin(gkey), Origin::Stored(_)) {
+                return Ok(g);
+            }
+            // Both from one file or both set: compared in e, where a damping near 0 (e near 1)
+            // is well conditioned.
             let eg = at(g)?;
             if (eg - e).abs() <= 1e-9 {
                 return Ok(g);
@@ -1016,7 +1040,17 @@ impl Laws<'_> {
                 hi = mid;
             }
         }
-        Ok(0.5 * (lo + hi))
+        let g = 0.5 * (lo + hi);
+        // The reference collision resolves e only so finely (e at γ_n = 0 is 1 − O(1e-8) for the
+        // Hertzian one): a restitution it cannot reach is refused, not approximated.
+        let got = at(g)?;
+        if (got - e).abs() > 1e-9 {
+            return Err(c.bad(
+                ekey,
+                format!("no {gkey} gives it here (the nearest gives e = {got:.9})"),
+            ));
+        }
+        Ok(g)
     }
 }
 
@@ -1312,8 +1346,8 @@ impl Scene {
             shear_truncation,
             onset_correction,
         };
-        // The plates' damping: given, from their restitution, or (neither given, and no other
-        // wall constant either) the particles' own γ_n.
+        // The plates' damping: given, from their restitution, or (neither given) the
+        // particles' own γ_n (1/s: the same dashpot constant, whatever the other wall keys).
         let wall_gamma = if w.gamma_n.is_none() && w.restitution.is_none() {
             gamma_n
         } else {
@@ -1871,21 +1905,15 @@ mod tests {
         let mut older = with_schema_defaults(&older);
         // quick.toml's output.path as effective (paths are compared without it anyway).
         older["output"]["path"] = today["output"]["path"].clone();
-        // The resolved keys are derived from the others, not defaults: an older file lacks them.
-        let mut today = today;
-        for key in resolved_keys() {
-            let (table, leaf) = key.rsplit_once('.').unwrap();
-            let parts: Vec<&str> = table.split('.').collect();
-            if let Some(t) = table_at(&mut today, &parts) {
-                t.remove(leaf);
-            }
-        }
-        today["contact"].as_table_mut().unwrap().remove("wall");
-        assert!(today["contact"].get("gamma_n").is_some());
-        assert_eq!(with_schema_defaults(&today), older);
+        // The resolved keys (restitutions, the plates' constants) an older file lacks compare
+        // as what that run used.
+        assert_eq!(comparable(&today), comparable(&older));
         let mut other = older.clone();
         other["run"]["skin"] = toml::Value::Float(0.05);
-        assert_ne!(with_schema_defaults(&today), other);
+        assert_ne!(comparable(&today), comparable(&other));
+        let mut stiffer = today.clone();
+        stiffer["contact"]["wall"]["k_n"] = toml::Value::Float(2e5);
+        assert_ne!(comparable(&stiffer), comparable(&older));
     }
 
     #[test]

@@ -258,7 +258,7 @@ pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
 
     let mut config_differences = Vec::new();
     // Defaults filled in: a file that did not list them ran with them.
-    let filled = crate::scene::config::with_schema_defaults;
+    let filled = crate::scene::config::comparable;
     let (la, lb) = (flatten(&filled(&fa.config)), flatten(&filled(&fb.config)));
     let mut keys: Vec<&String> = la.iter().chain(&lb).map(|(k, _)| k).collect();
     keys.sort();
@@ -269,12 +269,6 @@ pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
         }
         let va = la.iter().find(|(q, _)| q == k).map(|(_, v)| v.as_str());
         let vb = lb.iter().find(|(q, _)| q == k).map(|(_, v)| v.as_str());
-        // A key resolved from the others that an older file lacks is no difference of its own.
-        if (va.is_none() || vb.is_none())
-            && crate::scene::config::resolved_keys().any(|r| r == k.as_str())
-        {
-            continue;
-        }
         if va != vb {
             config_differences.push(format!(
                 "{k}: {} vs {}",

@@ -615,7 +615,7 @@ fn same_config(file: &RunFile, point: &Point) -> bool {
     };
     // Defaults filled in on both sides: a file written before its config listed them holds
     // the same run.
-    let filled = crate::scene::config::with_schema_defaults;
+    let filled = crate::scene::config::comparable;
     point
         .scene
         .effective_toml
@@ -879,8 +879,8 @@ fn key_units(key: &str) -> &'static str {
         | "output.y_max" => "cm",
         "drive.frequency" => "Hz",
         "particles.density" => "g/cm^2",
-        "contact.k_n" | "contact.k_s" => "dyn/cm",
-        "contact.gamma_n" => "1/s",
+        "contact.k_n" | "contact.k_s" | "contact.wall.k_n" | "contact.wall.k_s" => "dyn/cm",
+        "contact.gamma_n" | "contact.wall.gamma_n" => "1/s",
         "box.gravity" => "cm/s^2",
         "run.dt" => "s",
         "run.relax_steps" => "steps",
