@@ -299,12 +299,19 @@ fn check(scene: &Scene, choice: Option<timestep::Choice>, quiet: bool) {
         "weight per width Mg/W      {:.4} dyn/cm",
         d.weight_per_width
     );
-    if d.gamma.is_finite() {
-        say!("Gamma = A w^2/g            {:.4}", d.gamma);
+    say!("drive                      {}", scene.drive.describe());
+    let sine = scene.drive.is_sine();
+    let (gamma, v_w) = if sine {
+        ("Gamma = A w^2/g           ", "v_w = 2 pi A f            ")
     } else {
-        say!("Gamma = A w^2/g            undefined (box.gravity = 0)");
+        ("Gamma = max|a_b|/g        ", "v_w = max|v_b|            ")
+    };
+    if d.gamma.is_finite() {
+        say!("{gamma} {:.4}", d.gamma);
+    } else {
+        say!("{gamma} undefined (box.gravity = 0)");
     }
-    say!("v_w = 2 pi A f             {:.4} cm/s", d.v_w);
+    say!("{v_w} {:.4} cm/s", d.v_w);
     let (linear, (k_unit, g_unit)) = (d.linear, d.units);
     say!("contact.law                {}", d.law);
     say!(

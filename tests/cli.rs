@@ -541,7 +541,7 @@ fn short_flags_version_and_warnings() {
 }
 
 /// Truth: the schema. The stored config is the resolved scene: every key the schema accepts is
-/// in it with its value, defaults included (here `run.integrator`, `run.skin`,
+/// in it with its value (but those of another drive waveform), defaults included (here `run.integrator`, `run.skin`,
 /// `contact.onset_correction` and `theory.*` are not in quick.toml), so a file still describes
 /// its run after a default changes.
 #[test]
@@ -564,7 +564,13 @@ fn stored_config_names_every_key() {
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let f = grainbox::io::runfile::RunFile::open(&out).unwrap();
+    // The keys only another waveform reads (a sine's file would refuse them on re-reading).
+    let other_drives = ["drive.harmonics", "drive.tap_every"];
     for key in grainbox::scene::config::schema_keys() {
+        if other_drives.contains(&key) {
+            assert!(f.config["drive"].get(&key[6..]).is_none(), "{key}");
+            continue;
+        }
         let mut cur = toml::Value::Table(f.config.clone());
         for part in key.split('.') {
             cur = cur

@@ -549,7 +549,12 @@ fn a_value_for_a_table_is_refused_as_expected_a_table() {
             "1",
             "expected a table (keys law, k_n, k_s, gamma_n, mu, shear_truncation, onset_correction, restitution, wall)",
         ),
-        ("drive=true", "drive", "true", "expected a table (keys amplitude, frequency)"),
+        (
+            "drive=true",
+            "drive",
+            "true",
+            "expected a table (keys amplitude, frequency, phase, waveform, harmonics, tap_every)",
+        ),
         ("run=\"x\"", "run", "\"x\"", "expected a table (keys dt, tolerance, seed, relax_steps, warmup_cycles, measure_cycles, samples_per_cycle, skin, integrator, max_overlap, checkpoint_every, checkpoint_minutes)"),
         ("output=[1]", "output", "[1]", "expected a table (keys path, y_bins, phase_bins, y_max, final_state, snapshot_every, snapshot_from, snapshot_cycles)"),
         ("theory=1.5", "theory", "1.5", "expected a table (keys t, q, r, gamma, e_w, a)"),
@@ -850,7 +855,7 @@ fn a_table_value_that_drops_keys_is_refused_naming_the_set() {
     assert_message(
         &e,
         "shape.toml",
-        "drive.amplitude",
+        "drive.frequency",
         "<missing>",
         "required key is missing",
     );

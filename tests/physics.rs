@@ -43,12 +43,7 @@ fn paper_law() -> CundallStrack {
 }
 
 fn fixed_plates() -> Plates {
-    Plates {
-        amplitude: 0.0,
-        omega: 0.0,
-        height: H,
-        drive_start: None,
-    }
+    Plates::sine(0.0, 0.0, H)
 }
 
 fn disk_mass(a: f64) -> f64 {
@@ -169,8 +164,7 @@ fn pw_impact(a: f64, v0: f64, dt: f64, phase: f64, drive: Option<(f64, f64)>) ->
     let law = paper_law();
     let mut plates = fixed_plates();
     if let Some((amp, f)) = drive {
-        plates.amplitude = amp;
-        plates.omega = 2.0 * PI * f;
+        plates = Plates::sine(amp, 2.0 * PI * f, H);
     }
     let mut sim = Simulation::new(p, plates, law, 10.0, 0.0, dt, SKIN);
     if drive.is_some() {

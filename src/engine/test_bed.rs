@@ -34,12 +34,7 @@ pub(super) fn lattice_bed(n: usize, width: f64, seed: u64) -> Simulation {
     }
     let dt = 5e-6;
     let p = Particles::disks(0.1, a, &x, &y, dt);
-    let plates = Plates {
-        amplitude: 0.01,
-        omega: std::f64::consts::TAU * 100.0,
-        height: 1e4,
-        drive_start: None,
-    };
+    let plates = Plates::sine(0.01, std::f64::consts::TAU * 100.0, 1e4);
     Simulation::new(p, plates, paper_law().into(), width, 981.0, dt, 0.04)
 }
 

@@ -2,6 +2,7 @@
 //! particles, no files and no configuration text. Every layer above may use it; it uses none.
 
 pub mod contact;
+pub mod drive;
 pub mod hertz;
 pub mod integrate;
 pub mod law;

@@ -1,35 +1,63 @@
 //! The two rigid plates and the particle–plate contact (paper: eqs. fn–tq with a_j = 0, m_e = m_i).
 
+use crate::model::drive::Waveform;
 use crate::model::law::{ContactForce, ContactLaw};
 
-/// Bottom plate at y_b(t) = A sin(ω (t − t_0)) once the drive has started (y_b = 0 before);
-/// top plate at H + y_b(t). Rigid: collisions do not move them.
+/// Bottom plate at y_b(t) = the drive's waveform at θ = ω (t − t_0) once the drive has started
+/// (the paper's A sin θ by default; at rest at the waveform's θ = 0 position before); top plate at
+/// H + y_b(t). Rigid: collisions do not move them.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Plates {
-    /// Amplitude A, cm.
+    /// Largest excursion |y_b| of the bottom plate, cm (A for the sine and taps): `wave`'s
+    /// reach, as the constructors set it.
     pub amplitude: f64,
-    /// Angular frequency ω = 2π f, rad/s.
+    /// Angular frequency ω = 2π f of the drive's clock, rad/s.
     pub omega: f64,
     /// Plate separation H, cm.
     pub height: f64,
-    /// Simulation time at which the drive started, s (`None`: plates fixed at y_b = 0).
+    /// Simulation time at which the drive started, s (`None`: plates fixed at their rest).
     pub drive_start: Option<f64>,
+    /// How the bottom plate moves (docs/physics.md §19).
+    pub wave: Waveform,
 }
 
 impl Plates {
+    /// Plates `height` apart, the bottom one moving by `wave` at angular frequency `omega`
+    /// (rad/s) once started.
+    pub fn new(wave: Waveform, omega: f64, height: f64) -> Plates {
+        Plates {
+            amplitude: wave.peaks().reach,
+            omega,
+            height,
+            drive_start: None,
+            wave,
+        }
+    }
+
+    /// Plates `height` apart driven by the paper's sine A sin(ω (t − t₀)), amplitude A in cm.
+    pub fn sine(amplitude: f64, omega: f64, height: f64) -> Plates {
+        Plates::new(
+            Waveform::Sine {
+                amplitude,
+                phase: 0.0,
+            },
+            omega,
+            height,
+        )
+    }
+
     /// Bottom plate position (cm) and velocity (cm/s) at simulation time `t` (s).
     #[inline]
     pub fn bottom(&self, t: f64) -> (f64, f64) {
         match self.drive_start {
-            None => (0.0, 0.0),
-            Some(t0) => {
-                let (s, c) = (self.omega * (t - t0)).sin_cos();
-                (self.amplitude * s, self.amplitude * self.omega * c)
-            }
+            None => (self.wave.rest(), 0.0),
+            Some(t0) => self.wave.at(self.omega * (t - t0), self.omega),
         }
     }
 
-    /// Drive phase φ = ω(t − t_0) mod 2π at time `t`, rad (0 before the drive starts).
+    /// Drive phase φ = ω(t − t_0) mod 2π at time `t`, rad (0 before the drive starts): the
+    /// drive's clock, which phase averages and fields bin by whatever the waveform (the sine
+    /// with `drive.phase` φ₀ is at A sin(φ + φ₀)).
     pub fn phase(&self, t: f64) -> f64 {
         match self.drive_start {
             None => 0.0,

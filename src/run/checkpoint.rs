@@ -127,6 +127,7 @@ pub fn scene_fingerprint(scene: &Scene) -> u64 {
     let Drive {
         amplitude,
         frequency,
+        waveform,
     } = drive;
     let RunParams {
         dt,
@@ -225,6 +226,33 @@ pub fn scene_fingerprint(scene: &Scene) -> u64 {
         e.bytes(b"contact.wall");
         for v in [wall.k_n, wall.k_s, wall.gamma_n, wall.mu] {
             e.f64(v);
+        }
+    }
+    // Any drive but the paper's adds its waveform, so that checkpoints written before
+    // `drive.waveform` existed still resume.
+    if !drive.is_papers() {
+        use crate::model::drive::Waveform;
+        e.bytes(b"drive.waveform");
+        match *waveform {
+            Waveform::Sine { amplitude, phase } => {
+                e.bytes(b"sine");
+                e.f64(amplitude);
+                e.f64(phase);
+            }
+            Waveform::Harmonics { phase, .. } => {
+                e.bytes(b"harmonics");
+                e.f64(phase);
+                for h in waveform.terms() {
+                    e.u64(h.n as u64);
+                    e.f64(h.amplitude);
+                    e.f64(h.phase);
+                }
+            }
+            Waveform::Taps { amplitude, every } => {
+                e.bytes(b"taps");
+                e.f64(amplitude);
+                e.u64(every);
+            }
         }
     }
     if let Some(state) = initial {
@@ -817,6 +845,10 @@ mod tests {
             ("box.gravity", "980", true),
             ("drive.amplitude", "0.011", true),
             ("drive.frequency", "101", true),
+            ("drive.phase", "0.5", true),
+            ("drive.waveform", "(below)", true),
+            ("drive.harmonics", "(below)", true),
+            ("drive.tap_every", "(below)", true),
             ("run.dt", "4e-6", true),
             ("run.tolerance", "1e-2", false),
             ("run.seed", "2", true),
@@ -849,11 +881,40 @@ mod tests {
         let listed: Vec<&str> = cases.iter().map(|c| c.0).collect();
         assert_eq!(listed, keys, "every schema key, in schema order");
         for (key, value, changes) in cases {
-            if *key == "particles.initial" {
+            if *value == "(below)" {
                 continue;
             }
             let fp = scene_fingerprint(&scene(&[&format!("{key}={value}")]));
             assert_eq!(fp != fp0, *changes, "{key} = {value}");
+        }
+        // The waveform and its keys: each taps interval and harmonic its own trajectory.
+        let taps = |every: u32| {
+            scene_fingerprint(&scene(&[
+                "drive.waveform=\"taps\"",
+                &format!("drive.tap_every={every}"),
+            ]))
+        };
+        let harmonics = |rows: &str| {
+            let text = base.replace(
+                "amplitude = 0.01",
+                &format!("waveform = \"harmonics\"\nharmonics = {rows}\n#"),
+            );
+            let s = Scene::from_toml(&text, Origin::File("quick.toml".into()), &[])
+                .unwrap_or_else(|e| panic!("{e}"));
+            scene_fingerprint(&s)
+        };
+        let all = [
+            fp0,
+            taps(2),
+            taps(3),
+            harmonics("[[1, 0.01, 0]]"),
+            harmonics("[[1, 0.01, 0], [2, 0.001, 0]]"),
+            harmonics("[[1, 0.01, 0], [2, 0.001, 0.1]]"),
+        ];
+        for i in 0..all.len() {
+            for j in 0..i {
+                assert_ne!(all[i], all[j], "drives {i} and {j}");
+            }
         }
         // Spelling does not matter: an integer for a float, a default written out, --out.
         let same = scene(&["contact.k_n=100000", "run.seed=1", "output.y_max=0"]);

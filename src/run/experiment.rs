@@ -82,12 +82,7 @@ impl Experiment {
         for (i, b) in bodies.iter().enumerate() {
             p.set_motion(i, b.v[0], b.v[1], b.omega, 0.0, b.ay, dt);
         }
-        let plates = Plates {
-            amplitude: 0.0,
-            omega: 0.0,
-            height: setup.plate_gap,
-            drive_start: None,
-        };
+        let plates = Plates::sine(0.0, 0.0, setup.plate_gap);
         let mut sim = Simulation::new(p, plates, law.into(), setup.width, setup.gravity, dt, SKIN);
         sim.set_integrator(setup.integrator);
         Experiment { sim }

@@ -44,7 +44,7 @@ pub const SERIES: [(&str, &str); 7] = [
 /// that a file read without the README says what it holds).
 pub const SERIES_DESCRIPTIONS: [&str; 7] = [
     "time since the drive started",
-    "bottom plate position y_b = A sin(2 pi f t)",
+    "bottom plate position y_b (A sin(2 pi f t) for the paper's drive; /config holds the waveform)",
     "centre-of-mass height minus the rest height /summary@y_rest (lab frame)",
     "mass-weighted mean vertical velocity V_y = dy/dt",
     "mass-weighted mean local granular temperature <|v - u|^2>, u the height bin's mean velocity (the whole bed's with output.y_bins = 0)",

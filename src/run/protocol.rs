@@ -260,7 +260,7 @@ pub fn assemble(scene: &Scene, p: Particles) -> Simulation {
     sim.set_max_overlap(scene.run.max_overlap);
     // Runaway bound: a disk launched at 10× the plate speed from the bed's top, with a wide
     // margin; healthy runs stay orders of magnitude below.
-    let v_w = std::f64::consts::TAU * scene.drive.amplitude * scene.drive.frequency;
+    let v_w = scene.drive.peak_velocity();
     let band = insertion_band_height(
         scene.particles.count,
         &scene.particles.radius,
@@ -283,12 +283,11 @@ pub fn assemble(scene: &Scene, p: Particles) -> Simulation {
 
 /// The scene's plates, not yet driven.
 pub fn plates(scene: &Scene) -> Plates {
-    Plates {
-        amplitude: scene.drive.amplitude,
-        omega: std::f64::consts::TAU * scene.drive.frequency,
-        height: scene.geometry.height,
-        drive_start: None,
-    }
+    Plates::new(
+        scene.drive.waveform,
+        std::f64::consts::TAU * scene.drive.frequency,
+        scene.geometry.height,
+    )
 }
 
 /// The protocol's phases, for progress reports.
@@ -450,9 +449,8 @@ pub fn summarize(scene: &Scene, sim: &Simulation, y_rest: f64, samples: &[Sample
 }
 
 fn derived_gamma(scene: &Scene) -> f64 {
-    let w = std::f64::consts::TAU * scene.drive.frequency;
     if scene.geometry.gravity > 0.0 {
-        scene.drive.amplitude * w * w / scene.geometry.gravity
+        scene.drive.peak_acceleration() / scene.geometry.gravity
     } else {
         f64::INFINITY
     }
@@ -818,9 +816,9 @@ pub struct Derived {
     pub seeded_mass: f64,
     /// M g / W, dyn/cm (drawn radii).
     pub weight_per_width: f64,
-    /// Γ = A ω²/g.
+    /// Γ = A ω²/g (the plate's largest acceleration over g, whatever the waveform).
     pub gamma: f64,
-    /// Plate velocity amplitude v_w = 2π A f, cm/s.
+    /// The plate's largest speed v_w (2π A f for the sine), cm/s.
     pub v_w: f64,
     /// Particle–particle collision of two mean disks (at [`Derived::impact_speed`]).
     pub pp: Collision,
@@ -892,8 +890,7 @@ pub fn derive(scene: &Scene) -> Derived {
     // Can the shaken bed reach the top plate? The settled bed's height (area fraction ~0.8) plus
     // the ballistic rise of a disk thrown up at twice the plate's speed amplitude: a rough bound,
     // meant to flag scenes whose lid matters, not to prove that one does not.
-    let w = 2.0 * pi * scene.drive.frequency;
-    let v_w = scene.drive.amplitude * w;
+    let v_w = scene.drive.peak_velocity();
     let mean_a2 = r.mean * r.mean + r.std * r.std;
     // (An initial state's bed is where its disks are: its highest top above the plate.)
     let bed = scene.particles.initial.as_ref().map_or(

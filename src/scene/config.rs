@@ -143,6 +143,10 @@ const SCHEMA: &[(&str, Kind, Option<&str>)] = &[
     ("box.gravity", Kind::Float, Some("981.0")),
     ("drive.amplitude", Kind::Float, None),
     ("drive.frequency", Kind::Float, None),
+    ("drive.phase", Kind::Float, Some("0.0")),
+    ("drive.waveform", Kind::Str, Some("\"sine\"")),
+    ("drive.harmonics", Kind::Rows, None),
+    ("drive.tap_every", Kind::Int, None),
     ("run.dt", Kind::FloatOrAuto, None),
     ("run.tolerance", Kind::Float, Some("1e-3")),
     ("run.seed", Kind::Int, Some("1")),
@@ -172,15 +176,19 @@ const SCHEMA: &[(&str, Kind, Option<&str>)] = &[
 ];
 
 /// Keys without a literal default that are not required either: the restitutions (instead of
-/// the dampings) and the plates' constants, which default to the particles' values. The stored
-/// config holds each one resolved.
-const OPTIONAL: [&str; 6] = [
+/// the dampings) and the plates' constants, which default to the particles' values (the stored
+/// config holds each one resolved); and the drive's keys that only one waveform takes (the sine's
+/// and the taps' amplitude, the harmonics, the tap interval), required by that waveform.
+const OPTIONAL: [&str; 9] = [
     "contact.restitution",
     "contact.wall.k_n",
     "contact.wall.k_s",
     "contact.wall.gamma_n",
     "contact.wall.mu",
     "contact.wall.restitution",
+    "drive.amplitude",
+    "drive.harmonics",
+    "drive.tap_every",
 ];
 
 /// `t` (a stored or effective config) as two configs of one run compare equal: every schema
@@ -240,6 +248,8 @@ enum Kind {
     FloatOrAuto,
     Bool,
     Str,
+    /// An array of `[n, amplitude, phase]` rows of numbers (`drive.harmonics`).
+    Rows,
 }
 
 impl Kind {
@@ -250,6 +260,7 @@ impl Kind {
             Kind::FloatOrAuto => "a number or \"auto\"",
             Kind::Bool => "true or false",
             Kind::Str => "a string",
+            Kind::Rows => "an array of [n, amplitude, phase] rows",
         }
     }
 }
@@ -613,6 +624,13 @@ impl Sourced {
                     Kind::FloatOrAuto => v.is_float() || v.is_integer() || v.is_str(),
                     Kind::Bool => v.is_bool(),
                     Kind::Str => v.is_str(),
+                    Kind::Rows => v.as_array().is_some_and(|rows| {
+                        rows.iter().all(|r| {
+                            r.as_array().is_some_and(|r| {
+                                r.len() == 3 && r.iter().all(|x| x.is_float() || x.is_integer())
+                            })
+                        })
+                    }),
                 };
                 if !ok {
                     let not = if v.is_table() { ", not a table" } else { "" };
@@ -826,6 +844,10 @@ struct RawBox {
 struct RawDrive {
     amplitude: Option<f64>,
     frequency: Option<f64>,
+    phase: Option<f64>,
+    waveform: Option<String>,
+    harmonics: Option<Vec<Vec<f64>>>,
+    tap_every: Option<i64>,
 }
 
 /// `[run]` as given.
@@ -1054,6 +1076,102 @@ impl Laws<'_> {
     }
 }
 
+/// `[drive]` validated: the waveform and the keys it takes, each refused where another
+/// waveform's (docs/physics.md §19).
+fn drive(c: &Check, d: RawDrive) -> Result<Drive, ConfigError> {
+    use crate::model::drive::{Harmonic, Waveform, MAX_HARMONICS};
+    let frequency = c.positive("drive.frequency", d.frequency)?;
+    let phase = c.number("drive.phase", d.phase)?;
+    let name = c.string("drive.waveform", d.waveform)?;
+    let only = |key: &str, given: bool, waveform: &str| {
+        if given {
+            Err(c.bad(
+                key,
+                format!("is only read with drive.waveform = \"{waveform}\""),
+            ))
+        } else {
+            Ok(())
+        }
+    };
+    let waveform = match name.as_str() {
+        "sine" | "taps" => {
+            only("drive.harmonics", d.harmonics.is_some(), "harmonics")?;
+            let amplitude = c.non_negative("drive.amplitude", d.amplitude)?;
+            if name == "sine" {
+                only("drive.tap_every", d.tap_every.is_some(), "taps")?;
+                Waveform::Sine { amplitude, phase }
+            } else {
+                if phase != 0.0 {
+                    return Err(c.bad(
+                        "drive.phase",
+                        "taps start from the plate at rest (y_b = 0): no phase",
+                    ));
+                }
+                let every = c.int("drive.tap_every", d.tap_every, 1, u32::MAX as u64)?;
+                Waveform::Taps { amplitude, every }
+            }
+        }
+        "harmonics" => {
+            if d.amplitude.is_some() {
+                return Err(c.bad(
+                    "drive.amplitude",
+                    "the harmonics give the amplitudes (drive.harmonics = [[n, amplitude, phase], ...])",
+                ));
+            }
+            only("drive.tap_every", d.tap_every.is_some(), "taps")?;
+            let rows = d
+                .harmonics
+                .ok_or_else(|| c.src.missing("drive.harmonics"))?;
+            if rows.is_empty() || rows.len() > MAX_HARMONICS {
+                return Err(c.bad(
+                    "drive.harmonics",
+                    format!("needs 1 to {MAX_HARMONICS} rows [n, amplitude, phase]"),
+                ));
+            }
+            let mut terms = Vec::with_capacity(rows.len());
+            for (i, r) in rows.iter().enumerate() {
+                let row = i + 1;
+                let (n, amplitude, p) = (r[0], r[1], r[2]);
+                if !((1.0..=1000.0).contains(&n) && n.fract() == 0.0) {
+                    return Err(c.bad(
+                        "drive.harmonics",
+                        format!("row {row}: n = {n} must be an integer multiple of drive.frequency in [1, 1000]"),
+                    ));
+                }
+                if !(amplitude.is_finite() && amplitude >= 0.0 && p.is_finite()) {
+                    return Err(c.bad(
+                        "drive.harmonics",
+                        format!("row {row}: the amplitude (cm) must be a finite number >= 0 and the phase (rad) finite"),
+                    ));
+                }
+                if terms.iter().any(|h: &Harmonic| h.n == n as u32) {
+                    return Err(c.bad(
+                        "drive.harmonics",
+                        format!("row {row}: harmonic n = {n} is given twice"),
+                    ));
+                }
+                terms.push(Harmonic {
+                    n: n as u32,
+                    amplitude,
+                    phase: p,
+                });
+            }
+            Waveform::harmonics(&terms, phase).expect("1..=MAX_HARMONICS rows")
+        }
+        _ => {
+            return Err(c.bad(
+                "drive.waveform",
+                "expected \"sine\", \"harmonics\" or \"taps\"",
+            ))
+        }
+    };
+    Ok(Drive {
+        amplitude: waveform.peaks().reach,
+        frequency,
+        waveform,
+    })
+}
+
 struct Check<'a> {
     src: &'a Sourced,
 }
@@ -1142,8 +1260,7 @@ impl Scene {
     /// `check` evaluates a law whose collisions depend on the speed.
     pub fn impact_speed(&self) -> f64 {
         crate::scene::preflight::impact_speed(
-            self.drive.amplitude,
-            self.drive.frequency,
+            self.drive.peak_velocity(),
             self.geometry.gravity,
             self.particles.radius.mean,
         )
@@ -1256,13 +1373,9 @@ impl Scene {
             height: c.positive("box.height", b.height)?,
             gravity: c.non_negative("box.gravity", b.gravity)?,
         };
-        let drive = Drive {
-            amplitude: c.non_negative("drive.amplitude", raw.drive.amplitude)?,
-            frequency: c.positive("drive.frequency", raw.drive.frequency)?,
-        };
+        let drive = drive(&c, raw.drive)?;
         let impact = crate::scene::preflight::impact_speed(
-            drive.amplitude,
-            drive.frequency,
+            drive.peak_velocity(),
             geometry.gravity,
             radius.mean,
         );

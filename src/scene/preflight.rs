@@ -382,11 +382,10 @@ impl DtLimit {
 /// ([`impact_speed`]): the engine's runaway bound is a disk thrown at 10× the plate's speed.
 pub const LARGEST_IMPACT: f64 = 10.0;
 
-/// A scene's typical impact speed, cm/s: the plate's speed amplitude v_w = 2π A f, or without a
-/// drive the speed of a disk of `mean_radius` (cm) falling one diameter, √(4 g a) (the
-/// settling bed's). At least 1 cm/s. What `check` evaluates a speed-dependent law at.
-pub fn impact_speed(amplitude: f64, frequency: f64, gravity: f64, mean_radius: f64) -> f64 {
-    let v_w = std::f64::consts::TAU * amplitude * frequency;
+/// A scene's typical impact speed, cm/s: the plate's largest speed `v_w` (cm/s; 2π A f for the
+/// sine), or without a drive the speed of a disk of `mean_radius` (cm) falling one diameter,
+/// √(4 g a) (the settling bed's). At least 1 cm/s. What `check` evaluates a speed-dependent law at.
+pub fn impact_speed(v_w: f64, gravity: f64, mean_radius: f64) -> f64 {
     let v = if v_w > 0.0 {
         v_w
     } else {

@@ -5,6 +5,7 @@
 use std::path::PathBuf;
 
 use crate::model::contact::CundallStrack;
+use crate::model::drive::Waveform;
 use crate::model::laws::Law;
 
 /// Truncated Gaussian radius distribution, cm.
@@ -46,13 +47,97 @@ pub struct BoxGeom {
     pub gravity: f64,
 }
 
-/// `[drive]`: bottom plate y_b(t) = A sin(2π f t).
+/// `[drive]`: the bottom plate's motion, by default the paper's y_b(t) = A sin(2π f t).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Drive {
-    /// Amplitude A, cm.
+    /// Largest excursion |y_b| of the bottom plate, cm: the amplitude A of the sine and of the
+    /// taps, the peak of the sum for harmonics.
     pub amplitude: f64,
-    /// Frequency f, Hz.
+    /// Frequency f of the drive's clock (the sine, the fundamental, one tap cycle), Hz. Phase
+    /// averages and fields use its period.
     pub frequency: f64,
+    /// The waveform (`drive.waveform`, `drive.phase`, `drive.harmonics`, `drive.tap_every`).
+    pub waveform: Waveform,
+}
+
+impl Drive {
+    /// The paper's drive: A sin(2π f t), A in cm, f in Hz.
+    pub fn sine(amplitude: f64, frequency: f64) -> Drive {
+        Drive {
+            amplitude,
+            frequency,
+            waveform: Waveform::Sine {
+                amplitude,
+                phase: 0.0,
+            },
+        }
+    }
+
+    /// Angular frequency ω = 2π f, rad/s.
+    pub fn omega(&self) -> f64 {
+        std::f64::consts::TAU * self.frequency
+    }
+
+    /// The plate's largest speed v_w, cm/s (2π A f for the sine).
+    pub fn peak_velocity(&self) -> f64 {
+        match self.waveform {
+            Waveform::Harmonics { .. } => self.waveform.peaks().velocity * self.omega(),
+            _ => std::f64::consts::TAU * self.amplitude * self.frequency,
+        }
+    }
+
+    /// The plate's largest acceleration, cm/s² (A ω² for the sine): Γ g.
+    pub fn peak_acceleration(&self) -> f64 {
+        let w = self.omega();
+        match self.waveform {
+            Waveform::Harmonics { .. } => self.waveform.peaks().acceleration * w * w,
+            _ => self.amplitude * w * w,
+        }
+    }
+
+    /// One line for `check`: the waveform and its constants, with units.
+    pub fn describe(&self) -> String {
+        let f = self.frequency;
+        match self.waveform {
+            Waveform::Sine { amplitude, phase } => {
+                format!("sine, A = {amplitude} cm, f = {f} Hz, phase {phase} rad")
+            }
+            Waveform::Harmonics { phase, .. } => {
+                let terms: Vec<String> = self
+                    .waveform
+                    .terms()
+                    .iter()
+                    .map(|h| {
+                        format!(
+                            "{} cm sin({}(w t + {phase}) + {})",
+                            h.amplitude, h.n, h.phase
+                        )
+                    })
+                    .collect();
+                format!(
+                    "harmonics of f = {f} Hz: {} (peak |y_b| = {:.6} cm)",
+                    terms.join(" + "),
+                    self.amplitude
+                )
+            }
+            Waveform::Taps { amplitude, every } => format!(
+                "taps, one cycle of A = {amplitude} cm at f = {f} Hz every {every} cycles \
+                 ({:.6} s), the plate at rest between",
+                every as f64 / f
+            ),
+        }
+    }
+
+    /// Whether the waveform is a sine (of any phase).
+    pub fn is_sine(&self) -> bool {
+        matches!(self.waveform, Waveform::Sine { .. })
+    }
+
+    /// Whether this is the paper's drive (a sine from phase 0): the kinetic theory and the
+    /// paper's figures assume it.
+    pub fn is_papers(&self) -> bool {
+        matches!(self.waveform, Waveform::Sine { phase, .. } if phase == 0.0)
+    }
 }
 
 /// `[run]`: time step and protocol.

@@ -884,7 +884,8 @@ fn key_units(key: &str) -> &'static str {
         "box.gravity" => "cm/s^2",
         "run.dt" => "s",
         "run.relax_steps" => "steps",
-        "run.warmup_cycles" | "run.measure_cycles" => "cycles",
+        "run.warmup_cycles" | "run.measure_cycles" | "drive.tap_every" => "cycles",
+        "drive.phase" => "rad",
         _ => "1",
     }
 }
