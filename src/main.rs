@@ -299,6 +299,7 @@ fn check(scene: &Scene, choice: Option<timestep::Choice>, quiet: bool) {
         "weight per width Mg/W      {:.4} dyn/cm",
         d.weight_per_width
     );
+    say!("box                        {}", scene.geometry.describe());
     say!("drive                      {}", scene.drive.describe());
     let sine = scene.drive.is_sine();
     let (gamma, v_w) = if sine {

@@ -349,8 +349,17 @@ fn a_second_writer_or_a_resume_of_a_live_run_is_refused_and_the_first_finishes()
         // The complete file is untouched while its replacement is written.
         assert_eq!(datasets(&out, &["series", "fields"]), old, "{extra:?}");
     }
-    // The run in progress can be read (SWMR) by analyze, which does not write into it.
-    let o = bin().arg("analyze").arg(&part).output().unwrap();
+    // The run in progress can be read (SWMR) by analyze, which does not write into it, once
+    // its first measured cycle is flushed (until then analyze says there is nothing to analyse).
+    let t = std::time::Instant::now();
+    let o = loop {
+        let o = bin().arg("analyze").arg(&part).output().unwrap();
+        if o.status.success() || t.elapsed().as_secs() > 30 {
+            break o;
+        }
+        assert!(stderr(&o).contains("nothing to analyse"), "{}", stderr(&o));
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains("not stored"), "{}", stderr(&o));
     let o = first.wait_with_output().unwrap();

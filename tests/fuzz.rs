@@ -539,7 +539,7 @@ fn assert_message(e: &ConfigError, origin: &str, key: &str, value: &str, reason:
 #[test]
 fn a_value_for_a_table_is_refused_as_expected_a_table() {
     for (set, key, value, reason) in [
-        ("box=3", "box", "3", "expected a table (keys width, height, gravity)"),
+        ("box=3", "box", "3", "expected a table (keys width, height, gravity, sidewalls, sidewalls_move)"),
         ("particles=3", "particles", "3", "expected a table (keys count, density, radius, initial)"),
         ("particles.radius=3", "particles.radius", "3", "expected a table (keys mean, std, min, max)"),
         ("particles.radius=[1]", "particles.radius", "[1]", "expected a table (keys mean, std, min, max)"),
@@ -556,7 +556,7 @@ fn a_value_for_a_table_is_refused_as_expected_a_table() {
             "expected a table (keys amplitude, frequency, phase, waveform, harmonics, tap_every)",
         ),
         ("run=\"x\"", "run", "\"x\"", "expected a table (keys dt, tolerance, seed, relax_steps, warmup_cycles, measure_cycles, samples_per_cycle, skin, integrator, max_overlap, checkpoint_every, checkpoint_minutes)"),
-        ("output=[1]", "output", "[1]", "expected a table (keys path, y_bins, phase_bins, y_max, final_state, snapshot_every, snapshot_from, snapshot_cycles)"),
+        ("output=[1]", "output", "[1]", "expected a table (keys path, y_bins, phase_bins, x_bins, y_max, final_state, snapshot_every, snapshot_from, snapshot_cycles)"),
         ("theory=1.5", "theory", "1.5", "expected a table (keys t, q, r, gamma, e_w, a)"),
     ] {
         let e = set_error(&[set]);
@@ -573,7 +573,7 @@ fn a_value_for_a_table_is_refused_as_expected_a_table() {
         "shape.toml",
         "box",
         "3",
-        "expected a table (keys width, height, gravity)",
+        "expected a table (keys width, height, gravity, sidewalls, sidewalls_move)",
     );
     let text =
         quick_without("[particles.radius]").replace("density = 0.1", "density = 0.1\nradius = 3");
@@ -593,7 +593,7 @@ fn a_value_for_a_table_is_refused_as_expected_a_table() {
         "shape.toml",
         "box",
         "3",
-        "expected a table (keys width, height, gravity)",
+        "expected a table (keys width, height, gravity, sidewalls, sidewalls_move)",
     );
 }
 
@@ -717,7 +717,7 @@ fn unknown_keys_name_the_known_keys_and_tables_there() {
             "box.x.y=1",
             "box.x.y",
             "1",
-            "unknown key: box has no table `x`; known keys here: box.width, box.height, box.gravity"
+            "unknown key: box has no table `x`; known keys here: box.width, box.height, box.gravity, box.sidewalls, box.sidewalls_move"
                 .to_string(),
         ),
         ("nosuch=1", "nosuch", "1", format!("unknown key: no section `nosuch` {sections}")),
@@ -888,7 +888,7 @@ fn wrongly_shaped_input_exits_2_with_one_line() {
         ),
         (
             "box=3",
-            "--set: box = 3: expected a table (keys width, height, gravity)".to_string(),
+            "--set: box = 3: expected a table (keys width, height, gravity, sidewalls, sidewalls_move)".to_string(),
         ),
         (
             "particles.radius=3",

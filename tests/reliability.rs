@@ -685,3 +685,36 @@ fn fused_batches_equal_plain_steps() {
         assert!(a.trouble().is_none() && b.trouble().is_none());
     }
 }
+
+/// The same between moving sidewalls (`box.sidewalls_move`): the walls' candidate lists and
+/// springs are checkpointed (the bed has landed, so they hold contacts when stopped).
+#[test]
+fn resume_is_bit_identical_between_moving_sidewalls() {
+    let scene = quick(&[
+        "box.sidewalls=true",
+        "box.sidewalls_move=true",
+        "run.relax_steps=30000",
+        "run.warmup_cycles=2",
+        "run.measure_cycles=4",
+    ]);
+    resume_is_bit_identical(&scene);
+    let done = protocol::run(
+        &scene,
+        protocol::build(&scene).unwrap(),
+        &mut Memory::default(),
+        &mut Silent,
+    )
+    .unwrap();
+    let nb = done.sim.neighbors();
+    assert!(
+        !nb.left.is_empty() && !nb.right.is_empty(),
+        "wall candidates"
+    );
+    assert!(
+        nb.left_shear
+            .iter()
+            .chain(&nb.right_shear)
+            .any(|&s| s != 0.0),
+        "wall springs in contact"
+    );
+}

@@ -69,6 +69,14 @@ pub struct SavedTable {
     pub bottom_shear: Vec<f64>,
     /// δs against the top plate, cm.
     pub top_shear: Vec<f64>,
+    /// Sidewall candidates at x = 0 (empty without sidewalls).
+    pub left: Vec<u32>,
+    /// Sidewall candidates at x = W.
+    pub right: Vec<u32>,
+    /// δs against the wall at x = 0, cm (empty without sidewalls).
+    pub left_shear: Vec<f64>,
+    /// δs against the wall at x = W, cm (empty without sidewalls).
+    pub right_shear: Vec<f64>,
     /// Builds so far.
     pub builds: u64,
 }
@@ -98,6 +106,11 @@ impl<L: ContactLaw> Simulation<L> {
     /// Plate motion.
     pub fn plates(&self) -> &Plates {
         &self.plates
+    }
+
+    /// Whether the box has sidewalls (x not periodic).
+    pub fn sidewalls(&self) -> bool {
+        self.plates.sidewalls != crate::model::wall::Sidewalls::None
     }
 
     /// The contact law.
@@ -279,6 +292,10 @@ impl<L: ContactLaw> Simulation<L> {
                 top: nb.top.clone(),
                 bottom_shear: nb.bottom_shear.clone(),
                 top_shear: nb.top_shear.clone(),
+                left: nb.left.clone(),
+                right: nb.right.clone(),
+                left_shear: nb.left_shear.clone(),
+                right_shear: nb.right_shear.clone(),
                 builds: nb.builds,
             },
             pair_me: self.pair_me.clone(),
@@ -308,10 +325,18 @@ impl<L: ContactLaw> Simulation<L> {
         if !well_formed_table(&t.start, &t.nbr, n)
             || t.shear.len() != pairs
             || s.pair_me.len() != pairs
-            || t.bottom.iter().chain(&t.top).any(|&j| j as usize >= n)
+            || t.bottom
+                .iter()
+                .chain(&t.top)
+                .chain(&t.left)
+                .chain(&t.right)
+                .any(|&j| j as usize >= n)
             || [&t.x_ref, &t.y_ref, &t.bottom_shear, &t.top_shear]
                 .iter()
                 .any(|v| v.len() != n)
+            || [&t.left_shear, &t.right_shear]
+                .iter()
+                .any(|v| v.len() != if self.sidewalls() { n } else { 0 })
         {
             return Err("inconsistent neighbour tables".into());
         }

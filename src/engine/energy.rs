@@ -98,6 +98,19 @@ impl<L: ContactLaw> Simulation<L> {
                     e.elastic += self.wall.normal_energy(ov, a) + self.wall.shear_energy(ov, a, s);
                 }
             }
+            if !self.nb.left_shear.is_empty() {
+                for (wall_x, side, s) in [
+                    (0.0, 1.0, self.nb.left_shear[i]),
+                    (self.width, -1.0, self.nb.right_shear[i]),
+                ] {
+                    let ov = p.radius[i] - side * (p.x.value(i) - wall_x);
+                    if ov > 0.0 {
+                        let a = p.radius[i];
+                        e.elastic +=
+                            self.wall.normal_energy(ov, a) + self.wall.shear_energy(ov, a, s);
+                    }
+                }
+            }
         }
         e
     }

@@ -47,6 +47,15 @@ pub struct Neighbors {
     pub bottom_shear: Vec<f64>,
     /// δs of each particle against the top plate, cm.
     pub top_shear: Vec<f64>,
+    /// Particles that may touch the sidewall at x = 0 before the next rebuild (empty without
+    /// sidewalls).
+    pub left: Vec<u32>,
+    /// Particles that may touch the sidewall at x = W before the next rebuild.
+    pub right: Vec<u32>,
+    /// δs of each particle against the wall at x = 0, cm (empty without sidewalls).
+    pub left_shear: Vec<f64>,
+    /// δs of each particle against the wall at x = W, cm (empty without sidewalls).
+    pub right_shear: Vec<f64>,
     /// Number of builds so far.
     pub builds: u64,
 }
@@ -60,6 +69,9 @@ pub struct Domain {
     pub bottom_range: (f64, f64),
     /// Lowest top-plate position, cm.
     pub top_lowest: f64,
+    /// Walls at x = 0 and x = W: x is not periodic (no pair across the walls, wall candidates
+    /// listed).
+    pub sidewalls: bool,
 }
 
 /// A permutation that orders particles by cell — columns of cells left to right, each bottom to
@@ -274,6 +286,10 @@ impl Neighbors {
             top,
             bottom_shear,
             top_shear,
+            left,
+            right,
+            left_shear,
+            right_shear,
             builds,
         } = t;
         Neighbors {
@@ -287,6 +303,10 @@ impl Neighbors {
             top,
             bottom_shear,
             top_shear,
+            left,
+            right,
+            left_shear,
+            right_shear,
             builds,
         }
     }
@@ -472,7 +492,14 @@ impl Neighbors {
         };
         let (count, sorted) = by_cell(&cells, ncell);
 
-        let (skin, width) = (self.skin, dom.width);
+        // Between sidewalls no pair reaches across the box: an infinite period makes the minimum
+        // image the plain difference, so the far column's candidates fail the cut.
+        let width = if dom.sidewalls {
+            f64::INFINITY
+        } else {
+            dom.width
+        };
+        let skin = self.skin;
         // Rows `rows` of the table: partners appended to `nbr`, each row's end to `ends`.
         let search = |rows: std::ops::Range<usize>, nbr: &mut Vec<u32>, ends: &mut Vec<u32>| {
             let mut row: Vec<u32> = Vec::with_capacity(32);
@@ -581,6 +608,27 @@ impl Neighbors {
                 self.top_shear[i] = 0.0;
             }
         }
+        self.left.clear();
+        self.right.clear();
+        if dom.sidewalls {
+            self.left_shear.resize(n, 0.0);
+            self.right_shear.resize(n, 0.0);
+            for i in 0..n {
+                if x[i] - a[i] - margin < 0.0 {
+                    self.left.push(i as u32);
+                } else {
+                    self.left_shear[i] = 0.0;
+                }
+                if x[i] + a[i] + margin > dom.width {
+                    self.right.push(i as u32);
+                } else {
+                    self.right_shear[i] = 0.0;
+                }
+            }
+        } else {
+            self.left_shear.clear();
+            self.right_shear.clear();
+        }
 
         self.x_ref.clear();
         self.x_ref.extend_from_slice(x);
@@ -638,6 +686,7 @@ mod tests {
             width,
             bottom_range: (0.0, 0.0),
             top_lowest: 100.0,
+            sidewalls: false,
         };
         let mut nb = Neighbors::new(n, 0.02);
         nb.build(&x, &y, &a, &dom);
@@ -672,6 +721,7 @@ mod tests {
             width,
             bottom_range: (0.0, 0.05),
             top_lowest: 100.0,
+            sidewalls: false,
         };
         let x: Vec<f64> = (0..n).map(|_| r.uniform() * width).collect();
         let y: Vec<f64> = (0..n).map(|_| r.uniform() * 3.0).collect();
@@ -724,6 +774,7 @@ mod tests {
             width,
             bottom_range: (0.0, 0.0),
             top_lowest: 100.0,
+            sidewalls: false,
         };
         let mut closer = 0;
         for trial in 0..200 {

@@ -6,7 +6,7 @@ use super::energy::Ledger;
 use super::frame::PairView;
 use super::step::Simulation;
 use crate::model::law::ContactLaw;
-use crate::model::wall::plate_contact;
+use crate::model::wall::{plate_contact, side_contact};
 
 /// A plate as the force loops see it: `up` = +1 for the bottom plate (n̂ = +ŷ), −1 for the top;
 /// its height `y` (cm) and speed `v` (cm/s).
@@ -153,5 +153,76 @@ impl<L: ContactLaw> Simulation<L> {
         let total = sum_in_order(&fy);
         self.plate_fy = fy;
         total
+    }
+
+    /// One sidewall's contacts with its candidates (docs/physics.md §20), added to the forces:
+    /// `side` = +1 for the wall at x = `wall_x` = 0, −1 for the one at x = W; `wall_v` its
+    /// vertical speed, cm/s. Serial, after the pair and plate loops: only scenes with sidewalls
+    /// pay for it. The ledger, when kept, receives the contacts' dissipation and the wall's work.
+    pub(super) fn side_forces<M: ContactLaw>(
+        &mut self,
+        law: M,
+        side: f64,
+        wall_x: f64,
+        wall_v: f64,
+    ) {
+        let friction = self.rotates();
+        let p = &mut self.p;
+        let (list, shear) = if side > 0.0 {
+            (&self.nb.left, &mut self.nb.left_shear)
+        } else {
+            (&self.nb.right, &mut self.nb.right_shear)
+        };
+        let v = PairView::new(&p.x, &p.y, &p.theta, &p.radius, &law, self.dt);
+        let (dt, inv_dt) = (v.dt, v.inv_dt);
+        let mut worst = self.worst_overlap;
+        for &i in list {
+            let i = i as usize;
+            let (a, m) = (v.rad[i], p.mass[i]);
+            // The normal rate from the velocity, the slip from the step's increments, as the
+            // plates (docs/physics.md §5.1).
+            let (vx, vy) = (v.x1[i] * inv_dt, v.my[i] * inv_dt);
+            let w = if friction { v.mw[i] * inv_dt } else { 0.0 };
+            let (old, x) = (shear[i], v.x0[i]);
+            match side_contact(&law, side, x, vx, vy, w, a, m, wall_x, wall_v, old, dt) {
+                Some(c) => {
+                    p.fx[i] += c.fx;
+                    p.fy[i] += c.fy;
+                    p.torque[i] += c.torque;
+                    shear[i] = c.shear;
+                    let overlap = a - side * (x - wall_x);
+                    if overlap / a > worst.0 {
+                        worst = (overlap / a, i);
+                    }
+                    if let Some(l) = self.ledger.as_mut() {
+                        let f_s = -side * c.fy;
+                        let w1 = if friction { v.w1[i] * inv_dt } else { 0.0 };
+                        let slip = -side * (v.y1[i] * inv_dt - wall_v) + a * w1;
+                        let mut part = Ledger::default();
+                        part.add_contact(
+                            &law,
+                            (overlap, a),
+                            m,
+                            side * vx,
+                            slip,
+                            f_s,
+                            old,
+                            c.shear,
+                            dt,
+                        );
+                        l.damping += part.damping;
+                        l.friction += part.friction;
+                        l.plate_work += c.fy * wall_v * dt;
+                    }
+                }
+                None => {
+                    if let Some(l) = self.ledger.as_mut() {
+                        l.friction += law.shear_energy(0.0, a, old);
+                    }
+                    shear[i] = 0.0;
+                }
+            }
+        }
+        self.worst_overlap = worst;
     }
 }

@@ -10,7 +10,7 @@ use crate::model::integrate::{correct_block, correct_predict_block, predict_bloc
 use crate::model::law::{ContactLaw, LawVisitor};
 use crate::model::laws::Law;
 use crate::model::state::Particles;
-use crate::model::wall::Plates;
+use crate::model::wall::{Plates, Sidewalls};
 use std::time::Instant;
 
 pub use super::energy::{Energy, Ledger};
@@ -162,6 +162,7 @@ impl<L: ContactLaw> Simulation<L> {
             width: self.width,
             bottom_range: self.plates.bottom_range(),
             top_lowest: self.plates.height - hi,
+            sidewalls: self.plates.sidewalls != Sidewalls::None,
         }
     }
 
@@ -222,6 +223,10 @@ impl<L: ContactLaw> Simulation<L> {
         let permute = |v: &Vec<f64>| order.iter().map(|&i| v[i as usize]).collect::<Vec<f64>>();
         self.nb.bottom_shear = permute(&self.nb.bottom_shear);
         self.nb.top_shear = permute(&self.nb.top_shear);
+        if !self.nb.left_shear.is_empty() {
+            self.nb.left_shear = permute(&self.nb.left_shear);
+            self.nb.right_shear = permute(&self.nb.right_shear);
+        }
         let dom = self.domain();
         self.nb.build_with(
             &self.p.x.r[0],
@@ -653,6 +658,14 @@ impl<L: ContactLaw> Simulation<L> {
             (true, true, true) => self.pair_forces::<M, true, true, true>(law, wall, plates),
             (false, true, true) => self.pair_forces::<M, false, true, true>(law, wall, plates),
         };
+        if self.plates.sidewalls != Sidewalls::None {
+            let v = match self.plates.sidewalls {
+                Sidewalls::Moving => plates[0].v,
+                _ => 0.0,
+            };
+            self.side_forces(wall, 1.0, 0.0, v);
+            self.side_forces(wall, -1.0, self.width, v);
+        }
         if let Some([bottom, top]) = with_plates {
             return (bottom, top);
         }

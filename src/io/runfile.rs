@@ -63,6 +63,23 @@ pub struct FieldMaps {
     pub temperature: Map,
     /// Area fraction ρ(φ, y), 1.
     pub density: Map,
+    /// The time-mean flow (`output.x_bins` > 0), or none.
+    pub flow: Option<FlowMaps>,
+}
+
+/// The time-mean flow field of `/fields/flow_*`, `[y][x]` row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlowMaps {
+    /// Height bin edges, cm.
+    pub y_edges: Vec<f64>,
+    /// x bin edges, cm.
+    pub x_edges: Vec<f64>,
+    /// Mass-weighted mean v_x, cm/s (NaN where no disk was seen).
+    pub v_x: Vec<f64>,
+    /// Mass-weighted mean v_y, cm/s (NaN where no disk was seen).
+    pub v_y: Vec<f64>,
+    /// Mean mass in the cell, g.
+    pub mass: Vec<f64>,
 }
 
 /// A grainbox run file, read.
@@ -607,10 +624,36 @@ fn read_fields(path: &Path, g: &Group) -> Result<FieldMaps, String> {
             values,
         })
     };
+    let flow = if g.link_exists("flow_vx") {
+        let x_edges = vec("x_edges")?;
+        let want = [y_edges.len() - 1, x_edges.len().saturating_sub(1)];
+        let grid = |name: &str| -> Result<Vec<f64>, String> {
+            let full = format!("/fields/{name}");
+            let (values, shape) = read_f64(path, &dataset(name)?, &full, 2)?;
+            if shape != want {
+                return Err(format!(
+                    "{full} is {} × {}, expected {} × {} (height bins × x bins, from \
+                     /fields/y_edges and /fields/x_edges)",
+                    shape[0], shape[1], want[0], want[1]
+                ));
+            }
+            Ok(values)
+        };
+        Some(FlowMaps {
+            v_x: grid("flow_vx")?,
+            v_y: grid("flow_vy")?,
+            mass: grid("flow_mass")?,
+            y_edges: y_edges.clone(),
+            x_edges,
+        })
+    } else {
+        None
+    };
     Ok(FieldMaps {
         v_y: map("v_y")?,
         temperature: map("temperature")?,
         density: map("density")?,
+        flow,
     })
 }
 

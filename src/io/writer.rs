@@ -259,6 +259,20 @@ impl H5Writer {
             let edges = bins.edges();
             fixed(&g, "y_edges", &[edges.len()], &edges, "cm")?;
             fixed(&g, "phase_edges", &[phase_edges.len()], phase_edges, "rad")?;
+            if let Some(flow) = &fields.flow {
+                let shape = [bins.n, flow.x_edges.len() - 1];
+                fixed(&g, "flow_vx", &shape, &flow.v_x, "cm/s")?;
+                fixed(&g, "flow_vy", &shape, &flow.v_y, "cm/s")?;
+                fixed(&g, "flow_mass", &shape, &flow.mass, "g")?;
+                fixed(&g, "x_edges", &[flow.x_edges.len()], &flow.x_edges, "cm")?;
+                str_attr(
+                    &g,
+                    "flow_description",
+                    "time-mean flow over every measured sample (all phases): axis 0 = height \
+                     bin (y_edges), axis 1 = x bin (x_edges); flow_vx, flow_vy mass-weighted \
+                     mean velocities, flow_mass the mean mass in the cell",
+                )?;
+            }
             str_attr(
                 &g,
                 "description",

@@ -19,6 +19,21 @@ pub struct Plates {
     pub drive_start: Option<f64>,
     /// How the bottom plate moves (docs/physics.md §19).
     pub wave: Waveform,
+    /// Flat vertical walls at x = 0 and x = W, or none (x periodic).
+    pub sidewalls: Sidewalls,
+}
+
+/// Vertical walls at x = 0 and x = W (`box.sidewalls`, docs/physics.md §20): none (x periodic,
+/// the paper's box), fixed, or moving vertically with the bottom plate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Sidewalls {
+    /// No sidewalls: x is periodic with period W.
+    #[default]
+    None,
+    /// Fixed walls.
+    Fixed,
+    /// Walls moving with the bottom plate's velocity (`box.sidewalls_move = true`).
+    Moving,
 }
 
 impl Plates {
@@ -31,6 +46,16 @@ impl Plates {
             height,
             drive_start: None,
             wave,
+            sidewalls: Sidewalls::None,
+        }
+    }
+
+    /// Vertical velocity of the sidewalls at time `t`, cm/s (0 unless they move with the plate).
+    #[inline]
+    pub fn sidewall_velocity(&self, t: f64) -> f64 {
+        match self.sidewalls {
+            Sidewalls::Moving => self.bottom(t).1,
+            _ => 0.0,
         }
     }
 
@@ -115,6 +140,42 @@ pub fn plate_contact(
     Some(PlateForce {
         fx: up * f_s,
         fy: up * f_n,
+        torque: a * f_s,
+        shear,
+    })
+}
+
+/// Contact of a disk (centre `x`, velocity `(vx, vy)`, spin `omega`, radius `a`, mass `m`) with
+/// a vertical wall at `wall_x` moving vertically at `wall_vy`. `side` = +1 for the wall at
+/// x = 0 (n̂ = +x̂, from the wall to the disk), −1 for the wall at x = W. The tangent is n̂
+/// turned clockwise, ŝ = (0, −side), as for the plates; returns `None` without overlap.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+pub fn side_contact(
+    law: &impl ContactLaw,
+    side: f64,
+    x: f64,
+    vx: f64,
+    vy: f64,
+    omega: f64,
+    a: f64,
+    m: f64,
+    wall_x: f64,
+    wall_vy: f64,
+    shear: f64,
+    dt: f64,
+) -> Option<PlateForce> {
+    let overlap = a - side * (x - wall_x);
+    if overlap <= 0.0 {
+        return None;
+    }
+    // The contact point's velocity v + ω ẑ × (−a n̂) relative to the wall, along ŝ.
+    let v_n = side * vx;
+    let slip = -side * (vy - wall_vy) + a * omega;
+    let ContactForce { f_n, f_s, shear } = law.force(overlap, a, v_n, slip, m, shear, dt);
+    Some(PlateForce {
+        fx: side * f_n,
+        fy: -side * f_s,
         torque: a * f_s,
         shear,
     })

@@ -20,7 +20,7 @@ use std::path::{Path, PathBuf};
 use crate::engine::access::{Saved, SavedTable};
 use crate::engine::step::Ledger;
 use crate::model::integrate::Gear;
-use crate::run::observe::{Bins, Fields, Observer, Sample};
+use crate::run::observe::{Bins, Fields, Flow, Observer, Sample};
 use crate::run::protocol::{self, RunState};
 use crate::scene::config::Scene;
 
@@ -123,6 +123,7 @@ pub fn scene_fingerprint(scene: &Scene) -> u64 {
         width,
         height,
         gravity,
+        sidewalls,
     } = geometry;
     let Drive {
         amplitude,
@@ -148,6 +149,7 @@ pub fn scene_fingerprint(scene: &Scene) -> u64 {
         path: _, // where to write, not what
         y_bins,
         phase_bins,
+        x_bins,
         y_max,
         final_state: _, // written after the run: not part of it
         snapshots,
@@ -227,6 +229,16 @@ pub fn scene_fingerprint(scene: &Scene) -> u64 {
         for v in [wall.k_n, wall.k_s, wall.gamma_n, wall.mu] {
             e.f64(v);
         }
+    }
+    // A flow grid adds itself (it is checkpointed), so that checkpoints without one resume.
+    if *x_bins > 0 {
+        e.bytes(b"output.x_bins");
+        e.u64(*x_bins as u64);
+    }
+    // Sidewalls add themselves, so that checkpoints of the periodic box still resume.
+    if *sidewalls != crate::model::wall::Sidewalls::None {
+        e.bytes(b"box.sidewalls");
+        e.bool(*sidewalls == crate::model::wall::Sidewalls::Moving);
     }
     // Any drive but the paper's adds its waveform, so that checkpoints written before
     // `drive.waveform` existed still resume.
@@ -476,6 +488,10 @@ pub fn encode(scene: &Scene, st: &RunState, wall_seconds: f64) -> Vec<u8> {
         top,
         bottom_shear,
         top_shear,
+        left,
+        right,
+        left_shear,
+        right_shear,
         builds,
     } = nb;
     e.f64(skin);
@@ -488,6 +504,14 @@ pub fn encode(scene: &Scene, st: &RunState, wall_seconds: f64) -> Vec<u8> {
     e.u32s(&top);
     e.f64s(&bottom_shear);
     e.f64s(&top_shear);
+    // Only a box with sidewalls has their candidates and springs: checkpoints of the periodic
+    // box keep the layout they had before sidewalls existed.
+    if scene.geometry.sidewalls != crate::model::wall::Sidewalls::None {
+        e.u32s(&left);
+        e.u32s(&right);
+        e.f64s(&left_shear);
+        e.f64s(&right_shear);
+    }
     e.u64(builds);
     e.f64s(&pair_me);
     e.opt_f64(drive_start);
@@ -520,6 +544,13 @@ pub fn encode(scene: &Scene, st: &RunState, wall_seconds: f64) -> Vec<u8> {
         e.u64s(&f.samples);
         for v in [&f.mass, &f.momentum_y, &f.fluct, &f.area] {
             e.f64s(v);
+        }
+        // Only with `output.x_bins` > 0: other checkpoints keep their layout.
+        if let Some(flow) = &f.flow {
+            e.u64(flow.samples);
+            for v in [&flow.mass, &flow.momentum_x, &flow.momentum_y] {
+                e.f64s(v);
+            }
         }
     }
     e.u64(st.samples.len() as u64);
@@ -636,7 +667,7 @@ fn read_state(scene: &Scene, d: &mut Dec) -> DecResult<RunState> {
         torque,
     };
     let mut sim = protocol::assemble(scene, particles.clone());
-    let table = SavedTable {
+    let mut table = SavedTable {
         skin: d.f64()?,
         start: d.u32s()?,
         nbr: d.u32s()?,
@@ -647,8 +678,15 @@ fn read_state(scene: &Scene, d: &mut Dec) -> DecResult<RunState> {
         top: d.u32s()?,
         bottom_shear: d.f64s()?,
         top_shear: d.f64s()?,
-        builds: d.u64()?,
+        ..SavedTable::default()
     };
+    if scene.geometry.sidewalls != crate::model::wall::Sidewalls::None {
+        table.left = d.u32s()?;
+        table.right = d.u32s()?;
+        table.left_shear = d.f64s()?;
+        table.right_shear = d.f64s()?;
+    }
+    table.builds = d.u64()?;
     let pair_me = d.f64s()?;
     let drive_start = d.opt_f64()?;
     let (time, steps) = (d.f64()?, d.u64()?);
@@ -697,6 +735,7 @@ fn read_state(scene: &Scene, d: &mut Dec) -> DecResult<RunState> {
             momentum_y: d.f64s()?,
             fluct: d.f64s()?,
             area: d.f64s()?,
+            flow: None,
         };
         let cells = f.bins.n * phase_bins;
         if f.samples.len() != phase_bins
@@ -705,6 +744,21 @@ fn read_state(scene: &Scene, d: &mut Dec) -> DecResult<RunState> {
                 .any(|v| v.len() != cells)
         {
             return Err("inconsistent field accumulators".into());
+        }
+        if scene.output.x_bins > 0 {
+            let mut flow = Flow::new(scene.output.x_bins, scene.geometry.width, f.bins.n);
+            flow.samples = d.u64()?;
+            flow.mass = d.f64s()?;
+            flow.momentum_x = d.f64s()?;
+            flow.momentum_y = d.f64s()?;
+            let cells = flow.x_bins * f.bins.n;
+            if [&flow.mass, &flow.momentum_x, &flow.momentum_y]
+                .iter()
+                .any(|v| v.len() != cells)
+            {
+                return Err("inconsistent flow accumulators".into());
+            }
+            f.flow = Some(flow);
         }
         Some(o)
     } else {
@@ -843,6 +897,8 @@ mod tests {
             ("box.width", "1.1", true),
             ("box.height", "1.1e4", true),
             ("box.gravity", "980", true),
+            ("box.sidewalls", "true", true),
+            ("box.sidewalls_move", "(below)", true),
             ("drive.amplitude", "0.011", true),
             ("drive.frequency", "101", true),
             ("drive.phase", "0.5", true),
@@ -864,6 +920,7 @@ mod tests {
             ("output.path", "/elsewhere/./x.h5", false),
             ("output.y_bins", "20", true),
             ("output.phase_bins", "50", true),
+            ("output.x_bins", "8", true),
             ("output.y_max", "3.0", true),
             ("output.final_state", "\"/tmp/final.csv\"", false),
             // The frames taken are part of the checkpointed state.
@@ -916,6 +973,15 @@ mod tests {
                 assert_ne!(all[i], all[j], "drives {i} and {j}");
             }
         }
+        // Moving sidewalls are another trajectory than fixed ones.
+        let walls = |moving: &str| {
+            scene_fingerprint(&scene(&[
+                "box.sidewalls=true",
+                &format!("box.sidewalls_move={moving}"),
+            ]))
+        };
+        assert_ne!(walls("true"), walls("false"));
+        assert_ne!(walls("false"), fp0);
         // Spelling does not matter: an integer for a float, a default written out, --out.
         let same = scene(&["contact.k_n=100000", "run.seed=1", "output.y_max=0"]);
         assert_eq!(scene_fingerprint(&same), fp0);

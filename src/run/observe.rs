@@ -196,6 +196,85 @@ pub struct Fields {
     pub fluct: Vec<f64>,
     /// Σ disk area per cell, cm².
     pub area: Vec<f64>,
+    /// The time-mean flow on an x–y grid (`output.x_bins` > 0), or none.
+    pub flow: Option<Flow>,
+}
+
+/// Time-mean velocity field on a `[y_bins, x_bins]` grid over all measured samples (every
+/// phase): the convection rolls of a box with sidewalls. The height bins are the fields'; the
+/// x bins split [0, W) equally.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Flow {
+    /// Number of x bins.
+    pub x_bins: usize,
+    /// Width W of the box, cm.
+    pub width: f64,
+    /// Samples accumulated.
+    pub samples: u64,
+    /// Σ m per cell, g.
+    pub mass: Vec<f64>,
+    /// Σ m v_x per cell, g·cm/s.
+    pub momentum_x: Vec<f64>,
+    /// Σ m v_y per cell, g·cm/s.
+    pub momentum_y: Vec<f64>,
+}
+
+/// The time-mean flow's values ([`Flow::values`]), `[y, x]` row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlowValues {
+    /// Mass-weighted mean v_x, cm/s (NaN where no disk was seen).
+    pub v_x: Vec<f64>,
+    /// Mass-weighted mean v_y, cm/s (NaN where no disk was seen).
+    pub v_y: Vec<f64>,
+    /// Mean mass in the cell, g (Σ m / samples).
+    pub mass: Vec<f64>,
+    /// The x bin edges, cm (x_bins + 1).
+    pub x_edges: Vec<f64>,
+}
+
+impl Flow {
+    /// Empty accumulators for `x_bins` columns of a box `width` cm wide and `y_bins` rows.
+    pub fn new(x_bins: usize, width: f64, y_bins: usize) -> Flow {
+        let cells = x_bins * y_bins;
+        Flow {
+            x_bins,
+            width,
+            samples: 0,
+            mass: vec![0.0; cells],
+            momentum_x: vec![0.0; cells],
+            momentum_y: vec![0.0; cells],
+        }
+    }
+
+    /// The column of x (cm), clamped into the grid.
+    #[inline]
+    pub fn column(&self, x: f64) -> usize {
+        let c = x / self.width * self.x_bins as f64;
+        if c < 0.0 {
+            0
+        } else {
+            (c as usize).min(self.x_bins - 1)
+        }
+    }
+
+    /// The means per cell.
+    pub fn values(&self) -> FlowValues {
+        let per = |sum: &[f64]| -> Vec<f64> {
+            sum.iter()
+                .zip(&self.mass)
+                .map(|(s, m)| if *m > 0.0 { s / m } else { f64::NAN })
+                .collect()
+        };
+        let n = self.samples.max(1) as f64;
+        FlowValues {
+            v_x: per(&self.momentum_x),
+            v_y: per(&self.momentum_y),
+            mass: self.mass.iter().map(|m| m / n).collect(),
+            x_edges: (0..=self.x_bins)
+                .map(|k| self.width * k as f64 / self.x_bins as f64)
+                .collect(),
+        }
+    }
 }
 
 /// Field values derived from the accumulators.
@@ -207,6 +286,8 @@ pub struct FieldValues {
     pub v_y: Vec<f64>,
     /// Mass-weighted T = ⟨|v − u|²⟩, cm²/s² (NaN where no particle was seen).
     pub temperature: Vec<f64>,
+    /// The time-mean flow, when accumulated (`output.x_bins` > 0).
+    pub flow: Option<FlowValues>,
 }
 
 impl Fields {
@@ -221,6 +302,7 @@ impl Fields {
             momentum_y: vec![0.0; cells],
             fluct: vec![0.0; cells],
             area: vec![0.0; cells],
+            flow: None,
         }
     }
 
@@ -239,6 +321,7 @@ impl Fields {
             density: vec![0.0; self.mass.len()],
             v_y: vec![f64::NAN; self.mass.len()],
             temperature: vec![f64::NAN; self.mass.len()],
+            flow: self.flow.as_ref().map(Flow::values),
         };
         for ph in 0..self.phase_bins {
             for b in 0..ny {
@@ -334,6 +417,12 @@ impl Observer {
                 self.fields.momentum_y[c] += m * vy;
                 self.fields.fluct[c] += f;
             }
+            if let (Some(flow), true) = (self.fields.flow.as_mut(), (1..=ny).contains(&slab)) {
+                let c = (slab - 1) * flow.x_bins + flow.column(p.x.value(i));
+                flow.mass[c] += m;
+                flow.momentum_x[c] += m * vx;
+                flow.momentum_y[c] += m * vy;
+            }
             if binned {
                 bins.add_disk_area(
                     p.y.value(i),
@@ -341,6 +430,9 @@ impl Observer {
                     &mut self.fields.area[ph * ny..(ph + 1) * ny],
                 );
             }
+        }
+        if let Some(flow) = self.fields.flow.as_mut() {
+            flow.samples += 1;
         }
         let interval = sim.time() - self.last_time;
         let impulse = sim.bottom_impulse() - self.last_impulse;

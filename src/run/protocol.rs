@@ -8,7 +8,7 @@ use crate::model::rng::Rng;
 use crate::model::state::Particles;
 use crate::model::wall::Plates;
 use crate::run::observe::{
-    bed_top, center_of_mass_y, mean_std, Bins, FieldValues, Fields, Observer, Sample,
+    bed_top, center_of_mass_y, mean_std, Bins, FieldValues, Fields, Flow, Observer, Sample,
 };
 use crate::run::snapshot::{frame_steps, Disks, Frame};
 use crate::scene::config::{DtRule, RadiusDist, Scene};
@@ -130,6 +130,7 @@ pub fn insert(scene: &Scene, rng: &mut Rng) -> Result<Particles, RunError> {
     let w = scene.geometry.width;
     let radii = draw_radii(rng, rd, n);
     let band = insertion_band_height(n, rd, w);
+    let walls = scene.geometry.sidewalls != crate::model::wall::Sidewalls::None;
     let y_lo = INSERTION_FLOOR * rd.max + scene.drive.amplitude;
     // A grid of cells one max-diameter wide: overlap checks look at 3×3 cells only.
     let cell = 2.0 * rd.max;
@@ -142,7 +143,12 @@ pub fn insert(scene: &Scene, rng: &mut Rng) -> Result<Particles, RunError> {
     for (i, &a) in radii.iter().enumerate() {
         let mut placed = false;
         for _ in 0..TRIES {
-            let x = rng.uniform() * w;
+            // Between sidewalls a disk lies wholly inside [0, W]; the periodic box wraps.
+            let x = if walls {
+                a + rng.uniform() * (w - 2.0 * a)
+            } else {
+                rng.uniform() * w
+            };
             let y = y_lo + rng.uniform() * band;
             let cx = ((x / cw) as usize).min(nx - 1);
             let cy = (((y - y_lo) / cell) as usize).min(ny - 1);
@@ -151,7 +157,11 @@ pub fn insert(scene: &Scene, rng: &mut Rng) -> Result<Particles, RunError> {
                 for ox in [cx + nx - 1, cx, cx + 1] {
                     for &j in &grid[oy * nx + ox % nx] {
                         let j = j as usize;
-                        let dx = crate::engine::neighbor::min_image(x - xs[j], w);
+                        let dx = if walls {
+                            x - xs[j]
+                        } else {
+                            crate::engine::neighbor::min_image(x - xs[j], w)
+                        };
                         let dy = y - ys[j];
                         let s = a + radii[j];
                         if dx * dx + dy * dy < s * s {
@@ -283,11 +293,14 @@ pub fn assemble(scene: &Scene, p: Particles) -> Simulation {
 
 /// The scene's plates, not yet driven.
 pub fn plates(scene: &Scene) -> Plates {
-    Plates::new(
-        scene.drive.waveform,
-        std::f64::consts::TAU * scene.drive.frequency,
-        scene.geometry.height,
-    )
+    Plates {
+        sidewalls: scene.geometry.sidewalls,
+        ..Plates::new(
+            scene.drive.waveform,
+            std::f64::consts::TAU * scene.drive.frequency,
+            scene.geometry.height,
+        )
+    }
 }
 
 /// The protocol's phases, for progress reports.
@@ -738,12 +751,13 @@ pub fn run_from(
         }
         gate.account(&mut st, 1);
         let (y_rest, bins) = st.rest.clone().expect("set above");
-        st.observer = Some(Observer::new(
-            &st.sim,
-            y_rest,
-            bins,
-            scene.output.phase_bins,
-        ));
+        let mut observer = Observer::new(&st.sim, y_rest, bins, scene.output.phase_bins);
+        if scene.output.x_bins > 0 {
+            let rows = observer.fields.bins.n;
+            let width = scene.geometry.width;
+            observer.fields.flow = Some(Flow::new(scene.output.x_bins, width, rows));
+        }
+        st.observer = Some(observer);
     }
 
     progress.phase(Phase::Measure, scene.run.measure_cycles);

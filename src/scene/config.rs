@@ -141,6 +141,8 @@ const SCHEMA: &[(&str, Kind, Option<&str>)] = &[
     ("box.width", Kind::Float, None),
     ("box.height", Kind::Float, None),
     ("box.gravity", Kind::Float, Some("981.0")),
+    ("box.sidewalls", Kind::Bool, Some("false")),
+    ("box.sidewalls_move", Kind::Bool, Some("false")),
     ("drive.amplitude", Kind::Float, None),
     ("drive.frequency", Kind::Float, None),
     ("drive.phase", Kind::Float, Some("0.0")),
@@ -162,6 +164,7 @@ const SCHEMA: &[(&str, Kind, Option<&str>)] = &[
     ("output.path", Kind::Str, None),
     ("output.y_bins", Kind::Int, Some("40")),
     ("output.phase_bins", Kind::Int, Some("100")),
+    ("output.x_bins", Kind::Int, Some("0")),
     ("output.y_max", Kind::Float, Some("0.0")),
     ("output.final_state", Kind::Str, Some("\"\"")),
     ("output.snapshot_every", Kind::Float, Some("0.0")),
@@ -836,6 +839,8 @@ struct RawBox {
     width: Option<f64>,
     height: Option<f64>,
     gravity: Option<f64>,
+    sidewalls: Option<bool>,
+    sidewalls_move: Option<bool>,
 }
 
 /// `[drive]` as given.
@@ -883,6 +888,7 @@ struct RawOutput {
     path: Option<String>,
     y_bins: Option<i64>,
     phase_bins: Option<i64>,
+    x_bins: Option<i64>,
     y_max: Option<f64>,
     final_state: Option<String>,
     snapshot_every: Option<f64>,
@@ -1372,6 +1378,14 @@ impl Scene {
             width: c.positive("box.width", b.width)?,
             height: c.positive("box.height", b.height)?,
             gravity: c.non_negative("box.gravity", b.gravity)?,
+            sidewalls: match (c.given("box.sidewalls", b.sidewalls)?, b.sidewalls_move) {
+                (false, Some(true)) => {
+                    return Err(c.bad("box.sidewalls_move", "needs box.sidewalls = true"))
+                }
+                (false, _) => crate::model::wall::Sidewalls::None,
+                (true, Some(true)) => crate::model::wall::Sidewalls::Moving,
+                (true, _) => crate::model::wall::Sidewalls::Fixed,
+            },
         };
         let drive = drive(&c, raw.drive)?;
         let impact = crate::scene::preflight::impact_speed(
@@ -1536,6 +1550,7 @@ impl Scene {
             path: PathBuf::from(c.string("output.path", o.path)?),
             y_bins: c.int("output.y_bins", o.y_bins, 0, 1 << 16)? as usize,
             phase_bins: c.int("output.phase_bins", o.phase_bins, 1, 1 << 16)? as usize,
+            x_bins: c.int("output.x_bins", o.x_bins, 0, 1 << 12)? as usize,
             y_max: (y_max > 0.0).then_some(y_max),
             final_state: o.final_state.filter(|f| !f.is_empty()).map(PathBuf::from),
             snapshots: Snapshots {
@@ -1544,6 +1559,12 @@ impl Scene {
                 cycles: c.non_negative("output.snapshot_cycles", o.snapshot_cycles)?,
             },
         };
+        if output.x_bins > 0 && output.y_bins == 0 {
+            return Err(c.bad(
+                "output.x_bins",
+                "the flow field's rows are the height bins: needs output.y_bins > 0",
+            ));
+        }
         let cycles_run = (run.warmup_cycles + run.measure_cycles) as f64;
         if output.snapshots.every > 0.0 {
             // A frame per step is the finest cadence; a schedule of more frames than that is a
@@ -1891,6 +1912,17 @@ fn check_initial_in_box(
                 ),
             ));
         }
+        let walls = g.sidewalls != crate::model::wall::Sidewalls::None;
+        let side = (a - x).max(a - (g.width - x)) / a;
+        if walls && side > max_overlap {
+            return Err(bad(
+                i,
+                "x",
+                format!(
+                    "the disk overlaps a sidewall by {side:.3} of its radius, more than run.max_overlap = {max_overlap}"
+                ),
+            ));
+        }
         let plate = (a - y).max(a - (g.height - y)) / a;
         if plate > max_overlap {
             return Err(bad(
@@ -1902,7 +1934,8 @@ fn check_initial_in_box(
             ));
         }
     }
-    if let Some((i, j, ratio)) = s.worst_overlap_beyond(g.width, max_overlap) {
+    let walls = g.sidewalls != crate::model::wall::Sidewalls::None;
+    if let Some((i, j, ratio)) = s.worst_overlap_beyond(g.width, walls, max_overlap) {
         return Err(bad(
             j,
             "x",

@@ -160,12 +160,16 @@ impl State {
     }
 
     /// The first pair of disks (i < j) whose overlap exceeds `max_overlap` of the smaller radius,
-    /// in a box periodic in x with width `width` (cm), with the ratio. A cell grid: O(N).
+    /// in a box of width `width` (cm), periodic in x unless `walls`, with the ratio. A cell
+    /// grid: O(N).
     pub fn worst_overlap_beyond(
         &self,
         width: f64,
+        walls: bool,
         max_overlap: f64,
     ) -> Option<(usize, usize, f64)> {
+        // Between walls no pair overlaps across the box: the period is infinite.
+        let period = if walls { f64::INFINITY } else { width };
         let n = self.len();
         let a_max = self.radius.iter().cloned().fold(0.0, f64::max);
         let cell = 2.0 * a_max;
@@ -197,9 +201,9 @@ impl State {
                             continue;
                         }
                         let mut dx = self.x[i] - self.x[j];
-                        if dx > 0.5 * width {
+                        if dx > 0.5 * period {
                             dx -= width;
-                        } else if dx < -0.5 * width {
+                        } else if dx < -0.5 * period {
                             dx += width;
                         }
                         let dy = self.y[i] - self.y[j];
@@ -304,9 +308,9 @@ mod tests {
             ..Default::default()
         };
         // 0 and 2: 0.08 apart across x = 0 ≡ 1, overlap 0.02 = 0.4 of 0.05. 1 and 3 just touch.
-        let (i, j, r) = s.worst_overlap_beyond(1.0, 0.3).expect("found");
+        let (i, j, r) = s.worst_overlap_beyond(1.0, false, 0.3).expect("found");
         assert_eq!((i, j), (0, 2));
         assert!((r - 0.4).abs() < 1e-9, "{r}");
-        assert!(s.worst_overlap_beyond(1.0, 0.5).is_none());
+        assert!(s.worst_overlap_beyond(1.0, false, 0.5).is_none());
     }
 }

@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use crate::model::contact::CundallStrack;
 use crate::model::drive::Waveform;
 use crate::model::laws::Law;
+use crate::model::wall::Sidewalls;
 
 /// Truncated Gaussian radius distribution, cm.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -39,12 +40,26 @@ pub struct Particles {
 /// `[box]`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BoxGeom {
-    /// Periodic width W, cm.
+    /// Width W, cm: the period in x, or the distance between the sidewalls.
     pub width: f64,
     /// Plate separation H, cm (top plate at H + y_b(t)).
     pub height: f64,
     /// Gravitational acceleration g, cm/s² (acts in −y).
     pub gravity: f64,
+    /// Walls at x = 0 and x = W (`box.sidewalls`, `box.sidewalls_move`), or none (periodic x).
+    pub sidewalls: Sidewalls,
+}
+
+impl BoxGeom {
+    /// One line for `check`: the box's size and walls, with units.
+    pub fn describe(&self) -> String {
+        let walls = match self.sidewalls {
+            Sidewalls::None => "x periodic (no sidewalls)",
+            Sidewalls::Fixed => "sidewalls at x = 0 and W, fixed",
+            Sidewalls::Moving => "sidewalls at x = 0 and W, moving with the bottom plate",
+        };
+        format!("W = {} cm, H = {} cm, {walls}", self.width, self.height)
+    }
 }
 
 /// `[drive]`: the bottom plate's motion, by default the paper's y_b(t) = A sin(2π f t).
@@ -199,6 +214,9 @@ pub struct OutputParams {
     pub y_bins: usize,
     /// Number of phase bins of the phase-averaged fields.
     pub phase_bins: usize,
+    /// Number of x bins of the time-mean flow field (`/fields/flow_*` on the height bins'
+    /// rows); 0 = none.
+    pub x_bins: usize,
     /// Top of the field grid, cm above y = 0; `None` = twice the bed top at rest.
     pub y_max: Option<f64>,
     /// CSV file the final state is written to (`output.final_state`; the columns of

@@ -981,6 +981,28 @@ pub fn plot_run(
             );
         }
     }
+    if let Some(flow) = a.fields.as_ref().and_then(|fa| fa.maps.flow.as_ref()) {
+        let rolls = crate::study::analysis::flow::rolls(flow);
+        crate::study::flow_figure::flow_figure(
+            &out.join("flow.png"),
+            &format!("Mean flow ({tag})"),
+            flow,
+            rolls,
+            a.density,
+        )?;
+        add(
+            "flow.png",
+            "flow",
+            match rolls {
+                Some(r) => format!(
+                    "time-mean velocity of the bed (arrows) over its area fraction: v_y {:.3} cm/s \
+                     at the walls, {:.3} cm/s in the middle, roll speed {:.3} cm/s",
+                    r.walls, r.middle, r.speed
+                ),
+                None => "time-mean velocity of the bed (arrows) over its area fraction".into(),
+            },
+        );
+    }
     if let Some(fig) = run_file
         .map(|f| crate::study::movie::packing_figure(f, out))
         .transpose()?

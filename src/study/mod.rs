@@ -5,6 +5,7 @@ pub mod accuracy;
 pub mod analysis;
 pub mod compare;
 pub mod figures;
+pub mod flow_figure;
 pub mod movie;
 pub mod reproduce;
 pub mod sweep;

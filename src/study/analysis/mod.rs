@@ -3,6 +3,7 @@
 //! tested on synthetic signals with a known answer; [`run`] applies them to a run file and
 //! [`theory`] holds the kinetic-theory predictions they are compared with. CGS units.
 
+pub mod flow;
 pub mod run;
 pub mod theory;
 

@@ -56,6 +56,8 @@ pub struct RunAnalysis {
     pub amplitude: f64,
     /// Drive frequency f, Hz.
     pub frequency: f64,
+    /// Areal density of the disks, g/cm².
+    pub density: f64,
     /// Power spectrum of y_exp − ȳ_exp.
     pub spectrum: Spectrum,
     /// Dominant frequency (Hz) and its power density (cm²/Hz).
@@ -250,6 +252,7 @@ impl RunAnalysis {
             cycles: s.t.len() as f64 / spc,
             amplitude: scene.drive.amplitude,
             frequency: f,
+            density: scene.particles.density,
             spectrum,
             dominant,
             drive_ratio,
@@ -431,6 +434,26 @@ impl RunAnalysis {
                         )
                     });
                 row("fit range of fronts and decays", range, String::new());
+                if let Some(r) = fa.maps.flow.as_ref().and_then(super::flow::rolls) {
+                    row(
+                        "time-mean v_y: walls, middle",
+                        format!("{}, {}", unit(r.walls, "cm/s"), unit(r.middle, "cm/s")),
+                        "- (no rolls in the theory)".into(),
+                    );
+                    row(
+                        "roll speed (middle - walls)/2",
+                        format!(
+                            "{} ({})",
+                            unit(r.speed, "cm/s"),
+                            if r.speed > 0.0 {
+                                "up in the middle, down at the walls"
+                            } else {
+                                "down in the middle, up at the walls"
+                            }
+                        ),
+                        String::new(),
+                    );
+                }
                 for (name, ff) in [("v_y", &fa.v_y), ("T", &fa.temperature)] {
                     row(
                         &format!("wave speed from phi_max(y) of {name}"),
@@ -564,6 +587,11 @@ impl RunAnalysis {
             "1",
         );
         if let Some(fa) = &self.fields {
+            if let Some(r) = fa.maps.flow.as_ref().and_then(super::flow::rolls) {
+                sc("flow_v_y_walls", r.walls, "cm/s");
+                sc("flow_v_y_middle", r.middle, "cm/s");
+                sc("roll_speed", r.speed, "cm/s");
+            }
             sc("v_y_field_max", fa.maps.v_y.range().1, "cm/s");
             sc("T_field_max", fa.maps.temperature.range().1, "cm^2/s^2");
             if let Some((lo, hi)) = fa.fit_range {
