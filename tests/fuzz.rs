@@ -795,6 +795,22 @@ fn a_table_value_that_drops_keys_is_refused_naming_the_set() {
              silently take their defaults)"
                 .to_string(),
         ),
+        // A restitution replaces the damping: γ_n follows from it and is not named.
+        (
+            vec!["contact={k_n=1e5,k_s=1e5,mu=0.2,restitution=0.9}"],
+            "contact",
+            "{k_n=1e5,k_s=1e5,mu=0.2,restitution=0.9}",
+            "replaces the whole table and drops contact.shear_truncation (they would silently \
+             take their defaults)"
+                .to_string(),
+        ),
+        // The sine's amplitude is required (it has no default).
+        (
+            vec!["drive={frequency=100}"],
+            "drive",
+            "{frequency=100}",
+            "replaces the whole table and leaves drive.amplitude missing".to_string(),
+        ),
         // The last table value is the one that dropped the keys.
         (
             vec![

@@ -5,8 +5,13 @@ use grainbox::run::protocol;
 use grainbox::scene::config::{Origin, Scene};
 
 fn bed(n: usize) -> Simulation {
+    bed_with(n, &[])
+}
+
+fn bed_with(n: usize, extra: &[&str]) -> Simulation {
     let w = (n / 100).to_string();
-    let sets: Vec<String> = vec![format!("particles.count={n}"), format!("box.width={w}")];
+    let mut sets: Vec<String> = vec![format!("particles.count={n}"), format!("box.width={w}")];
+    sets.extend(extra.iter().map(|s| s.to_string()));
     let scene = Scene::from_toml(
         include_str!("../configs/quick.toml"),
         Origin::Default,
@@ -34,7 +39,44 @@ fn state_bits(sim: &Simulation) -> Vec<u64> {
         .chain(sim.neighbors().shear.iter().map(|v| v.to_bits()))
         .chain(sim.neighbors().bottom_shear.iter().map(|v| v.to_bits()))
         .chain(sim.neighbors().top_shear.iter().map(|v| v.to_bits()))
+        .chain(sim.neighbors().left_shear.iter().map(|v| v.to_bits()))
+        .chain(sim.neighbors().right_shear.iter().map(|v| v.to_bits()))
         .collect()
+}
+
+/// The same between moving sidewalls: a disk in a bottom corner sums its pair, plate and wall
+/// forces in one order on one thread and on several.
+#[test]
+fn parallel_steps_between_sidewalls_are_bit_identical_to_serial() {
+    let steps = 25_000;
+    let walls = ["box.sidewalls=true", "box.sidewalls_move=true"];
+    let run = |threads: usize, parallel_min: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut sim = bed_with(1000, &walls);
+            sim.set_parallel_min(parallel_min);
+            for _ in 0..steps {
+                sim.step();
+            }
+            sim
+        })
+    };
+    let serial = run(1, usize::MAX);
+    let nb = serial.neighbors();
+    assert!(
+        nb.left_shear
+            .iter()
+            .chain(&nb.right_shear)
+            .any(|&s| s != 0.0),
+        "disks lean on the walls"
+    );
+    for threads in [2, 3] {
+        let par = run(threads, 0);
+        assert_eq!(state_bits(&serial), state_bits(&par), "{threads} threads");
+    }
 }
 
 /// Truth: the parallel loop adds the same terms in the same order as the serial one, so the

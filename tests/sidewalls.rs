@@ -237,6 +237,11 @@ fn sidewall_keys_are_checked() {
         e.contains("box.sidewalls = 1: expected true or false"),
         "{e}"
     );
+    let e = quick(&["box.sidewalls=true", "run.max_overlap=1.0"]).unwrap_err();
+    assert!(
+        e.contains("run.max_overlap = 1.0: must be < 1 with box.sidewalls"),
+        "{e}"
+    );
     let s = quick(&["box.sidewalls=true"]).unwrap();
     assert_eq!(s.geometry.sidewalls, Sidewalls::Fixed);
     // The inserted bed lies wholly inside the walls.

@@ -658,6 +658,21 @@ impl<L: ContactLaw> Simulation<L> {
             (true, true, true) => self.pair_forces::<M, true, true, true>(law, wall, plates),
             (false, true, true) => self.pair_forces::<M, false, true, true>(law, wall, plates),
         };
+        let (bottom, top) = match with_plates {
+            Some([bottom, top]) => (bottom, top),
+            None => {
+                let [b, t] = plates;
+                let bottom = self.plate_forces(wall, 1.0, b.y, b.v);
+                let top = if self.nb.top.is_empty() {
+                    0.0
+                } else {
+                    self.plate_forces(wall, -1.0, t.y, t.v)
+                };
+                (bottom, top)
+            }
+        };
+        // The sidewalls last on every path (the blocked loops add the plates inside), so that a
+        // disk in a corner sums pair, plate and wall in one order whatever the thread count.
         if self.plates.sidewalls != Sidewalls::None {
             let v = match self.plates.sidewalls {
                 Sidewalls::Moving => plates[0].v,
@@ -666,16 +681,6 @@ impl<L: ContactLaw> Simulation<L> {
             self.side_forces(wall, 1.0, 0.0, v);
             self.side_forces(wall, -1.0, self.width, v);
         }
-        if let Some([bottom, top]) = with_plates {
-            return (bottom, top);
-        }
-        let [b, t] = plates;
-        let bottom = self.plate_forces(wall, 1.0, b.y, b.v);
-        let top = if self.nb.top.is_empty() {
-            0.0
-        } else {
-            self.plate_forces(wall, -1.0, t.y, t.v)
-        };
         (bottom, top)
     }
 

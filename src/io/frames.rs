@@ -14,8 +14,10 @@ use crate::run::snapshot::{Disks, Frame};
 pub struct FrameFile {
     /// Where they were read from.
     pub path: PathBuf,
-    /// Box width W, cm (periodic in x).
+    /// Box width W, cm (periodic in x unless `sidewalls`).
     pub width: f64,
+    /// Whether the box has sidewalls (H5MD `box@boundary` of x is "none").
+    pub sidewalls: bool,
     /// Plate separation H, cm.
     pub height: f64,
     /// The disks' radii and masses.
@@ -58,6 +60,12 @@ impl FrameFile {
                 .map_err(at)
         };
         let edges = read("box/edges")?;
+        // Files written before sidewalls existed say "periodic" too.
+        let sidewalls = g
+            .group("box")
+            .and_then(|b| b.attr("boundary"))
+            .and_then(|a| a.read_raw::<hdf5::types::VarLenUnicode>())
+            .is_ok_and(|v| v.first().is_some_and(|x| x.as_str() == "none"));
         let (radius, mass) = (read("radius")?, read("mass")?);
         let time = read("position/time")?;
         let steps: Vec<i64> = g
@@ -112,6 +120,7 @@ impl FrameFile {
         Ok(FrameFile {
             path: path.to_path_buf(),
             width: edges[0],
+            sidewalls,
             height: edges[1],
             disks: Disks { radius, mass },
             index,

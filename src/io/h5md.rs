@@ -117,7 +117,12 @@ impl Snapshots {
             .shape(())
             .create("dimension")?
             .write_scalar(&2)?;
-        let names: Vec<VarLenUnicode> = ["periodic", "none"]
+        // H5MD's boundary per axis: x periodic unless the box has sidewalls.
+        let x = match scene.geometry.sidewalls {
+            crate::model::wall::Sidewalls::None => "periodic",
+            _ => "none",
+        };
+        let names: Vec<VarLenUnicode> = [x, "none"]
             .iter()
             .map(|s| s.parse().unwrap_or_default())
             .collect();

@@ -626,6 +626,12 @@ fn read_fields(path: &Path, g: &Group) -> Result<FieldMaps, String> {
     };
     let flow = if g.link_exists("flow_vx") {
         let x_edges = vec("x_edges")?;
+        if x_edges.len() < 2 {
+            return Err(format!(
+                "/fields/x_edges has {} values, fewer than the two edges of one bin",
+                x_edges.len()
+            ));
+        }
         let want = [y_edges.len() - 1, x_edges.len().saturating_sub(1)];
         let grid = |name: &str| -> Result<Vec<f64>, String> {
             let full = format!("/fields/{name}");

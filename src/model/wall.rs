@@ -50,15 +50,6 @@ impl Plates {
         }
     }
 
-    /// Vertical velocity of the sidewalls at time `t`, cm/s (0 unless they move with the plate).
-    #[inline]
-    pub fn sidewall_velocity(&self, t: f64) -> f64 {
-        match self.sidewalls {
-            Sidewalls::Moving => self.bottom(t).1,
-            _ => 0.0,
-        }
-    }
-
     /// Plates `height` apart driven by the paper's sine A sin(ω (t − t₀)), amplitude A in cm.
     pub fn sine(amplitude: f64, omega: f64, height: f64) -> Plates {
         Plates::new(
@@ -179,4 +170,39 @@ pub fn side_contact(
         torque: a * f_s,
         shear,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::contact::CundallStrack;
+
+    /// Truth: symmetry. The wall at x = W (side −1) is the bottom plate turned by +90°: a disk
+    /// pressed into it with (vx, vy, ω) feels the force of one pressed into the plate with
+    /// (vy, −vx, ω), turned back, F_wall = (−F_plate,y, F_plate,x), the same torque and spring.
+    /// (Overlaps and speeds chosen exact in binary, so the two agree to the bit.)
+    #[test]
+    fn a_sidewall_is_a_plate_turned_by_90_degrees() {
+        let law = CundallStrack {
+            k_n: 1e5,
+            k_s: 8e4,
+            gamma_n: 200.0,
+            mu: 0.3,
+            shear_truncation: true,
+            onset_correction: false,
+        };
+        let (a, m, dt) = (0.25, 0.02, 5e-6);
+        for (vx, vy, w, shear) in [(10.0, 3.0, 40.0, 0.0), (2.5, -6.0, -8.0, 1e-4)] {
+            let side =
+                side_contact(&law, -1.0, -0.1875, vx, vy, w, a, m, 0.0, 0.0, shear, dt).unwrap();
+            let plate =
+                plate_contact(&law, 1.0, 0.1875, vy, -vx, w, a, m, 0.0, 0.0, shear, dt).unwrap();
+            assert_eq!(side.fx, -plate.fy);
+            assert_eq!(side.fy, plate.fx);
+            assert_eq!(side.torque, plate.torque);
+            assert_eq!(side.shear, plate.shear);
+        }
+        // Apart from the wall: no contact.
+        assert!(side_contact(&law, 1.0, 0.3, 1.0, 0.0, 0.0, a, m, 0.0, 0.0, 0.0, dt).is_none());
+    }
 }

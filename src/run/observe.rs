@@ -246,10 +246,11 @@ impl Flow {
         }
     }
 
-    /// The column of x (cm), clamped into the grid.
+    /// The column of x (cm): wrapped into [0, W) (a periodic box wraps x only at its Verlet
+    /// rebuilds; between sidewalls x is inside already), then clamped into the grid.
     #[inline]
     pub fn column(&self, x: f64) -> usize {
-        let c = x / self.width * self.x_bins as f64;
+        let c = x.rem_euclid(self.width) / self.width * self.x_bins as f64;
         if c < 0.0 {
             0
         } else {

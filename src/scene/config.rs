@@ -671,6 +671,12 @@ impl Sourced {
                 .replaced
                 .iter()
                 .filter(|k| self.lookup(k).is_none())
+                // A damping the table replaces by a restitution is not lost: it follows from it.
+                .filter(|k| match k.as_str() {
+                    "contact.gamma_n" => self.lookup("contact.restitution").is_none(),
+                    "contact.wall.gamma_n" => self.lookup("contact.wall.restitution").is_none(),
+                    _ => true,
+                })
                 .filter_map(|k| {
                     let at = SCHEMA.iter().position(|(s, _, _)| s == k)?;
                     Some((at, k.as_str()))
@@ -684,7 +690,7 @@ impl Sourced {
             let required: Vec<&str> = lost
                 .iter()
                 .copied()
-                .filter(|k| matches!(schema_leaf(k), Some((_, None))) && !OPTIONAL.contains(k))
+                .filter(|k| self.required_here(k))
                 .collect();
             let what = if required.is_empty() {
                 format!(
@@ -705,6 +711,17 @@ impl Sourced {
             });
         }
         Ok(())
+    }
+
+    /// Whether `key` must be given in this table: a key of the schema without a default and not
+    /// optional; the sine's and the taps' amplitude unless the waveform is the harmonics.
+    fn required_here(&self, key: &str) -> bool {
+        match key {
+            "drive.amplitude" => {
+                self.lookup("drive.waveform").and_then(|v| v.as_str()) != Some("harmonics")
+            }
+            _ => matches!(schema_leaf(key), Some((_, None))) && !OPTIONAL.contains(&key),
+        }
     }
 
     /// The error for the required `key` that nothing gave: the file's fault, or that of a
@@ -1559,6 +1576,13 @@ impl Scene {
                 cycles: c.non_negative("output.snapshot_cycles", o.snapshot_cycles)?,
             },
         };
+        if geometry.sidewalls != crate::model::wall::Sidewalls::None && run.max_overlap >= 1.0 {
+            return Err(c.bad(
+                "run.max_overlap",
+                "must be < 1 with box.sidewalls: a disk overlapping a wall by its radius has \
+                 crossed it",
+            ));
+        }
         if output.x_bins > 0 && output.y_bins == 0 {
             return Err(c.bad(
                 "output.x_bins",

@@ -982,7 +982,7 @@ pub fn plot_run(
         }
     }
     if let Some(flow) = a.fields.as_ref().and_then(|fa| fa.maps.flow.as_ref()) {
-        let rolls = crate::study::analysis::flow::rolls(flow);
+        let rolls = a.rolls();
         crate::study::flow_figure::flow_figure(
             &out.join("flow.png"),
             &format!("Mean flow ({tag})"),

@@ -187,6 +187,8 @@ pub struct Layout {
     pub lid_in_view: bool,
     /// Width of the colour bar's strip at the right, pixels (none for [`Colour::None`]).
     pub bar: u32,
+    /// Sidewalls at x = 0 and W: drawn as walls, no periodic images (set by the caller).
+    pub walls: bool,
 }
 
 const LEFT: i32 = 92;
@@ -245,6 +247,7 @@ impl Layout {
             plate,
             lid_in_view,
             bar,
+            walls: false,
         }
     }
 
@@ -352,7 +355,12 @@ pub fn render(
     for (i, v) in values.iter().enumerate() {
         let r = disks.radius[i];
         let c = scale.rgb(*v);
-        for shift in [-l.width, 0.0, l.width] {
+        let shifts: &[f64] = if l.walls {
+            &[0.0]
+        } else {
+            &[-l.width, 0.0, l.width]
+        };
+        for &shift in shifts {
             let x = fr.x[i] + shift;
             if x + r >= l.x.0 && x - r <= l.x.1 {
                 disk(&mut rgb, l, x, fr.y[i], r, c);
@@ -366,6 +374,11 @@ pub fn render(
     );
     for j in y0..y1 {
         for i in (x0..e0).chain(e1..x1) {
+            if l.walls {
+                // Beyond a sidewall: the wall itself.
+                put(&mut rgb, w, i, j, PLATE);
+                continue;
+            }
             let k = 3 * (j as usize * w as usize + i as usize);
             for v in &mut rgb[k..k + 3] {
                 *v = ((*v as u16 + 2 * 255) / 3) as u8;
@@ -413,7 +426,15 @@ pub fn render(
             format!("t = {:.4} s   drive phase φ = {:.2} rad", fr.time, fr.phase)
         });
         let line2 = if l.lid_in_view {
-            format!("W = {} cm, periodic in x", l.width)
+            format!(
+                "W = {} cm, {}",
+                l.width,
+                if l.walls {
+                    "between sidewalls"
+                } else {
+                    "periodic in x"
+                }
+            )
         } else {
             format!("top plate {} cm higher, off view", l.height)
         };
@@ -533,7 +554,10 @@ pub fn film(
         ));
     }
     let sampled = sample(f, &film.frames)?;
-    let layout = Layout::new(f.width, f.height, &f.disks, &sampled, film.colour, film.max);
+    let layout = Layout {
+        walls: f.sidewalls,
+        ..Layout::new(f.width, f.height, &f.disks, &sampled, film.colour, film.max)
+    };
     let scale = Scale::over(film.colour, &sampled, &f.disks);
     publish::ensure_parent(out)?;
     let part = publish::part_path(out);
@@ -754,14 +778,17 @@ pub fn packing_figure(run: &Path, dir: &Path) -> Result<Option<Figure>, String> 
     let high = f.frame(pick)?;
     let rest_y = rest.center_of_mass_y(&f.disks);
     let both = [rest.clone(), high.clone()];
-    let layout = Layout::new(
-        f.width,
-        f.height,
-        &f.disks,
-        &both,
-        Colour::Speed,
-        (420, 760),
-    );
+    let layout = Layout {
+        walls: f.sidewalls,
+        ..Layout::new(
+            f.width,
+            f.height,
+            &f.disks,
+            &both,
+            Colour::Speed,
+            (420, 760),
+        )
+    };
     let scale = Scale::over(Colour::Speed, &both, &f.disks);
     let a = render(&layout, &f.disks, &rest, &scale, Some("at rest (t = 0)"))?;
     let title = format!(

@@ -58,6 +58,8 @@ pub struct RunAnalysis {
     pub frequency: f64,
     /// Areal density of the disks, g/cm².
     pub density: f64,
+    /// Whether the box has sidewalls (the rolls of the flow field are reported only then).
+    pub sidewalls: bool,
     /// Power spectrum of y_exp − ȳ_exp.
     pub spectrum: Spectrum,
     /// Dominant frequency (Hz) and its power density (cm²/Hz).
@@ -159,6 +161,16 @@ impl FieldAnalysis {
 }
 
 impl RunAnalysis {
+    /// The rolls of the time-mean flow between sidewalls ([`super::flow::rolls`]); none in a
+    /// periodic box, which has no walls to measure them against, or without a flow field.
+    pub fn rolls(&self) -> Option<super::flow::Rolls> {
+        if !self.sidewalls {
+            return None;
+        }
+        let flow = self.fields.as_ref()?.maps.flow.as_ref()?;
+        super::flow::rolls(flow)
+    }
+
     /// Analyse a run file. Needs at least two samples.
     pub fn compute(run: &RunFile) -> Result<RunAnalysis, String> {
         let s = &run.series;
@@ -253,6 +265,7 @@ impl RunAnalysis {
             amplitude: scene.drive.amplitude,
             frequency: f,
             density: scene.particles.density,
+            sidewalls: scene.geometry.sidewalls != crate::model::wall::Sidewalls::None,
             spectrum,
             dominant,
             drive_ratio,
@@ -434,7 +447,7 @@ impl RunAnalysis {
                         )
                     });
                 row("fit range of fronts and decays", range, String::new());
-                if let Some(r) = fa.maps.flow.as_ref().and_then(super::flow::rolls) {
+                if let Some(r) = self.rolls() {
                     row(
                         "time-mean v_y: walls, middle",
                         format!("{}, {}", unit(r.walls, "cm/s"), unit(r.middle, "cm/s")),
@@ -587,7 +600,7 @@ impl RunAnalysis {
             "1",
         );
         if let Some(fa) = &self.fields {
-            if let Some(r) = fa.maps.flow.as_ref().and_then(super::flow::rolls) {
+            if let Some(r) = self.rolls() {
                 sc("flow_v_y_walls", r.walls, "cm/s");
                 sc("flow_v_y_middle", r.middle, "cm/s");
                 sc("roll_speed", r.speed, "cm/s");
