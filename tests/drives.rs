@@ -11,11 +11,7 @@ use grainbox::io::runfile::RunFile;
 use grainbox::run::protocol;
 use grainbox::scene::config::{Origin, Scene};
 
-fn quick(sets: &[&str]) -> Result<Scene, String> {
-    let cfg = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/quick.toml");
-    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    Scene::load(&cfg, &sets).map_err(|e| e.to_string())
-}
+use common::quick;
 
 /// quick.toml with `[drive]` = `drive` (its lines, TOML) and then `sets`: the harmonics take no
 /// `drive.amplitude`, which quick.toml gives.
@@ -158,30 +154,8 @@ fn the_energy_ledger_closes_under_every_waveform() {
             all.extend(sets.iter().copied());
             quick(&all).unwrap()
         };
-        let mut sim = protocol::build(&s).unwrap();
-        let dt = s.run.dt;
-        for _ in 0..(0.2 / dt).round() as u64 {
-            sim.step();
-        }
-        sim.start_drive();
-        for _ in 0..(0.05 / dt).round() as u64 {
-            sim.step();
-        }
-        sim.keep_ledger();
-        let e0 = sim.energy().total();
-        for _ in 0..100_000 {
-            sim.step();
-        }
-        assert!(sim.trouble().is_none(), "{sets:?}: {:?}", sim.trouble());
-        let l = sim.ledger().copied().unwrap();
-        let residual = l.plate_work - l.damping - l.friction - (sim.energy().total() - e0);
-        eprintln!(
-            "{sets:?}: plate work {:.4e} erg, damping {:.4e}, friction {:.4e}, residual {:+.2e} W",
-            l.plate_work,
-            l.damping,
-            l.friction,
-            residual / l.plate_work
-        );
+        eprintln!("{sets:?}:");
+        let (l, residual) = common::ledger_balance(&s, 100_000, |_| {});
         assert!(l.plate_work > 0.0 && l.damping > 0.0, "{sets:?}: {l:?}");
         assert!(
             residual.abs() <= 3e-4 * l.plate_work,

@@ -3,6 +3,8 @@
 //! impact on a plate turned by 90°, no pair across the walls, the work–energy ledger with moving
 //! walls, and the refusals.
 
+mod common;
+
 use std::f64::consts::PI;
 use std::path::Path;
 
@@ -11,7 +13,8 @@ use grainbox::model::contact::{Collision, CundallStrack};
 use grainbox::model::state::Particles;
 use grainbox::model::wall::{Plates, Sidewalls};
 use grainbox::run::protocol;
-use grainbox::scene::config::Scene;
+
+use common::quick;
 
 const RHO: f64 = 0.1;
 const DT: f64 = 5e-6;
@@ -162,12 +165,6 @@ fn no_pair_reaches_across_the_walls() {
     assert!((v0 + v1).abs() < 1e-9, "mirror images: {v0} {v1}");
 }
 
-fn quick(sets: &[&str]) -> Result<Scene, String> {
-    let cfg = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/quick.toml");
-    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    Scene::load(&cfg, &sets).map_err(|e| e.to_string())
-}
-
 /// Truth: the work–energy theorem, W_walls = D_dashpots + D_friction + ΔE, with the plates and
 /// the sidewalls doing the work. 16 disks between sidewalls 1 cm apart (quick.toml's law,
 /// Γ = 4), relaxed 0.2 s, driven 0.05 s, then the ledger over 10⁵ steps: closes to 3·10⁻⁴ of
@@ -181,20 +178,8 @@ fn the_energy_ledger_closes_between_sidewalls() {
             &format!("box.sidewalls_move={moving}"),
         ])
         .unwrap();
-        let mut sim = protocol::build(&s).unwrap();
-        let dt = s.run.dt;
-        for _ in 0..(0.2 / dt).round() as u64 {
-            sim.step();
-        }
-        sim.start_drive();
-        for _ in 0..(0.05 / dt).round() as u64 {
-            sim.step();
-        }
-        sim.keep_ledger();
-        let e0 = sim.energy().total();
         let mut wall_contacts = 0;
-        for _ in 0..100_000 {
-            sim.step();
+        let (l, residual) = common::ledger_balance(&s, 100_000, |sim| {
             let nb = sim.neighbors();
             wall_contacts += nb
                 .left_shear
@@ -202,20 +187,10 @@ fn the_energy_ledger_closes_between_sidewalls() {
                 .chain(&nb.right_shear)
                 .filter(|s| **s != 0.0)
                 .count();
-        }
-        assert!(sim.trouble().is_none(), "{:?}", sim.trouble());
+        });
         assert!(
             wall_contacts > 1000,
             "the walls were touched ({wall_contacts} contact-steps)"
-        );
-        let l = sim.ledger().copied().unwrap();
-        let residual = l.plate_work - l.damping - l.friction - (sim.energy().total() - e0);
-        eprintln!(
-            "moving = {moving}: work {:.4e} erg, damping {:.4e}, friction {:.4e}, residual {:+.2e} W",
-            l.plate_work,
-            l.damping,
-            l.friction,
-            residual / l.plate_work
         );
         assert!(
             residual.abs() <= 3e-4 * l.plate_work,
@@ -262,7 +237,7 @@ fn the_flow_grid_holds_the_bed_and_its_mean_velocity() {
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.join("f.h5");
     let cfg = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/quick.toml");
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_grainbox"))
+    let o = common::bin()
         .args([
             "run",
             cfg.to_str().unwrap(),

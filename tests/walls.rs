@@ -10,11 +10,7 @@ use std::path::Path;
 use grainbox::scene::config::Scene;
 use grainbox::scene::initial::State;
 
-fn quick(sets: &[&str]) -> Result<Scene, String> {
-    let cfg = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/quick.toml");
-    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    Scene::load(&cfg, &sets).map_err(|e| e.to_string())
-}
+use common::quick;
 
 /// γ_n (1/s) whose linear spring–dashpot collision of effective mass `m_e` restitutes `e`: from
 /// e = exp(−γ t_c/2), t_c = π/√(k/m_e − γ²/4), γ = 2 L ω₀/√(π² + L²) with L = −ln e.

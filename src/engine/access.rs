@@ -110,7 +110,7 @@ impl<L: ContactLaw> Simulation<L> {
 
     /// Whether the box has sidewalls (x not periodic).
     pub fn sidewalls(&self) -> bool {
-        self.plates.sidewalls != crate::model::wall::Sidewalls::None
+        self.plates.sidewalls.on()
     }
 
     /// The contact law.

@@ -162,7 +162,7 @@ impl<L: ContactLaw> Simulation<L> {
             width: self.width,
             bottom_range: self.plates.bottom_range(),
             top_lowest: self.plates.height - hi,
-            sidewalls: self.plates.sidewalls != Sidewalls::None,
+            sidewalls: self.plates.sidewalls.on(),
         }
     }
 
@@ -673,7 +673,7 @@ impl<L: ContactLaw> Simulation<L> {
         };
         // The sidewalls last on every path (the blocked loops add the plates inside), so that a
         // disk in a corner sums pair, plate and wall in one order whatever the thread count.
-        if self.plates.sidewalls != Sidewalls::None {
+        if self.plates.sidewalls.on() {
             let v = match self.plates.sidewalls {
                 Sidewalls::Moving => plates[0].v,
                 _ => 0.0,

@@ -36,6 +36,14 @@ pub enum Sidewalls {
     Moving,
 }
 
+impl Sidewalls {
+    /// Whether there are walls (x not periodic).
+    #[inline]
+    pub fn on(self) -> bool {
+        self != Sidewalls::None
+    }
+}
+
 impl Plates {
     /// Plates `height` apart, the bottom one moving by `wave` at angular frequency `omega`
     /// (rad/s) once started.

@@ -236,7 +236,7 @@ pub fn scene_fingerprint(scene: &Scene) -> u64 {
         e.u64(*x_bins as u64);
     }
     // Sidewalls add themselves, so that checkpoints of the periodic box still resume.
-    if *sidewalls != crate::model::wall::Sidewalls::None {
+    if sidewalls.on() {
         e.bytes(b"box.sidewalls");
         e.bool(*sidewalls == crate::model::wall::Sidewalls::Moving);
     }
@@ -506,7 +506,7 @@ pub fn encode(scene: &Scene, st: &RunState, wall_seconds: f64) -> Vec<u8> {
     e.f64s(&top_shear);
     // Only a box with sidewalls has their candidates and springs: checkpoints of the periodic
     // box keep the layout they had before sidewalls existed.
-    if scene.geometry.sidewalls != crate::model::wall::Sidewalls::None {
+    if scene.geometry.sidewalls.on() {
         e.u32s(&left);
         e.u32s(&right);
         e.f64s(&left_shear);
@@ -680,7 +680,7 @@ fn read_state(scene: &Scene, d: &mut Dec) -> DecResult<RunState> {
         top_shear: d.f64s()?,
         ..SavedTable::default()
     };
-    if scene.geometry.sidewalls != crate::model::wall::Sidewalls::None {
+    if scene.geometry.sidewalls.on() {
         table.left = d.u32s()?;
         table.right = d.u32s()?;
         table.left_shear = d.f64s()?;

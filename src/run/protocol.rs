@@ -130,7 +130,7 @@ pub fn insert(scene: &Scene, rng: &mut Rng) -> Result<Particles, RunError> {
     let w = scene.geometry.width;
     let radii = draw_radii(rng, rd, n);
     let band = insertion_band_height(n, rd, w);
-    let walls = scene.geometry.sidewalls != crate::model::wall::Sidewalls::None;
+    let walls = scene.geometry.sidewalls.on();
     let y_lo = INSERTION_FLOOR * rd.max + scene.drive.amplitude;
     // A grid of cells one max-diameter wide: overlap checks look at 3×3 cells only.
     let cell = 2.0 * rd.max;

@@ -1576,7 +1576,7 @@ impl Scene {
                 cycles: c.non_negative("output.snapshot_cycles", o.snapshot_cycles)?,
             },
         };
-        if geometry.sidewalls != crate::model::wall::Sidewalls::None && run.max_overlap >= 1.0 {
+        if geometry.sidewalls.on() && run.max_overlap >= 1.0 {
             return Err(c.bad(
                 "run.max_overlap",
                 "must be < 1 with box.sidewalls: a disk overlapping a wall by its radius has \
@@ -1917,6 +1917,7 @@ fn check_initial_in_box(
             format!("line {}, column {column}: {reason}", s.line[i]),
         )
     };
+    let walls = g.sidewalls.on();
     for i in 0..s.len() {
         let (x, y, a) = (s.x[i], s.y[i], s.radius[i]);
         if !(0.0..g.width).contains(&x) {
@@ -1936,7 +1937,6 @@ fn check_initial_in_box(
                 ),
             ));
         }
-        let walls = g.sidewalls != crate::model::wall::Sidewalls::None;
         let side = (a - x).max(a - (g.width - x)) / a;
         if walls && side > max_overlap {
             return Err(bad(
@@ -1958,7 +1958,6 @@ fn check_initial_in_box(
             ));
         }
     }
-    let walls = g.sidewalls != crate::model::wall::Sidewalls::None;
     if let Some((i, j, ratio)) = s.worst_overlap_beyond(g.width, walls, max_overlap) {
         return Err(bad(
             j,

@@ -193,3 +193,48 @@ pub fn assert_page_reads(page: &std::path::Path, min_images: usize) {
     assert!(c.min_font_px >= 12.0, "{p}: text smaller than 12 px: {c:?}");
     assert!(c.ink > 0.02, "{p}: the screenshot is blank: {c:?}");
 }
+
+/// configs/quick.toml with `sets` (`KEY=VALUE`), or the one-line refusal.
+#[allow(dead_code)] // the scene tests use it
+pub fn quick(sets: &[&str]) -> Result<grainbox::scene::config::Scene, String> {
+    let cfg = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/quick.toml");
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    grainbox::scene::config::Scene::load(&cfg, &sets).map_err(|e| e.to_string())
+}
+
+/// The work–energy balance of `scene` (tests/stress.rs's protocol): relaxed 0.2 s, driven
+/// 0.05 s, then the ledger over `steps` steps, `each` called after every one. Returns the
+/// ledger and the residual W − D − F − ΔE, erg.
+#[allow(dead_code)] // the scene tests use it
+pub fn ledger_balance(
+    scene: &grainbox::scene::config::Scene,
+    steps: u64,
+    mut each: impl FnMut(&grainbox::engine::step::Simulation),
+) -> (grainbox::engine::energy::Ledger, f64) {
+    let mut sim = grainbox::run::protocol::build(scene).unwrap();
+    let dt = scene.run.dt;
+    for _ in 0..(0.2 / dt).round() as u64 {
+        sim.step();
+    }
+    sim.start_drive();
+    for _ in 0..(0.05 / dt).round() as u64 {
+        sim.step();
+    }
+    sim.keep_ledger();
+    let e0 = sim.energy().total();
+    for _ in 0..steps {
+        sim.step();
+        each(&sim);
+    }
+    assert!(sim.trouble().is_none(), "{:?}", sim.trouble());
+    let l = sim.ledger().copied().unwrap();
+    let residual = l.plate_work - l.damping - l.friction - (sim.energy().total() - e0);
+    eprintln!(
+        "plate and wall work {:.4e} erg, damping {:.4e}, friction {:.4e}, residual {:+.2e} W",
+        l.plate_work,
+        l.damping,
+        l.friction,
+        residual / l.plate_work
+    );
+    (l, residual)
+}

@@ -265,7 +265,7 @@ impl RunAnalysis {
             amplitude: scene.drive.amplitude,
             frequency: f,
             density: scene.particles.density,
-            sidewalls: scene.geometry.sidewalls != crate::model::wall::Sidewalls::None,
+            sidewalls: scene.geometry.sidewalls.on(),
             spectrum,
             dominant,
             drive_ratio,
