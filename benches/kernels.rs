@@ -39,6 +39,13 @@ use std::sync::OnceLock;
 
 const SIZES: [usize; 4] = [100, 1_000, 10_000, 100_000];
 
+/// The [`SIZES`] this run builds beds for: all, or those up to `KERNELS_MAX_N` (settling and
+/// knitting the N = 10⁵ beds takes minutes; a quick comparison at small N needs none of it).
+fn sizes() -> impl Iterator<Item = usize> {
+    let max = common::number("KERNELS_MAX_N", usize::MAX);
+    SIZES.into_iter().filter(move |&n| n <= max)
+}
+
 mod common;
 use common::{hertz_scene, paper_scene, CpuClock};
 
@@ -278,7 +285,7 @@ fn pair_loop(c: &mut Criterion) {
     // Many short batches: more of them fall in a quiet moment of the other vCPU (N = 10⁵: ≈ 8 ms
     // an evaluation, ≈ 12 a batch on average).
     g.sample_size(30);
-    for n in SIZES {
+    for n in sizes() {
         for law in 0..LAWS.len() {
             let mut sim = bed(law, n);
             sim.set_parallel_min(usize::MAX);
@@ -332,7 +339,7 @@ fn gear(c: &mut Criterion) {
 fn bed_kernels(c: &mut Criterion) {
     let mut g = c.benchmark_group("settled_bed");
     g.sample_size(10);
-    for n in SIZES {
+    for n in sizes() {
         let mut sim = bed(LINEAR, n);
         eprintln!(
             "N = {n}: {} Verlet pairs, {} in contact",

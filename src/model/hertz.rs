@@ -165,17 +165,25 @@ impl ContactLaw for HertzMindlin {
         shear: f64,
         damp: f64,
     ) -> ContactForce {
+        // Every force of the law is p = √(δ R_e) times the linear law's expression, so p is
+        // factored out: the Coulomb limit of δs, μ|F_n|/(k_s p), is μ|g|/k_s with g the
+        // bracket, and F_s = −p clamp(k_s δs, μ|g|). The square root then runs beside the cap
+        // and its division instead of before them, which shortens a contact's longest chain
+        // of latencies (BENCHMARKS.md, "Contact laws"). The same law to round-off.
         let p = (overlap * r_e).sqrt();
-        let f_n = p * (self.k_n * overlap - damp * m_e * d_n);
-        let k = self.k_s * p;
-        let cap = self.mu * f_n.abs();
+        let g = self.k_n * overlap - damp * m_e * d_n;
+        let cap = self.mu * g.abs();
         let shear = shear + d_s;
-        let f_s = -clamp(k * shear, cap);
+        let f_s = -p * clamp(self.k_s * shear, cap);
         // As the linear law: a zero divisor (no truncation) makes the limit ∞ (or NaN), which
         // the clamp passes δs through unchanged.
-        let divisor = if self.shear_truncation { k } else { 0.0 };
+        let divisor = if self.shear_truncation { self.k_s } else { 0.0 };
         let shear = clamp(shear, cap / divisor);
-        ContactForce { f_n, f_s, shear }
+        ContactForce {
+            f_n: p * g,
+            f_s,
+            shear,
+        }
     }
 
     #[inline]
