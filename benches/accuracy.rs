@@ -153,7 +153,8 @@ impl Progress for Recorder {
     }
     fn advance(&mut self, done: u64) {
         let t = match self.phase {
-            Phase::Relax => done as f64 * self.dt,
+            // (this bench's scenes are not poured: their lids are far above the bed)
+            Phase::Pour | Phase::Relax => done as f64 * self.dt,
             Phase::Warmup => self.relax_time + done as f64 * self.period,
             Phase::Measure => self.relax_time + (WARMUP + done) as f64 * self.period,
         };

@@ -300,6 +300,18 @@ fn check(scene: &Scene, choice: Option<timestep::Choice>, quiet: bool) {
         d.weight_per_width
     );
     say!("box                        {}", scene.geometry.describe());
+    if protocol::poured(scene) {
+        let p = &scene.particles;
+        let need = grainbox::scene::preflight::insertion_height(
+            p.count,
+            &p.radius,
+            scene.geometry.width,
+            scene.drive.amplitude,
+        );
+        say!(
+            "insertion                  poured: the lid is below the {need:.4} cm the random insertion needs, so the disks fall under a raised lid, which closes at box.height once they are at rest"
+        );
+    }
     say!("drive                      {}", scene.drive.describe());
     let sine = scene.drive.is_sine();
     let (gamma, v_w) = if sine {
@@ -444,7 +456,7 @@ impl Progress for Bar {
         self.bar.set_length(total);
         self.bar.set_position(0);
         self.bar.reset_eta();
-        let unit = if phase == Phase::Relax {
+        let unit = if matches!(phase, Phase::Pour | Phase::Relax) {
             "steps"
         } else {
             "cycles"

@@ -12,7 +12,7 @@ use crate::run::observe::{
 };
 use crate::run::snapshot::{frame_steps, Disks, Frame};
 use crate::scene::config::{DtRule, RadiusDist, Scene};
-use crate::scene::preflight::insertion_band_height;
+use crate::scene::preflight::{insertion_band_height, insertion_height};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -45,6 +45,20 @@ pub enum RunError {
         /// Band height, cm.
         band: f64,
     },
+    /// A poured bed ([`pour`]) did not come to rest below the lid.
+    #[error("box.height = {height} cm: {}", pour_failure(*.top, *.clearance, *.at_rest, *.steps))]
+    Pour {
+        /// The lid's height, cm.
+        height: f64,
+        /// The bed's highest point above the bottom plate at the end, cm.
+        top: f64,
+        /// The room the bed must leave below the lid (one largest radius), cm.
+        clearance: f64,
+        /// Whether the bed was at rest (above the lid) when the pour gave up.
+        at_rest: bool,
+        /// Steps poured.
+        steps: u64,
+    },
     /// The scene's `run.dt = "auto"` has not been chosen (`study::timestep::resolve`).
     #[error("run.dt = \"auto\": the step must be chosen before the run is built")]
     StepNotChosen,
@@ -70,6 +84,19 @@ pub enum RunError {
         /// Whether the state went to a checkpoint.
         checkpointed: bool,
     },
+}
+
+/// [`RunError::Pour`]'s explanation.
+fn pour_failure(top: f64, clearance: f64, at_rest: bool, steps: u64) -> String {
+    if at_rest {
+        format!(
+            "the poured bed comes to rest with its top at {top:.4} cm above the bottom plate, \
+             within {clearance} cm (one largest radius) of the lid; raise box.height above {:.4} cm",
+            top + clearance
+        )
+    } else {
+        format!("the poured bed is not at rest after {steps} steps (its top at {top:.4} cm above the bottom plate); raise box.height")
+    }
 }
 
 /// The error for the engine's health check, with a suggestion for the user.
@@ -227,12 +254,24 @@ pub fn final_state(sim: &Simulation) -> crate::scene::initial::State {
 /// Build the simulation of a scene: insertion with the scene's seed (or the initial state), plates fixed; from
 /// [`SORT_MIN_PARTICLES`] on, the particles numbered in spatial order.
 pub fn build(scene: &Scene) -> Result<Simulation, RunError> {
+    build_with(scene, &mut Silent)
+}
+
+/// [`build`], reporting a pour (a lid below the insertion band, [`pour`]) to `progress`.
+pub fn build_with(scene: &Scene, progress: &mut dyn Progress) -> Result<Simulation, RunError> {
     if scene.run.dt_rule == DtRule::Auto {
         return Err(RunError::StepNotChosen);
     }
     let p = match &scene.particles.initial {
         Some(state) => from_state(scene, state),
-        None => insert(scene, &mut Rng::new(scene.run.seed))?,
+        None => {
+            let p = insert(scene, &mut Rng::new(scene.run.seed))?;
+            if poured(scene) {
+                pour(scene, p, progress)?
+            } else {
+                p
+            }
+        }
     };
     let mut sim = assemble(scene, p);
     // The insertion order is random in space: renumber now, not at the 16th build. (Until then,
@@ -245,16 +284,106 @@ pub fn build(scene: &Scene) -> Result<Simulation, RunError> {
     Ok(sim)
 }
 
+/// Whether the scene's bed is poured: its lid lies below the height the random insertion
+/// needs ([`insertion_height`]; no initial state).
+pub fn poured(scene: &Scene) -> bool {
+    let (n, r, w) = (
+        scene.particles.count,
+        &scene.particles.radius,
+        scene.geometry.width,
+    );
+    scene.particles.initial.is_none()
+        && insertion_height(n, r, w, scene.drive.amplitude) >= scene.geometry.height
+}
+
+/// Longest pour, in fall times from the top of the insertion band: the paper's bed comes to rest
+/// in about two (docs/physics.md §21); twenty times that allows for livelier disks.
+const POUR_FALLS: u32 = 40;
+
+/// Steps between the pour's checks of the bed.
+const POUR_CHECK_EVERY: u64 = 1_000;
+
+/// A bed for a lid below the insertion band: the inserted disks `p` fall, plates fixed, in the
+/// scene's box with its lid raised above the band, until the bed lies below the scene's lid with
+/// one largest radius to spare and no disk can rise by more than a mean radius (v² < 2 g ā);
+/// the lid then closes at `box.height` and the relaxation starts from this state (positions,
+/// velocities and spins; shear springs and accelerations start at zero, as after an insertion).
+/// As an experimenter fills a box and closes it. [`RunError::Pour`] if the bed is not at rest
+/// below the lid after [`POUR_FALLS`] fall times.
+pub fn pour(
+    scene: &Scene,
+    p: Particles,
+    progress: &mut dyn Progress,
+) -> Result<Particles, RunError> {
+    let (n, r, w, a) = (
+        scene.particles.count,
+        &scene.particles.radius,
+        scene.geometry.width,
+        scene.drive.amplitude,
+    );
+    let raised = insertion_height(n, r, w, a);
+    let mut sim = assemble_in(scene, p, raised);
+    if sim.sort_every() > 0 {
+        sim.sort_spatially();
+    }
+    let g = scene.geometry.gravity;
+    let fall = (2.0 * raised / g).sqrt();
+    let fall_steps = (fall / scene.run.dt).ceil() as u64;
+    let most = (POUR_FALLS as u64 * fall_steps).max(POUR_CHECK_EVERY);
+    let mut rest_since = None;
+    let lid = sim.plates().bottom(0.0).0 + scene.geometry.height - r.max;
+    let v2_rest = 2.0 * g * r.mean;
+    progress.phase(Phase::Pour, most);
+    loop {
+        sim.advance(POUR_CHECK_EVERY);
+        healthy(scene, &sim)?;
+        progress.advance(sim.steps().min(most));
+        let fastest = (0..sim.particles().len())
+            .map(|i| {
+                let (vx, vy) = sim.velocity(i);
+                vx * vx + vy * vy
+            })
+            .fold(0.0, f64::max);
+        let top = bed_top(&sim);
+        let still = fastest < v2_rest;
+        if still && top < lid {
+            return Ok(from_state(scene, &final_state(&sim)));
+        }
+        // A bed at rest above the lid compacts no further by much: two more fall times.
+        let since = *rest_since.get_or_insert(sim.steps());
+        if !still {
+            rest_since = None;
+        }
+        if sim.steps() >= most || (still && sim.steps() - since >= 2 * fall_steps) {
+            return Err(RunError::Pour {
+                height: scene.geometry.height,
+                top: top - sim.plates().bottom(0.0).0,
+                clearance: r.max,
+                at_rest: still,
+                steps: sim.steps(),
+            });
+        }
+    }
+}
+
 /// The simulation of a scene around given particles: the scene's law, plates (fixed), geometry,
 /// integrator and limits; the neighbour tables built from the particles' positions.
 pub fn assemble(scene: &Scene, p: Particles) -> Simulation {
+    assemble_in(scene, p, scene.geometry.height)
+}
+
+/// [`assemble`] with the lid at `height` (cm) above the bottom plate instead of `box.height`.
+fn assemble_in(scene: &Scene, p: Particles, height: f64) -> Simulation {
     assert!(
         scene.run.dt_rule != DtRule::Auto,
         "run.dt = \"auto\" must be chosen before a simulation is assembled"
     );
     let mut sim = Simulation::new(
         p,
-        plates(scene),
+        Plates {
+            height,
+            ..plates(scene)
+        },
         scene.law,
         scene.geometry.width,
         scene.geometry.gravity,
@@ -306,6 +435,8 @@ pub fn plates(scene: &Scene) -> Plates {
 /// The protocol's phases, for progress reports.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Phase {
+    /// Before the run: the bed is poured under a raised lid ([`pour`]), plates fixed.
+    Pour,
     /// Plates fixed, the bed settles.
     Relax,
     /// Plates vibrate; nothing is recorded.
@@ -318,6 +449,7 @@ impl Phase {
     /// Lower-case name.
     pub fn name(self) -> &'static str {
         match self {
+            Phase::Pour => "pour",
             Phase::Relax => "relax",
             Phase::Warmup => "warm-up",
             Phase::Measure => "measure",

@@ -15,7 +15,9 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use super::preflight::{insertion_band_height, machine_memory, DtLimit, MemoryEstimate, MAX_STEPS};
+use super::preflight::{
+    densest_height, machine_memory, DtLimit, MemoryEstimate, DENSEST_PACKING, MAX_STEPS,
+};
 pub use super::sections::{
     BoxGeom, Drive, DtRule, OutputParams, Particles, RadiusDist, RunParams, Scene, Snapshots,
     TheoryParams,
@@ -1703,13 +1705,15 @@ impl Scene {
         if let Some(state) = &initial {
             check_initial_in_box(&c, state, &geometry, run.max_overlap)?;
         }
-        let band = insertion_band_height(count, &radius, geometry.width);
-        if initial.is_none() && band + 4.0 * max + drive.amplitude >= geometry.height {
+        // Below the insertion band's height the bed is poured (run::protocol::build); below
+        // the densest packing's it cannot fit at all.
+        let least = densest_height(count, &radius, geometry.width, drive.amplitude);
+        if initial.is_none() && least >= geometry.height {
             return Err(c.bad(
                 "box.height",
                 format!(
-                    "the bed cannot be inserted: the insertion band needs {:.4} cm of height",
-                    band + 4.0 * max + drive.amplitude
+                    "the bed cannot fit: {count} disks need {least:.4} cm of height even at area \
+                     fraction {DENSEST_PACKING} (raise box.height or box.width, or lower particles.count)"
                 ),
             ));
         }

@@ -14,8 +14,33 @@ pub const INSERTION_PACKING: f64 = 0.3;
 /// Height (cm) of the insertion band for `count` disks in width `width`: the band holds the disks
 /// at area fraction [`INSERTION_PACKING`], so it scales with N/W.
 pub fn insertion_band_height(count: usize, r: &RadiusDist, width: f64) -> f64 {
+    filled_height(count, r, width, INSERTION_PACKING) + 2.0 * r.max
+}
+
+/// Height (cm) that `count` disks fill in width `width` (cm) at area fraction `packing`.
+pub fn filled_height(count: usize, r: &RadiusDist, width: f64, packing: f64) -> f64 {
     let mean_a2 = r.mean * r.mean + r.std * r.std; // ⟨a²⟩ of the untruncated Gaussian
-    count as f64 * std::f64::consts::PI * mean_a2 / (width * INSERTION_PACKING) + 2.0 * r.max
+    count as f64 * std::f64::consts::PI * mean_a2 / (width * packing)
+}
+
+/// The box height (cm) the random insertion needs: the band ([`insertion_band_height`]) above
+/// its floor, with two largest diameters' clearance below the lid and the drive's amplitude
+/// `amplitude` (cm). A lower lid gets a poured bed (`run::protocol::build`).
+pub fn insertion_height(count: usize, r: &RadiusDist, width: f64, amplitude: f64) -> f64 {
+    insertion_band_height(count, r, width) + 4.0 * r.max + amplitude
+}
+
+/// Area fraction above which no bed of disks is packed: random close packing of polydisperse
+/// disks is ≈ 0.84, and a bed poured under gravity settles looser (≈ 0.80–0.82, docs/physics.md
+/// §21); the hexagonal crystal's 0.907 needs equal disks in order.
+pub const DENSEST_PACKING: f64 = 0.86;
+
+/// The lowest box height (cm) that can hold the bed at all: the disks at [`DENSEST_PACKING`],
+/// with one largest radius above and the drive's amplitude `amplitude` (cm). Validation refuses
+/// a lower `box.height`; between this and [`insertion_height`] the bed is poured and the run
+/// says so if it does not come to rest below the lid.
+pub fn densest_height(count: usize, r: &RadiusDist, width: f64, amplitude: f64) -> f64 {
+    filled_height(count, r, width, DENSEST_PACKING) + r.max + amplitude
 }
 
 /// Largest |z| the generator's normal deviate can take: Box–Muller's radius √(−2 ln u₁) with
