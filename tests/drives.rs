@@ -299,3 +299,59 @@ fn drive_keys_of_another_waveform_are_refused_by_name() {
         );
     }
 }
+
+/// A tapped run's file through `analyze` and `plot`: the packing fraction at rest after every
+/// tap ([`grainbox::study::analysis::taps`]) against the centre of mass it is read from, stored
+/// in `/analysis`, and drawn in compaction.png. configs/tapping.toml cut to 12 taps.
+#[test]
+fn analyze_and_plot_read_the_packing_between_taps() {
+    let dir = tempfile_dir("tapping");
+    let out = dir.join("t.h5");
+    let cfg = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/tapping.toml");
+    let run = |args: &[&str]| {
+        let o = common::bin().args(args).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let (cfg, out_s) = (cfg.to_str().unwrap(), out.to_str().unwrap());
+    run(&[
+        "run",
+        cfg,
+        "--quiet",
+        "--out",
+        out_s,
+        "--set",
+        "run.measure_cycles=60",
+        "--set",
+        "particles.count=60",
+        "--set",
+        "box.width=1",
+    ]);
+    let table = run(&["analyze", out_s]);
+    assert!(
+        table.contains("packing fraction at rest") && table.contains("log law"),
+        "{table}"
+    );
+    let f = RunFile::open(&out).unwrap();
+    let a = grainbox::study::analysis::run::RunAnalysis::compute(&f).unwrap();
+    let c = a.compaction.expect("a tapped run");
+    assert_eq!(c.taps.len(), 13);
+    // φ after tap 6 from the mean centre of mass over the cycle before tap 7: taps every
+    // 5/30 s from t = 0, so t in [1 − 1/30, 1) s (the samples fall on whole steps, so each end
+    // is taken half a sample early).
+    let s = &f.series;
+    let half = 0.5 * (s.t[1] - s.t[0]);
+    let window: Vec<f64> = (0..s.t.len())
+        .filter(|&k| s.t[k] >= 1.0 - 1.0 / 30.0 - half && s.t[k] < 1.0 - half)
+        .map(|k| s.y_exp[k])
+        .collect();
+    assert_eq!(window.len(), 20);
+    let y_cm = f.summary["y_rest"] + window.iter().sum::<f64>() / 20.0;
+    let area = f.summary["total_mass"] / 0.1;
+    assert!((c.phi[6] - area / (2.0 * 1.0 * y_cm)).abs() < 1e-12);
+    assert!(c.phi.iter().all(|p| (0.7..0.91).contains(p)), "{:?}", c.phi);
+    let figs = dir.join("figs");
+    run(&["plot", out_s, "--out", figs.to_str().unwrap()]);
+    assert!(figs.join("compaction.png").exists());
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -76,3 +76,55 @@ fn convection_goes_down_the_frictional_walls_and_stops_without_friction() {
         }
     }
 }
+
+/// The packing fractions of a tapped run's file (tap counts, φ), from `analyze`'s reading.
+fn compaction_of(out: &Path) -> grainbox::study::analysis::taps::Compaction {
+    let f = RunFile::open(out).unwrap();
+    let a = grainbox::study::analysis::run::RunAnalysis::compute(&f).unwrap();
+    a.compaction.expect("a tapped run")
+}
+
+/// Mean φ over the measurements after taps `from..=to`.
+fn mean_phi(c: &grainbox::study::analysis::taps::Compaction, from: f64, to: f64) -> f64 {
+    let v: Vec<f64> = (0..c.taps.len())
+        .filter(|&k| (from..=to).contains(&c.taps[k]))
+        .map(|k| c.phi[k])
+        .collect();
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+/// Truth: the Chicago experiments (Knight et al. 1995; Nowak et al. 1998): a loose bed tapped
+/// at Γ of a few g compacts, fast over the first taps and then slower than any power of the
+/// tap count, towards a steady packing that is looser the harder the taps. configs/tapping.toml
+/// (Γ = 2) and the same bed at Γ = 4, 60 taps each. Measured (docs/physics.md §22, 300 taps):
+/// Γ = 2 from 0.820 to 0.840 within ~30 taps, Γ = 4 to 0.828 with three times the scatter.
+#[test]
+#[ignore = "slow: cargo test --release --test scenes -- --ignored"]
+fn tapping_compacts_a_loose_bed_and_harder_taps_leave_it_looser() {
+    let dir = tempfile::tempdir().unwrap();
+    let gentle = dir.path().join("gamma2.h5");
+    let hard = dir.path().join("gamma4.h5");
+    let mut runs = [
+        start("tapping.toml", &gentle, &["run.measure_cycles=300"]),
+        start(
+            "tapping.toml",
+            &hard,
+            &["run.measure_cycles=300", "drive.amplitude=0.1104"],
+        ),
+    ];
+    for r in &mut runs {
+        assert!(r.wait().unwrap().success());
+    }
+    let (g2, g4) = (compaction_of(&gentle), compaction_of(&hard));
+    assert_eq!(g2.taps.len(), 61, "{:?}", g2.taps);
+    let (early, late) = (mean_phi(&g2, 0.0, 3.0), mean_phi(&g2, 41.0, 60.0));
+    let late4 = mean_phi(&g4, 41.0, 60.0);
+    eprintln!(
+        "Gamma = 2: phi {early:.4} over taps 0-3, {late:.4} over 41-60 (d phi/d ln n {:.4}); \
+         Gamma = 4: {late4:.4} over 41-60",
+        g2.log_slope
+    );
+    assert!(late - early > 0.008, "{early} -> {late}");
+    assert!(g2.log_slope > 0.0);
+    assert!(late - late4 > 0.005, "Gamma 2 {late}, Gamma 4 {late4}");
+}

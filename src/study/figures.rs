@@ -87,6 +87,7 @@ fn curve(label: impl Into<String>, pts: Vec<(f64, f64)>, color: RGBColor, style:
 enum Axes {
     LinLin,
     LinLog,
+    LogLin,
     LogLog,
 }
 
@@ -418,8 +419,8 @@ fn line_figure(
         .margin(8, 0, 0, 0)
         .titled(title, ("sans-serif", 22))
         .map_err(|e| gerr(e, path))?;
-    let logx = axes == Axes::LogLog;
-    let logy = axes != Axes::LinLin;
+    let logx = matches!(axes, Axes::LogLin | Axes::LogLog);
+    let logy = matches!(axes, Axes::LinLog | Axes::LogLog);
     let (x0, x1) =
         xrange.unwrap_or_else(|| span(curves.iter().flat_map(|c| c.pts.iter().map(|p| p.0)), logx));
     let y = yrange.unwrap_or_else(|| {
@@ -457,6 +458,10 @@ fn line_figure(
         Axes::LinLog => finish!(b.build_cartesian_2d(
             x0..x1,
             (y0..y1).log_scale().with_key_points(log_ticks(y0, y1))
+        )),
+        Axes::LogLin => finish!(b.build_cartesian_2d(
+            (x0..x1).log_scale().with_key_points(log_ticks(x0, x1)),
+            y0..y1
         )),
         Axes::LogLog => finish!(b.build_cartesian_2d(
             (x0..x1).log_scale().with_key_points(log_ticks(x0, x1)),
@@ -1000,6 +1005,61 @@ pub fn plot_run(
                     r.walls, r.middle, r.speed
                 ),
                 None => "time-mean velocity of the bed (arrows) over its area fraction".into(),
+            },
+        );
+    }
+    if let Some(c) = &a.compaction {
+        let measured = c
+            .taps
+            .iter()
+            .map(|n| 1.0 + n)
+            .zip(c.phi.iter().copied())
+            .collect();
+        let mut curves = vec![curve(
+            "packing fraction at rest, A/(2 W y_cm)",
+            measured,
+            COLORS[0],
+            Style::Points(0),
+        )];
+        let fitted = c.fit.inspect(|l| {
+            let last = c.taps[c.taps.len() - 1];
+            let pts = (0..=200)
+                .map(|k| (1.0 + last).powf(k as f64 / 200.0))
+                .map(|x| (x, l.at(x - 1.0)))
+                .collect();
+            curves.push(curve(
+                format!(
+                    "phi_f - dphi/(1 + B ln(1 + n/tau)): phi_f {:.4}, dphi {:.4}, B {:.3}, tau {:.3}",
+                    l.phi_f, l.delta, l.b, l.tau
+                ),
+                pts,
+                COLORS[1],
+                Style::Line,
+            ));
+        });
+        line_figure(
+            &out.join("compaction.png"),
+            &format!("Compaction under taps ({tag})"),
+            "1 + taps n",
+            "packing fraction",
+            &curves,
+            Axes::LogLin,
+            None,
+            None,
+        )?;
+        add(
+            "compaction.png",
+            "compaction",
+            match fitted {
+                Some(l) => format!(
+                    "packing fraction between taps with the logarithmic law of Knight et al. \
+                     (1995): phi_f {:.4}, dphi {:.4}, B {:.3}, tau {:.3} taps; d phi / d ln(1 + n) {:.4}",
+                    l.phi_f, l.delta, l.b, l.tau, c.log_slope
+                ),
+                None => format!(
+                    "packing fraction between taps; d phi / d ln(1 + n) {:.4}",
+                    c.log_slope
+                ),
             },
         );
     }

@@ -5,6 +5,7 @@
 
 pub mod flow;
 pub mod run;
+pub mod taps;
 pub mod theory;
 
 use std::f64::consts::TAU;

@@ -76,6 +76,8 @@ pub struct RunAnalysis {
     pub stats: Vec<(&'static str, f64, f64)>,
     /// Field analysis, when the file has fields.
     pub fields: Option<FieldAnalysis>,
+    /// The bed's compaction between taps (`drive.waveform = "taps"` with `drive.tap_every` ≥ 2).
+    pub compaction: Option<super::taps::Compaction>,
     /// Kinetic theory for this scene.
     pub theory: Theory,
     /// How the theory's γ and e_w were chosen, for the report.
@@ -258,7 +260,20 @@ impl RunAnalysis {
             },
             constants,
         );
+        let compaction = match scene.drive.waveform {
+            crate::model::drive::Waveform::Taps { every, .. } => super::taps::compaction(
+                &s.t,
+                &s.y_exp,
+                y_rest,
+                total_mass / scene.particles.density,
+                scene.geometry.width,
+                1.0 / f,
+                every,
+            ),
+            _ => None,
+        };
         Ok(RunAnalysis {
+            compaction,
             complete: run.complete,
             samples: s.t.len(),
             cycles: s.t.len() as f64 / spc,
@@ -429,6 +444,43 @@ impl RunAnalysis {
             format!("{}, {}", unit(tm, "cm^2/s^2"), unit(ts, "cm^2/s^2")),
             "-".into(),
         );
+        if let Some(c) = &self.compaction {
+            let last = c.phi.len() - 1;
+            row(
+                "packing fraction at rest, taps",
+                format!(
+                    "{} before the first tap, {} after {} (A/(2 W y_cm)); d phi / d ln(1 + n) {}",
+                    sig(c.phi[0]),
+                    sig(c.phi[last]),
+                    c.taps[last],
+                    sig(c.log_slope)
+                ),
+                "- (no compaction in the theory)".into(),
+            );
+            row(
+                "log law phi_f - dphi/(1 + B ln(1 + n/tau))",
+                match &c.fit {
+                    Some(l) => format!(
+                        "phi_f {}, dphi {}, B {}, tau {} taps (rms {}){}",
+                        sig(l.phi_f),
+                        sig(l.delta),
+                        sig(l.b),
+                        sig(l.tau),
+                        sig(l.rms),
+                        if l.at_bound {
+                            "; a constant at the edge of its range: the taps do not pin the law"
+                        } else {
+                            ""
+                        }
+                    ),
+                    None => format!(
+                        "not fitted (needs more than {} taps)",
+                        super::taps::MIN_TAPS_FOR_FIT
+                    ),
+                },
+                "Knight et al. 1995".into(),
+            );
+        }
         match &self.fields {
             None => row(
                 "fields",
@@ -552,6 +604,10 @@ impl RunAnalysis {
         ds("V_y_phase", &self.v_y_phase.mean, "cm/s");
         ds("p_o_phase", &self.p_o_phase.mean, "dyn/cm");
         ds("p_o_inst_phase", &self.p_o_inst_phase.mean, "dyn/cm");
+        if let Some(c) = &self.compaction {
+            ds("taps", &c.taps, "1");
+            ds("packing_fraction", &c.phi, "1");
+        }
         if let Some(fa) = &self.fields {
             ds("y", &fa.v_y.front.y, "cm");
             ds("phi_max_v_y", &fa.v_y.front.phase, "rad");
@@ -599,6 +655,16 @@ impl RunAnalysis {
             self.p_o_phase.fundamental_fraction(),
             "1",
         );
+        if let Some(c) = &self.compaction {
+            sc("compaction_log_slope", c.log_slope, "1");
+        }
+        if let Some(l) = self.compaction.as_ref().and_then(|c| c.fit) {
+            sc("compaction_phi_f", l.phi_f, "1");
+            sc("compaction_delta_phi", l.delta, "1");
+            sc("compaction_b", l.b, "1");
+            sc("compaction_tau", l.tau, "taps");
+            sc("compaction_rms", l.rms, "1");
+        }
         if let Some(fa) = &self.fields {
             if let Some(r) = self.rolls() {
                 sc("flow_v_y_walls", r.walls, "cm/s");
