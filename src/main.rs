@@ -411,12 +411,23 @@ fn check(scene: &Scene, choice: Option<timestep::Choice>, quiet: bool) {
         } else {
             "does not meet"
         };
+        let auto = if choice.dt > 0.0 {
+            format!(
+                "\"auto\" would take {:.4e} s, set by {}",
+                choice.dt,
+                choice.binding()
+            )
+        } else {
+            let missed = choice.limits.iter().find(|l| l.dt.is_none());
+            format!(
+                "\"auto\" finds no step: {} is not met at the smallest step tried",
+                missed.map_or("a limit".into(), |l| l.what.clone())
+            )
+        };
         say!(
-            "run.dt                     {:e} s {verdict} run.tolerance = {:e} (\"auto\" would take {:.4e} s, set by {})",
+            "run.dt                     {:e} s {verdict} run.tolerance = {:e} ({auto})",
             scene.run.dt,
             choice.tolerance,
-            choice.dt,
-            choice.binding()
         );
     }
     finish_check(scene, &d, quiet);
