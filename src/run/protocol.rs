@@ -309,7 +309,7 @@ const POUR_CHECK_EVERY: u64 = 1_000;
 /// the lid then closes at `box.height` and the relaxation starts from this state (positions,
 /// velocities and spins; shear springs and accelerations start at zero, as after an insertion).
 /// As an experimenter fills a box and closes it. [`RunError::Pour`] if the bed is not at rest
-/// below the lid after [`POUR_FALLS`] fall times.
+/// below the lid after 40 fall times.
 pub fn pour(
     scene: &Scene,
     p: Particles,
