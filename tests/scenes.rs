@@ -128,3 +128,59 @@ fn tapping_compacts_a_loose_bed_and_harder_taps_leave_it_looser() {
     assert!(g2.log_slope > 0.0);
     assert!(late - late4 > 0.005, "Gamma 2 {late}, Gamma 4 {late4}");
 }
+
+/// The intruder's way up in a brazil_nut.toml run (`analyze`'s reading of the snapshots).
+fn intruder_of(out: &Path) -> grainbox::study::analysis::intruder::Intruder {
+    let f = RunFile::open(out).unwrap();
+    let a = grainbox::study::analysis::run::RunAnalysis::compute(&f).unwrap();
+    a.intruder.expect("an intruder")
+}
+
+/// Truth: the Brazil-nut effect (Rosato et al. 1987; Knight, Jaeger & Nagel 1993; Duran et al.
+/// 1993): a large intruder at the bottom of a bed shaken at a few g rises to the surface, faster
+/// the harder the shaking. configs/brazil_nut.toml (Γ = 4) and the same bed at Γ = 3, 60
+/// cycles each. Measured (docs/physics.md §23): the intruder surfaces after 41 cycles at Γ = 4,
+/// later at Γ = 3 and sooner at Γ = 5.
+#[test]
+#[ignore = "slow: cargo test --release --test scenes -- --ignored"]
+fn the_intruder_rises_to_the_surface_faster_under_harder_shaking() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = config("brazil_nut.csv");
+    let initial = format!("particles.initial={:?}", csv.to_str().unwrap());
+    let (g4, g3) = (dir.path().join("g4.h5"), dir.path().join("g3.h5"));
+    let mut runs = [
+        start("brazil_nut.toml", &g4, &[&initial, "run.measure_cycles=60"]),
+        start(
+            "brazil_nut.toml",
+            &g3,
+            &[&initial, "run.measure_cycles=60", "drive.amplitude=0.1864"],
+        ),
+    ];
+    for r in &mut runs {
+        assert!(r.wait().unwrap().success());
+    }
+    let (b4, b3) = (intruder_of(&g4), intruder_of(&g3));
+    // The bed period-doubles: means over cycles 21–40 smooth the alternation.
+    let mid = |b: &grainbox::study::analysis::intruder::Intruder| {
+        b.height[21..=40].iter().sum::<f64>() / 20.0
+    };
+    let (m4, m3) = (mid(&b4), mid(&b3));
+    eprintln!(
+        "Gamma = 4: surfaced after {:?} cycles, Gamma = 3: {:?}; mean heights over cycles \
+         21-40: {m4:.3}, {m3:.3} cm",
+        b4.surfaced, b3.surfaced
+    );
+    // At rest on the plate before the drive: the centre one radius up, to the overlap.
+    assert!((b4.height[0] - 0.4).abs() < 0.01, "{}", b4.height[0]);
+    let up4 = b4
+        .surfaced
+        .expect("the intruder surfaces at Gamma = 4 within 60 cycles");
+    assert!(up4 > 5.0 && up4 < 60.0, "{up4}");
+    // Slower at Γ = 3: later at the surface (or not yet), and lower on the way.
+    assert!(
+        b3.surfaced.is_none_or(|c| c > up4),
+        "{:?} {up4}",
+        b3.surfaced
+    );
+    assert!(m3 < m4, "{m3} {m4}");
+}

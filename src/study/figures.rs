@@ -1008,6 +1008,37 @@ pub fn plot_run(
             },
         );
     }
+    if let Some(b) = &a.intruder {
+        let pts = |v: &[f64]| b.cycles.iter().copied().zip(v.iter().copied()).collect();
+        line_figure(
+            &out.join("intruder.png"),
+            &format!("Intruder of radius {} cm ({tag})", b.radius),
+            "drive cycles",
+            "height above the bottom plate (cm)",
+            &[
+                curve(
+                    "bed surface (90 % of the other disks' tops)",
+                    pts(&b.surface),
+                    COLORS[1],
+                    Style::Line,
+                ),
+                curve("intruder's centre", pts(&b.height), COLORS[0], Style::Line),
+            ],
+            Axes::LinLin,
+            None,
+            None,
+        )?;
+        add(
+            "intruder.png",
+            "intruder",
+            match b.surfaced {
+                Some(c) => {
+                    format!("the intruder's height in the bed; at the surface after {c:.0} cycles")
+                }
+                None => "the intruder's height in the bed; not at the surface yet".into(),
+            },
+        );
+    }
     if let Some(c) = &a.compaction {
         let measured = c
             .taps

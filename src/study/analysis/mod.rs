@@ -4,6 +4,7 @@
 //! [`theory`] holds the kinetic-theory predictions they are compared with. CGS units.
 
 pub mod flow;
+pub mod intruder;
 pub mod run;
 pub mod taps;
 pub mod theory;

@@ -78,6 +78,9 @@ pub struct RunAnalysis {
     pub fields: Option<FieldAnalysis>,
     /// The bed's compaction between taps (`drive.waveform = "taps"` with `drive.tap_every` ≥ 2).
     pub compaction: Option<super::taps::Compaction>,
+    /// A large intruder's way up through the snapshots (a disk at least twice any other's
+    /// radius, `output.snapshot_every`).
+    pub intruder: Option<super::intruder::Intruder>,
     /// Kinetic theory for this scene.
     pub theory: Theory,
     /// How the theory's γ and e_w were chosen, for the report.
@@ -272,8 +275,13 @@ impl RunAnalysis {
             ),
             _ => None,
         };
+        let intruder = match crate::io::frames::FrameFile::open(&run.path) {
+            Ok(frames) => super::intruder::follow(&frames, f)?,
+            Err(_) => None, // no snapshots
+        };
         Ok(RunAnalysis {
             compaction,
+            intruder,
             complete: run.complete,
             samples: s.t.len(),
             cycles: s.t.len() as f64 / spc,
@@ -481,6 +489,25 @@ impl RunAnalysis {
                 "Knight et al. 1995".into(),
             );
         }
+        if let Some(b) = &self.intruder {
+            let last = b.height.len() - 1;
+            row(
+                &format!("intruder (disk {}, a = {})", b.index, unit(b.radius, "cm")),
+                format!(
+                    "centre {} -> {} above the plate in {} cycles (surface {} -> {}); {}",
+                    sig(b.height[0]),
+                    unit(b.height[last], "cm"),
+                    sig(b.cycles[last]),
+                    sig(b.surface[0]),
+                    unit(b.surface[last], "cm"),
+                    match b.surfaced {
+                        Some(c) => format!("its top reached the surface after {} cycles", sig(c)),
+                        None => "not at the surface yet".into(),
+                    }
+                ),
+                "- (Brazil-nut effect)".into(),
+            );
+        }
         match &self.fields {
             None => row(
                 "fields",
@@ -604,6 +631,11 @@ impl RunAnalysis {
         ds("V_y_phase", &self.v_y_phase.mean, "cm/s");
         ds("p_o_phase", &self.p_o_phase.mean, "dyn/cm");
         ds("p_o_inst_phase", &self.p_o_inst_phase.mean, "dyn/cm");
+        if let Some(b) = &self.intruder {
+            ds("intruder_cycles", &b.cycles, "1");
+            ds("intruder_height", &b.height, "cm");
+            ds("surface_height", &b.surface, "cm");
+        }
         if let Some(c) = &self.compaction {
             ds("taps", &c.taps, "1");
             ds("packing_fraction", &c.phi, "1");
@@ -657,6 +689,9 @@ impl RunAnalysis {
         );
         if let Some(c) = &self.compaction {
             sc("compaction_log_slope", c.log_slope, "1");
+        }
+        if let Some(c) = self.intruder.as_ref().and_then(|b| b.surfaced) {
+            sc("intruder_surfaced_cycles", c, "1");
         }
         if let Some(l) = self.compaction.as_ref().and_then(|c| c.fit) {
             sc("compaction_phi_f", l.phi_f, "1");
