@@ -619,6 +619,14 @@ fn run(scene: Scene, quiet: bool, profile: bool, resume: bool) -> ExitCode {
             let part = writer.path().to_path_buf();
             let _ = writer.abort(&e.to_string());
             let _ = std::fs::remove_file(&part);
+            if let protocol::RunError::Interrupted { .. } = e {
+                // Before the run began (the pour): there is nothing to resume.
+                eprintln!(
+                    "grainbox: {}: {e} (nothing written; run again to start over)",
+                    path.display()
+                );
+                return ExitCode::from(lifecycle::EXIT_INTERRUPTED as u8);
+            }
             eprintln!("grainbox: {}: {e}", path.display());
             return ExitCode::from(EXIT_INPUT);
         }

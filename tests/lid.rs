@@ -41,6 +41,7 @@ fn a_lid_at_1_2_times_the_rest_height_holds_the_same_bed_at_rest() {
     let lidded = quick(&[&format!("box.height={h}")]).unwrap();
     assert!(protocol::poured(&lidded));
     let sim = protocol::build(&lidded).unwrap();
+    let poured_y = sim.particles().y.r[0].clone();
     let p = sim.particles();
     for i in 0..p.len() {
         assert!(p.y.value(i) + p.radius[i] < h, "disk {i} above the lid");
@@ -52,11 +53,7 @@ fn a_lid_at_1_2_times_the_rest_height_holds_the_same_bed_at_rest() {
     let y = center_of_mass_y(&sim);
     assert!((y / y_open - 1.0).abs() < 0.02, "{y} against {y_open}");
     // The same seed, the same poured bed.
-    let again = protocol::build(&lidded).unwrap();
-    assert_eq!(
-        again.particles().y.r[0],
-        protocol::build(&lidded).unwrap().particles().y.r[0]
-    );
+    assert_eq!(protocol::build(&lidded).unwrap().particles().y.r[0], poured_y);
 }
 
 /// A lid below what the densest packing would fill is refused at once by `box.height`; one
@@ -102,4 +99,39 @@ fn a_poured_scene_runs_from_the_cli() {
     let o = common::bin().args(&args).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(out.exists());
+}
+
+/// Ctrl-C during a pour (before the run's first step): exit 130, one line naming the pour,
+/// and no file left behind, since there is nothing to resume. 2,000 disks pour for ≈ 6.5·10⁴
+/// steps, several seconds; the signal comes after one.
+#[test]
+fn an_interrupted_pour_leaves_nothing_behind() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("pour.h5");
+    let cfg = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/quick.toml");
+    let child = common::bin()
+        .args([
+            "run",
+            cfg.to_str().unwrap(),
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .args(["--set", "box.height=6", "--set", "particles.count=2000"])
+        .args(["--set", "box.width=20"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_secs(1));
+    // SAFETY: signalling our own child process.
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(
+        err.contains("pour phase") && err.contains("nothing written"),
+        "{err}"
+    );
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert!(left.is_empty(), "{left:?}");
 }

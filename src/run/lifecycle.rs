@@ -103,7 +103,9 @@ pub fn drive(
     let (mut state, wall_before) = match start {
         Start::Resumed(state, wall) => (*state, wall),
         Start::Fresh => (
-            RunState::fresh(protocol::build_with(scene, progress).map_err(Ended::Build)?),
+            RunState::fresh(
+                protocol::build_with(scene, progress, Some(stop)).map_err(Ended::Build)?,
+            ),
             0.0,
         ),
     };

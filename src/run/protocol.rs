@@ -91,7 +91,7 @@ fn pour_failure(top: f64, clearance: f64, at_rest: bool, steps: u64) -> String {
     if at_rest {
         format!(
             "the poured bed comes to rest with its top at {top:.4} cm above the bottom plate, \
-             within {clearance} cm (one largest radius) of the lid; raise box.height above {:.4} cm",
+             above the lid less one largest radius ({clearance} cm); raise box.height above {:.4} cm",
             top + clearance
         )
     } else {
@@ -254,11 +254,16 @@ pub fn final_state(sim: &Simulation) -> crate::scene::initial::State {
 /// Build the simulation of a scene: insertion with the scene's seed (or the initial state), plates fixed; from
 /// [`SORT_MIN_PARTICLES`] on, the particles numbered in spatial order.
 pub fn build(scene: &Scene) -> Result<Simulation, RunError> {
-    build_with(scene, &mut Silent)
+    build_with(scene, &mut Silent, None)
 }
 
-/// [`build`], reporting a pour (a lid below the insertion band, [`pour`]) to `progress`.
-pub fn build_with(scene: &Scene, progress: &mut dyn Progress) -> Result<Simulation, RunError> {
+/// [`build`], reporting a pour (a lid below the insertion band, [`pour`]) to `progress`; a pour
+/// stops with [`RunError::Interrupted`] (nothing checkpointed) once `stop` is set.
+pub fn build_with(
+    scene: &Scene,
+    progress: &mut dyn Progress,
+    stop: Option<&AtomicBool>,
+) -> Result<Simulation, RunError> {
     if scene.run.dt_rule == DtRule::Auto {
         return Err(RunError::StepNotChosen);
     }
@@ -267,7 +272,7 @@ pub fn build_with(scene: &Scene, progress: &mut dyn Progress) -> Result<Simulati
         None => {
             let p = insert(scene, &mut Rng::new(scene.run.seed))?;
             if poured(scene) {
-                pour(scene, p, progress)?
+                pour(scene, p, progress, stop)?
             } else {
                 p
             }
@@ -314,6 +319,7 @@ pub fn pour(
     scene: &Scene,
     p: Particles,
     progress: &mut dyn Progress,
+    stop: Option<&AtomicBool>,
 ) -> Result<Particles, RunError> {
     let (n, r, w, a) = (
         scene.particles.count,
@@ -328,15 +334,34 @@ pub fn pour(
     }
     let g = scene.geometry.gravity;
     let fall = (2.0 * raised / g).sqrt();
+    // (Validation refuses a poured scene without gravity: nothing would fall.)
     let fall_steps = (fall / scene.run.dt).ceil() as u64;
-    let most = (POUR_FALLS as u64 * fall_steps).max(POUR_CHECK_EVERY);
+    let most = (POUR_FALLS as u64)
+        .saturating_mul(fall_steps)
+        .max(POUR_CHECK_EVERY);
     let mut rest_since = None;
     let lid = sim.plates().bottom(0.0).0 + scene.geometry.height - r.max;
     let v2_rest = 2.0 * g * r.mean;
     progress.phase(Phase::Pour, most);
     loop {
         sim.advance(POUR_CHECK_EVERY);
-        healthy(scene, &sim)?;
+        if let Some(t) = sim.trouble() {
+            // The pour's own clock, the plates fixed: the relaxation's hint, its step named.
+            let text = describe(scene, &Trouble { step: 0, ..t });
+            let rest = text.split_once("): ").map_or(text.as_str(), |(_, r)| r);
+            return Err(RunError::Trouble(format!(
+                "while pouring the bed, pour step {} (t = {:.6} s): {rest}",
+                t.step, t.time
+            )));
+        }
+        if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+            return Err(RunError::Interrupted {
+                step: sim.steps(),
+                time: sim.time(),
+                phase: Phase::Pour,
+                checkpointed: false,
+            });
+        }
         progress.advance(sim.steps().min(most));
         let fastest = (0..sim.particles().len())
             .map(|i| {
@@ -346,7 +371,8 @@ pub fn pour(
             .fold(0.0, f64::max);
         let top = bed_top(&sim);
         let still = fastest < v2_rest;
-        if still && top < lid {
+        // At least one fall time: a disk not yet fallen by ā also moves slower than v_rest.
+        if still && top < lid && sim.steps() >= fall_steps {
             return Ok(from_state(scene, &final_state(&sim)));
         }
         // A bed at rest above the lid compacts no further by much: two more fall times.
@@ -354,7 +380,7 @@ pub fn pour(
         if !still {
             rest_since = None;
         }
-        if sim.steps() >= most || (still && sim.steps() - since >= 2 * fall_steps) {
+        if sim.steps() >= most || (still && sim.steps() - since >= fall_steps.saturating_mul(2)) {
             return Err(RunError::Pour {
                 height: scene.geometry.height,
                 top: top - sim.plates().bottom(0.0).0,

@@ -16,7 +16,8 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use super::preflight::{
-    densest_height, machine_memory, DtLimit, MemoryEstimate, DENSEST_PACKING, MAX_STEPS,
+    densest_height, insertion_height, machine_memory, DtLimit, MemoryEstimate, DENSEST_PACKING,
+    MAX_STEPS,
 };
 pub use super::sections::{
     BoxGeom, Drive, DtRule, OutputParams, Particles, RadiusDist, RunParams, Scene, Snapshots,
@@ -1707,6 +1708,17 @@ impl Scene {
         }
         // Below the insertion band's height the bed is poured (run::protocol::build); below
         // the densest packing's it cannot fit at all.
+        let need = insertion_height(count, &radius, geometry.width, drive.amplitude);
+        if initial.is_none() && need >= geometry.height && geometry.gravity <= 0.0 {
+            return Err(c.bad(
+                "box.gravity",
+                format!(
+                    "the lid (box.height = {}) is below the {need:.4} cm the random insertion \
+                     needs, so the bed is poured, which needs gravity > 0",
+                    geometry.height
+                ),
+            ));
+        }
         let least = densest_height(count, &radius, geometry.width, drive.amplitude);
         if initial.is_none() && least >= geometry.height {
             return Err(c.bad(

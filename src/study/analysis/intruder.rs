@@ -25,8 +25,9 @@ pub struct Intruder {
 /// the others'.
 pub const INTRUDER_RATIO: f64 = 2.0;
 
-/// The quantile of the other disks' tops that stands for the bed's surface: the top layer
-/// without the few disks thrown above it.
+/// The quantile of the other disks' tops that stands for the bed's surface: the height below
+/// which 90 % of them lie, about a diameter below the highest disks in the paper's beds, and
+/// not moved by the few thrown above the rest.
 pub const SURFACE_QUANTILE: f64 = 0.9;
 
 /// The intruder among disks of radii `radius` (cm), if any ([`INTRUDER_RATIO`]).
@@ -48,7 +49,7 @@ pub fn intruder_of(radius: &[f64]) -> Option<usize> {
 /// one. Surfaced: its top at or above the surface.
 pub fn follow(f: &FrameFile, frequency: f64) -> Result<Option<Intruder>, String> {
     let radius = &f.disks.radius;
-    let Some(big) = intruder_of(radius) else {
+    let Some(big) = intruder_of(radius).filter(|_| !f.is_empty()) else {
         return Ok(None);
     };
     let a = radius[big];

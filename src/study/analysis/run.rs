@@ -482,7 +482,7 @@ impl RunAnalysis {
                         }
                     ),
                     None => format!(
-                        "not fitted (needs more than {} taps)",
+                        "not fitted (needs at least {} taps)",
                         super::taps::MIN_TAPS_FOR_FIT
                     ),
                 },
