@@ -53,7 +53,10 @@ fn a_lid_at_1_2_times_the_rest_height_holds_the_same_bed_at_rest() {
     let y = center_of_mass_y(&sim);
     assert!((y / y_open - 1.0).abs() < 0.02, "{y} against {y_open}");
     // The same seed, the same poured bed.
-    assert_eq!(protocol::build(&lidded).unwrap().particles().y.r[0], poured_y);
+    assert_eq!(
+        protocol::build(&lidded).unwrap().particles().y.r[0],
+        poured_y
+    );
 }
 
 /// A lid below what the densest packing would fill is refused at once by `box.height`; one

@@ -79,7 +79,7 @@ pub struct RunAnalysis {
     /// The bed's compaction between taps (`drive.waveform = "taps"` with `drive.tap_every` ≥ 2).
     pub compaction: Option<super::taps::Compaction>,
     /// A large intruder's way up through the snapshots (a disk at least twice any other's
-    /// radius, `output.snapshot_every`).
+    /// radius, `output.snapshot_every`); none when the snapshots cannot be read.
     pub intruder: Option<super::intruder::Intruder>,
     /// Kinetic theory for this scene.
     pub theory: Theory,
@@ -275,10 +275,11 @@ impl RunAnalysis {
             ),
             _ => None,
         };
-        let intruder = match crate::io::frames::FrameFile::open(&run.path) {
-            Ok(frames) => super::intruder::follow(&frames, f)?,
-            Err(_) => None, // no snapshots
-        };
+        // Snapshots are optional and the rest of the analysis does not need them: a file
+        // without them, or with a frame that cannot be read, has no intruder reading.
+        let intruder = crate::io::frames::FrameFile::open(&run.path)
+            .ok()
+            .and_then(|frames| super::intruder::follow(&frames, f).ok().flatten());
         Ok(RunAnalysis {
             compaction,
             intruder,
