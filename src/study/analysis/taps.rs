@@ -104,22 +104,14 @@ pub fn compaction(
         .then(|| fit(&taps, &phi))
         .flatten();
     let ln: Vec<f64> = taps.iter().map(|n| n.ln_1p()).collect();
-    let log_slope = slope(&ln, &phi);
+    let log_slope =
+        super::fit_line(&ln, &phi, f64::NEG_INFINITY, f64::INFINITY).map_or(f64::NAN, |l| l.slope);
     Some(Compaction {
         taps,
         phi,
         fit,
         log_slope,
     })
-}
-
-/// The least-squares slope of y against x (NaN for fewer than two distinct x).
-fn slope(x: &[f64], y: &[f64]) -> f64 {
-    let m = x.len() as f64;
-    let (mx, my) = (x.iter().sum::<f64>() / m, y.iter().sum::<f64>() / m);
-    let sxy: f64 = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
-    let sxx: f64 = x.iter().map(|a| (a - mx) * (a - mx)).sum();
-    sxy / sxx
 }
 
 /// The [`LogLaw`] of least squares through (n, φ): for given B and τ the law is linear in φ_f
