@@ -290,6 +290,20 @@ fn check(scene: &Scene, choice: Option<timestep::Choice>, quiet: bool) {
     let c = &scene.contact;
     say!("scene                      {}", scene.output.path.display());
     say!("N                          {}", d.count);
+    for s in &scene.particles.species {
+        let r = &s.radius;
+        let radius = if r.std == 0.0 && r.min == r.max {
+            format!("a = {} cm", r.mean)
+        } else {
+            format!("a ~ N({}, {}) in [{}, {}] cm", r.mean, r.std, r.min, r.max)
+        };
+        say!(
+            "species {:<18} {} disks, rho = {} g/cm^2, {radius}",
+            s.name,
+            s.count,
+            s.density
+        );
+    }
     say!(
         "total mass M               {:.6e} g   (expected N rho pi <a^2> = {:.6e} g)",
         d.seeded_mass,

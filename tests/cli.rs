@@ -567,6 +567,11 @@ fn stored_config_names_every_key() {
     // The keys only another waveform reads (a sine's file would refuse them on re-reading).
     let other_drives = ["drive.harmonics", "drive.tap_every"];
     for key in grainbox::scene::config::schema_keys() {
+        // A mixture's tables replace count, density and radius; this scene has one kind.
+        if key == "particles.species" {
+            assert!(f.config["particles"].get("species").is_none());
+            continue;
+        }
         if other_drives.contains(&key) {
             assert!(f.config["drive"].get(&key[6..]).is_none(), "{key}");
             continue;

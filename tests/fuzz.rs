@@ -540,7 +540,7 @@ fn assert_message(e: &ConfigError, origin: &str, key: &str, value: &str, reason:
 fn a_value_for_a_table_is_refused_as_expected_a_table() {
     for (set, key, value, reason) in [
         ("box=3", "box", "3", "expected a table (keys width, height, gravity, sidewalls, sidewalls_move)"),
-        ("particles=3", "particles", "3", "expected a table (keys count, density, radius, initial)"),
+        ("particles=3", "particles", "3", "expected a table (keys count, density, radius, initial, species)"),
         ("particles.radius=3", "particles.radius", "3", "expected a table (keys mean, std, min, max)"),
         ("particles.radius=[1]", "particles.radius", "[1]", "expected a table (keys mean, std, min, max)"),
         (
@@ -695,7 +695,7 @@ fn a_table_for_a_value_is_refused_by_its_key_and_type() {
 fn unknown_keys_name_the_known_keys_and_tables_there() {
     let sections = "(the sections are particles, contact, box, drive, run, output, theory)";
     let particles =
-        "known keys here: particles.count, particles.density, particles.radius (a table), particles.initial";
+        "known keys here: particles.count, particles.density, particles.radius (a table), particles.initial, particles.species (tables)";
     for (set, key, value, reason) in [
         ("particles.colour=1", "particles.colour", "1", format!("unknown key; {particles}")),
         (
@@ -917,7 +917,7 @@ fn wrongly_shaped_input_exits_2_with_one_line() {
         (
             "particles.x=1",
             "--set: particles.x = 1: unknown key; known keys here: particles.count, \
-             particles.density, particles.radius (a table), particles.initial"
+             particles.density, particles.radius (a table), particles.initial, particles.species (tables)"
                 .to_string(),
         ),
     ] {

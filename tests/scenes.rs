@@ -184,3 +184,33 @@ fn the_intruder_rises_to_the_surface_faster_under_harder_shaking() {
     );
     assert!(m3 < m4, "{m3} {m4}");
 }
+
+/// Truth: size segregation in a shaken mixture (Rosato, Strandburg, Prinz & Swendsen 1987;
+/// Knight, Jaeger & Nagel 1993): the large disks of a randomly mixed bed rise above the small
+/// ones. configs/mixture.toml (30 disks of radius 0.2 cm among 300 of 0.1 cm, Γ = 4 between
+/// frictional walls), 300 cycles. Measured (docs/physics.md §24): the large species' mean height
+/// above the small one's is 0.04 cm over the first 10 cycles and 0.46 cm over cycles 150–300.
+#[test]
+#[ignore = "slow: cargo test --release --test scenes -- --ignored"]
+fn the_large_disks_of_a_mixture_rise_above_the_small_ones() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("mixture.h5");
+    let mut run = start("mixture.toml", &out, &["run.measure_cycles=300"]);
+    assert!(run.wait().unwrap().success());
+    let f = RunFile::open(&out).unwrap();
+    let ys = &f.series.y_species;
+    assert_eq!((ys[0].0.as_str(), ys[1].0.as_str()), ("small", "large"));
+    let spc = f.scene.run.samples_per_cycle as usize;
+    let lift = |from: usize, to: usize| {
+        let (s, l) = (
+            &ys[0].1[from * spc..to * spc],
+            &ys[1].1[from * spc..to * spc],
+        );
+        (l.iter().sum::<f64>() - s.iter().sum::<f64>()) / s.len() as f64
+    };
+    let (early, late) = (lift(0, 10), lift(150, 300));
+    eprintln!("large above small: {early:.3} cm over cycles 0-10, {late:.3} cm over 150-300");
+    // Inserted at random: within a small radius of each other at first.
+    assert!(early.abs() < 0.1, "{early}");
+    assert!(late > 0.25 && late > early + 0.2, "{early} {late}");
+}

@@ -52,6 +52,9 @@ pub struct Series {
     pub p_o: Vec<f64>,
     /// Bottom pressure at the sample step, dyn/cm.
     pub p_o_inst: Vec<f64>,
+    /// A mixture's `/series/y_species/<name>`: each species' name and centre-of-mass height
+    /// above the bottom plate, cm, in the scene's species order (empty for one kind).
+    pub y_species: Vec<(String, Vec<f64>)>,
 }
 
 /// The phase-averaged fields of `/fields`.
@@ -421,10 +424,23 @@ impl RunFile {
             let (v, _) = read_f64(path, &ds, &format!("/series/{name}"), 1).map_err(bad)?;
             cols.push((name, v));
         }
+        let species: Vec<String> = scene
+            .particles
+            .species
+            .iter()
+            .map(|s| format!("y_species/{}", s.name))
+            .collect();
+        for name in &species {
+            let ds = series_group
+                .dataset(name)
+                .map_err(|_| layout(&format!("/series/{name}")))?;
+            let (v, _) = read_f64(path, &ds, &format!("/series/{name}"), 1).map_err(bad)?;
+            cols.push((name, v));
+        }
         let dropped_rows = equalize_series(complete, &mut cols).map_err(bad)?;
         let mut it = cols.into_iter().map(|(_, v)| v);
         let mut next = || it.next().unwrap_or_default();
-        let series = Series {
+        let mut series = Series {
             t: next(),
             wall_y: next(),
             y_exp: next(),
@@ -432,7 +448,11 @@ impl RunFile {
             tau: next(),
             p_o: next(),
             p_o_inst: next(),
+            y_species: Vec::new(),
         };
+        for s in &scene.particles.species {
+            series.y_species.push((s.name.clone(), next()));
+        }
         let fields = read_field_maps(path, &file).map_err(bad)?;
         // A complete run has its fields, unless it was asked for none (`output.y_bins = 0`).
         if fields.is_none() && complete && scene.output.y_bins > 0 {

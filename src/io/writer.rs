@@ -33,6 +33,8 @@ pub struct H5Writer {
     /// Where the complete file goes.
     dest: PathBuf,
     series: Vec<Dataset>,
+    /// `/series/y_species/<name>`, one per species of a mixture (none of one kind).
+    species: Vec<Dataset>,
     /// The H5MD snapshot datasets (`output.snapshot_*`), when frames are taken.
     snapshots: Option<crate::io::h5md::Snapshots>,
     rows: usize,
@@ -119,6 +121,7 @@ impl H5Writer {
             path: path.clone(),
             dest: dest.to_path_buf(),
             series: Vec::new(),
+            species: Vec::new(),
             snapshots: None,
             rows: 0,
             width: scene.geometry.width,
@@ -164,6 +167,34 @@ impl H5Writer {
             str_attr(&ds, "description", what)?;
             series.push(ds);
         }
+        let mut species = Vec::new();
+        if !scene.particles.species.is_empty() {
+            let y = g.create_group("y_species")?;
+            str_attr(
+                &y,
+                "description",
+                "each species' centre-of-mass height above the bottom plate's current position                  y_b(t), one dataset per [[particles.species]] named by its name, at the times of t",
+            )?;
+            for s in &scene.particles.species {
+                let ds = y
+                    .new_dataset::<f64>()
+                    .chunk(scene.run.samples_per_cycle.clamp(64, 4096) as usize)
+                    .shape(0..)
+                    .create(s.name.as_str())?;
+                str_attr(&ds, "units", "cm")?;
+                str_attr(
+                    &ds,
+                    "description",
+                    &format!(
+                        "centre-of-mass height of the {} disks of species {} above the bottom plate",
+                        s.count, s.name
+                    ),
+                )?;
+                scalar_attr(&ds, "count", s.count as u64)?;
+                scalar_attr(&ds, "density", s.density)?;
+                species.push(ds);
+            }
+        }
         f.create_group("fields")?;
         f.create_group("summary")?;
         // SWMR allows no new objects: the snapshots' datasets exist, empty, from the start.
@@ -174,6 +205,7 @@ impl H5Writer {
         };
         f.flush()?;
         self.series = series;
+        self.species = species;
         self.snapshots = snapshots;
         Ok(())
     }
@@ -187,6 +219,7 @@ impl H5Writer {
     /// the real one and its error is ours.
     fn close(&mut self) -> hdf5::Result<()> {
         self.series.clear();
+        self.species.clear();
         self.snapshots = None;
         match self.file.take() {
             Some(f) => f.close(),
@@ -408,6 +441,28 @@ impl Sink for H5Writer {
         .map_err(|e| err(e, "cannot append samples", &path))?;
         self.rows = b;
         Ok(())
+    }
+
+    fn heights(&mut self, block: &[f64]) -> Result<(), String> {
+        let path = self.path.clone();
+        let k = self.species.len();
+        if k == 0 {
+            return Ok(());
+        }
+        let rows = block.len() / k;
+        let (a, b) = (self.rows, self.rows + rows);
+        (|| -> hdf5::Result<()> {
+            let mut col = vec![0.0; rows];
+            for (c, ds) in self.species.iter().enumerate() {
+                for (r, x) in col.iter_mut().enumerate() {
+                    *x = block[r * k + c];
+                }
+                ds.resize(b)?;
+                ds.write_slice(&col[..], a..b)?;
+            }
+            Ok(())
+        })()
+        .map_err(|e| err(e, "cannot append species heights", &path))
     }
 
     fn frames(&mut self, disks: &Disks, block: &[Frame]) -> Result<(), String> {

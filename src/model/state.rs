@@ -36,11 +36,20 @@ impl Particles {
     /// Disks of areal density `density` (g/cm²) with the given radii and centres, at rest.
     pub fn disks(density: f64, radius: Vec<f64>, x: &[f64], y: &[f64], dt: f64) -> Particles {
         let n = radius.len();
+        Particles::disks_of(&vec![density; n], radius, x, y, dt)
+    }
+
+    /// Disks with one areal density each (`density[i]`, g/cm²: a mixture of species), the
+    /// given radii and centres, at rest.
+    pub fn disks_of(density: &[f64], radius: Vec<f64>, x: &[f64], y: &[f64], dt: f64) -> Particles {
+        let n = radius.len();
         assert_eq!(x.len(), n);
         assert_eq!(y.len(), n);
+        assert_eq!(density.len(), n);
         let mass: Vec<f64> = radius
             .iter()
-            .map(|a| density * std::f64::consts::PI * a * a)
+            .zip(density)
+            .map(|(a, rho)| rho * std::f64::consts::PI * a * a)
             .collect();
         let inv_mass = mass.iter().map(|m| 1.0 / m).collect();
         let inv_inertia = mass

@@ -31,7 +31,8 @@ const MAGIC: &[u8; 16] = b"grainbox-ckpt\0\0\0";
 /// text, output path and checkpoint cadence included).
 /// 3: the particles' numbers as created (`Particles::id`) after N.
 /// 4: the snapshot frames taken so far after the samples.
-const FORMAT: u32 = 4;
+/// 5: the species' heights at every sample after the samples (none without species).
+const FORMAT: u32 = 5;
 
 /// The checkpoint file belonging to an output file: `<output>.ckpt`.
 pub fn path_for(output: &Path) -> PathBuf {
@@ -103,6 +104,7 @@ pub fn scene_fingerprint(scene: &Scene) -> u64 {
         count,
         density,
         radius,
+        species,
         initial,
     } = particles;
     let RadiusDist {
@@ -265,6 +267,22 @@ pub fn scene_fingerprint(scene: &Scene) -> u64 {
                 e.f64(amplitude);
                 e.u64(every);
             }
+        }
+    }
+    // A mixture adds its species (their names name its output), so that one kind hashes as
+    // before.
+    for s in species {
+        e.bytes(b"particles.species");
+        e.bytes(s.name.as_bytes());
+        e.u64(s.count as u64);
+        for v in [
+            s.density,
+            s.radius.mean,
+            s.radius.std,
+            s.radius.min,
+            s.radius.max,
+        ] {
+            e.f64(v);
         }
     }
     if let Some(state) = initial {
@@ -559,6 +577,7 @@ pub fn encode(scene: &Scene, st: &RunState, wall_seconds: f64) -> Vec<u8> {
             e.f64(v);
         }
     }
+    e.f64s(&st.heights);
     e.u64(st.frames.len() as u64);
     for fr in &st.frames {
         e.u64(fr.step);
@@ -781,6 +800,15 @@ fn read_state(scene: &Scene, d: &mut Dec) -> DecResult<RunState> {
             p_o_inst: v[6],
         });
     }
+    let heights = d.f64s()?;
+    if heights.len() != samples.len() * scene.particles.species.len() {
+        return Err(format!(
+            "{} species heights for {} samples of {} species",
+            heights.len(),
+            samples.len(),
+            scene.particles.species.len()
+        ));
+    }
     // A frame is at least its step, three numbers and five length prefixes.
     let count = d.len(9 * 8)?;
     let mut frames = Vec::with_capacity(count);
@@ -805,6 +833,7 @@ fn read_state(scene: &Scene, d: &mut Dec) -> DecResult<RunState> {
         rest,
         observer,
         samples,
+        heights,
         frames,
         phase_seconds,
         observe_seconds,
@@ -880,6 +909,7 @@ mod tests {
             ("particles.radius.min", "0.051", true),
             ("particles.radius.max", "0.151", true),
             ("particles.initial", "(below)", true),
+            ("particles.species", "(below)", true),
             ("contact.law", "\"hertz-mindlin\"", true),
             ("contact.k_n", "1.1e5", true),
             ("contact.k_s", "0.9e5", true),
@@ -1010,6 +1040,35 @@ mod tests {
         assert_eq!(a, same, "the same state from another file");
         assert_ne!(a, b, "a different state");
         let _ = std::fs::remove_dir_all(&dir);
+
+        // particles.species: each species' name, count, density and radii count.
+        let mixture = |second: &str| {
+            let mut t: toml::Table = base.parse().unwrap();
+            let text = format!(
+                "[[species]]\ncount = 50\ndensity = 0.1\nradius = 0.1\n[[species]]\n{second}\n"
+            );
+            t.insert(
+                "particles".into(),
+                text.parse::<toml::Table>().unwrap().into(),
+            );
+            let toml = toml::to_string(&t).unwrap();
+            scene_fingerprint(
+                &Scene::from_toml(&toml, Origin::File("mixture.toml".into()), &[])
+                    .unwrap_or_else(|e| panic!("{e}")),
+            )
+        };
+        let two = "count = 50\ndensity = 0.2\nradius = 0.1";
+        let m0 = mixture(two);
+        assert_ne!(m0, fp0);
+        assert_eq!(m0, mixture(two), "the same mixture");
+        for other in [
+            "count = 51\ndensity = 0.2\nradius = 0.1",
+            "count = 50\ndensity = 0.3\nradius = 0.1",
+            "count = 50\ndensity = 0.2\nradius = 0.11",
+            "count = 50\ndensity = 0.2\nradius = 0.1\nname = \"b\"",
+        ] {
+            assert_ne!(mixture(other), m0, "{other}");
+        }
     }
 
     /// A checkpoint from another build (here: its program string altered, checksum recomputed so

@@ -79,6 +79,29 @@ pub fn center_of_mass_y(sim: &Simulation) -> f64 {
         / m
 }
 
+/// Each species' centre-of-mass height above the bottom plate's current position y_b(t), cm,
+/// in the species' order, appended to `out` (nothing without species): the series
+/// `/series/y_species/<name>`.
+pub fn species_heights(
+    sim: &Simulation,
+    kinds: &crate::scene::config::Particles,
+    out: &mut Vec<f64>,
+) {
+    let k = kinds.species.len();
+    if k == 0 {
+        return;
+    }
+    let p = sim.particles();
+    let mut sums = vec![(0.0, 0.0); k];
+    for i in 0..p.len() {
+        let s = &mut sums[kinds.species_of(p.id[i])];
+        s.0 += p.mass[i];
+        s.1 += p.mass[i] * p.y.value(i);
+    }
+    let plate = sim.plates().bottom(sim.time()).0;
+    out.extend(sums.iter().map(|(m, my)| my / m - plate));
+}
+
 /// Height of the highest disk top, cm.
 pub fn bed_top(sim: &Simulation) -> f64 {
     let p = &sim.particles();

@@ -8,7 +8,8 @@ use crate::model::rng::Rng;
 use crate::model::state::Particles;
 use crate::model::wall::Plates;
 use crate::run::observe::{
-    bed_top, center_of_mass_y, mean_std, Bins, FieldValues, Fields, Flow, Observer, Sample,
+    bed_top, center_of_mass_y, mean_std, species_heights, Bins, FieldValues, Fields, Flow,
+    Observer, Sample,
 };
 use crate::run::snapshot::{frame_steps, Disks, Frame};
 use crate::scene::config::{DtRule, RadiusDist, Scene};
@@ -155,7 +156,7 @@ pub fn insert(scene: &Scene, rng: &mut Rng) -> Result<Particles, RunError> {
     let n = scene.particles.count;
     let rd = &scene.particles.radius;
     let w = scene.geometry.width;
-    let radii = draw_radii(rng, rd, n);
+    let (radii, density) = scene.particles.draw(rng, usize::MAX);
     let band = insertion_band_height(n, rd, w);
     let walls = scene.geometry.sidewalls.on();
     let y_lo = INSERTION_FLOOR * rd.max + scene.drive.amplitude;
@@ -165,9 +166,16 @@ pub fn insert(scene: &Scene, rng: &mut Rng) -> Result<Particles, RunError> {
     let ny = ((band / cell).ceil() as usize).max(1) + 1;
     let cw = w / nx as f64;
     let mut grid: Vec<Vec<u32>> = vec![Vec::new(); nx * ny];
-    let (mut xs, mut ys) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    let (mut xs, mut ys) = (vec![f64::NAN; n], vec![f64::NAN; n]);
+    // A mixture places its largest disks first, while the band is emptiest (the disks keep
+    // their numbers, species by species); one kind places them in order.
+    let mut order: Vec<usize> = (0..n).collect();
+    if !scene.particles.species.is_empty() {
+        order.sort_by(|&i, &j| radii[j].total_cmp(&radii[i]));
+    }
     const TRIES: usize = 10_000;
-    for (i, &a) in radii.iter().enumerate() {
+    for &i in &order {
+        let a = radii[i];
         let mut placed = false;
         for _ in 0..TRIES {
             // Between sidewalls a disk lies wholly inside [0, W]; the periodic box wraps.
@@ -200,8 +208,8 @@ pub fn insert(scene: &Scene, rng: &mut Rng) -> Result<Particles, RunError> {
             }
             if free {
                 grid[cy * nx + cx].push(i as u32);
-                xs.push(x);
-                ys.push(y);
+                xs[i] = x;
+                ys[i] = y;
                 placed = true;
                 break;
             }
@@ -215,13 +223,7 @@ pub fn insert(scene: &Scene, rng: &mut Rng) -> Result<Particles, RunError> {
             });
         }
     }
-    Ok(Particles::disks(
-        scene.particles.density,
-        radii,
-        &xs,
-        &ys,
-        scene.run.dt,
-    ))
+    Ok(Particles::disks_of(&density, radii, &xs, &ys, scene.run.dt))
 }
 
 /// The disks of an initial state (`particles.initial`), with their velocities and spins; the
@@ -505,6 +507,12 @@ pub trait Sink {
     fn start(&mut self, y_rest: f64, bins: &Bins, phase_bins: usize) -> Result<(), String>;
     /// One cycle's samples, in time order.
     fn samples(&mut self, block: &[Sample]) -> Result<(), String>;
+    /// The species' heights above the plate (cm) at the samples of the next [`Sink::samples`]
+    /// block, one row per sample of one value per species; called just before it, and only for
+    /// a mixture (`[[particles.species]]`).
+    fn heights(&mut self, _block: &[f64]) -> Result<(), String> {
+        Ok(())
+    }
     /// Particle snapshots in time order (`output.snapshot_*`; never called without them), with
     /// the disks' radii and masses; the first call comes after [`Sink::start`].
     fn frames(&mut self, disks: &Disks, block: &[Frame]) -> Result<(), String>;
@@ -515,6 +523,8 @@ pub trait Sink {
 pub struct Memory {
     /// All samples.
     pub samples: Vec<Sample>,
+    /// The species' heights at every sample (cm; row-major, one value per species).
+    pub heights: Vec<f64>,
     /// All frames.
     pub frames: Vec<Frame>,
 }
@@ -525,6 +535,10 @@ impl Sink for Memory {
     }
     fn samples(&mut self, block: &[Sample]) -> Result<(), String> {
         self.samples.extend_from_slice(block);
+        Ok(())
+    }
+    fn heights(&mut self, block: &[f64]) -> Result<(), String> {
+        self.heights.extend_from_slice(block);
         Ok(())
     }
     fn frames(&mut self, _: &Disks, block: &[Frame]) -> Result<(), String> {
@@ -553,6 +567,9 @@ pub struct Summary {
 pub struct Outcome {
     /// All measured samples.
     pub samples: Vec<Sample>,
+    /// Each species' height above the plate at every sample, cm (row-major, one value per
+    /// species; empty without species).
+    pub heights: Vec<f64>,
     /// All snapshots (`output.snapshot_*`).
     pub frames: Vec<Frame>,
     /// Field accumulators.
@@ -651,6 +668,9 @@ pub struct RunState {
     pub observer: Option<Observer>,
     /// Every sample measured so far.
     pub samples: Vec<Sample>,
+    /// Each species' height above the plate at every sample so far, cm (`samples.len()` rows of
+    /// one value per species, row-major; empty without species).
+    pub heights: Vec<f64>,
     /// Every snapshot taken so far.
     pub frames: Vec<Frame>,
     /// Wall-clock seconds spent in each phase (relax, warm-up, measure) so far, s.
@@ -667,6 +687,7 @@ impl RunState {
             rest: None,
             observer: None,
             samples: Vec::new(),
+            heights: Vec::new(),
             frames: Vec::new(),
             phase_seconds: [0.0; 3],
             observe_seconds: 0.0,
@@ -833,6 +854,9 @@ pub fn run_from(
     let warm_end = warmup_end(scene);
     let steps_per_cycle = 1.0 / (scene.drive.frequency * scene.run.dt);
     let spc = scene.run.samples_per_cycle as usize;
+    // A mixture's species heights: `kinds` values a sample.
+    let kinds = scene.particles.species.len();
+    let mixture = kinds > 0;
     let mut gate = Gate {
         ctl,
         since_checkpoint: Instant::now(),
@@ -860,6 +884,9 @@ pub fn run_from(
         sink.start(*y_rest, bins, scene.output.phase_bins)
             .map_err(RunError::Output)?;
         if !st.samples.is_empty() {
+            if mixture {
+                sink.heights(&st.heights).map_err(RunError::Output)?;
+            }
             sink.samples(&st.samples).map_err(RunError::Output)?;
         }
         if let (Some(d), false) = (&disks, st.frames.is_empty()) {
@@ -935,6 +962,9 @@ pub fn run_from(
             {
                 // Keep what was measured up to here; the sink marks nothing complete.
                 if flushed < st.samples.len() {
+                    if mixture {
+                        let _ = sink.heights(&st.heights[flushed * kinds..]);
+                    }
                     let _ = sink.samples(&st.samples[flushed..]);
                 }
                 return Err(e);
@@ -944,7 +974,12 @@ pub fn run_from(
         let obs = st.observer.as_mut().expect("created after the warm-up");
         let sample = obs.sample(&st.sim);
         st.samples.push(sample);
+        species_heights(&st.sim, &scene.particles, &mut st.heights);
         if st.samples.len() % spc == 0 || st.samples.len() == targets.len() {
+            if mixture {
+                sink.heights(&st.heights[flushed * kinds..])
+                    .map_err(RunError::Output)?;
+            }
             sink.samples(&st.samples[flushed..])
                 .map_err(RunError::Output)?;
             flushed = st.samples.len();
@@ -966,6 +1001,7 @@ pub fn run_from(
     });
     Ok(Outcome {
         samples: st.samples,
+        heights: st.heights,
         frames: st.frames,
         fields,
         field_values,
@@ -1024,11 +1060,17 @@ pub fn derive(scene: &Scene) -> Derived {
     let rho = scene.particles.density;
     let pi = std::f64::consts::PI;
     // The disks the run has: an initial state's own, else the seed's draw.
-    let radii = match &scene.particles.initial {
-        Some(state) => state.radius.clone(),
-        None => draw_radii(&mut Rng::new(scene.run.seed), r, scene.particles.count),
+    let (radii, density) = match &scene.particles.initial {
+        Some(state) => (state.radius.clone(), vec![rho; state.len()]),
+        None => scene
+            .particles
+            .draw(&mut Rng::new(scene.run.seed), usize::MAX),
     };
-    let seeded_mass: f64 = radii.iter().map(|a| rho * pi * a * a).sum();
+    let seeded_mass: f64 = radii
+        .iter()
+        .zip(&density)
+        .map(|(a, rho)| rho * pi * a * a)
+        .sum();
     let mean_mass = seeded_mass / scene.particles.count as f64;
     // The mean disk's radius: √⟨a²⟩ of the drawn radii (its mass is the mean mass).
     let a_mean = (mean_mass / (rho * pi)).sqrt();
@@ -1037,8 +1079,19 @@ pub fn derive(scene: &Scene) -> Derived {
     let pp = law.impact(mean_mass / 2.0, a_mean / 2.0, v);
     let pw = scene.wall_law.impact(mean_mass, a_mean, v);
     let steps_per_contact = pp.contact_time.min(pw.contact_time) / scene.run.dt;
-    let a_min = radii.iter().cloned().fold(f64::INFINITY, f64::min);
-    let m_min = rho * pi * a_min * a_min;
+    // The lightest disk drawn (of one kind: the smallest).
+    let (a_min, m_min) =
+        radii
+            .iter()
+            .zip(&density)
+            .fold((f64::INFINITY, f64::INFINITY), |(a0, m0), (&a, &rho)| {
+                let m = rho * pi * a * a;
+                if m < m0 || (m == m0 && a < a0) {
+                    (a, m)
+                } else {
+                    (a0, m0)
+                }
+            });
     let pair_min = law.impact(0.5 * m_min, a_min / 2.0, v).contact_time;
     // A plate stiffer than the disks (`[contact.wall]`) makes its contact the shorter one.
     let plate_min = scene.wall_law.impact(m_min, a_min, v).contact_time;

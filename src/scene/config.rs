@@ -21,7 +21,7 @@ use super::preflight::{
 };
 pub use super::sections::{
     BoxGeom, Drive, DtRule, OutputParams, Particles, RadiusDist, RunParams, Scene, Snapshots,
-    TheoryParams,
+    Species, TheoryParams,
 };
 
 /// With `run.dt = "auto"`, the chosen step is at most this fraction of the stability limit
@@ -128,6 +128,7 @@ const SCHEMA: &[(&str, Kind, Option<&str>)] = &[
     ("particles.radius.min", Kind::Float, None),
     ("particles.radius.max", Kind::Float, None),
     ("particles.initial", Kind::Str, Some("\"\"")),
+    ("particles.species", Kind::Species, None),
     ("contact.law", Kind::Str, Some("\"cundall-strack\"")),
     ("contact.k_n", Kind::Float, None),
     ("contact.k_s", Kind::Float, None),
@@ -185,7 +186,8 @@ const SCHEMA: &[(&str, Kind, Option<&str>)] = &[
 /// the dampings) and the plates' constants, which default to the particles' values (the stored
 /// config holds each one resolved); and the drive's keys that only one waveform takes (the sine's
 /// and the taps' amplitude, the harmonics, the tap interval), required by that waveform.
-const OPTIONAL: [&str; 9] = [
+const OPTIONAL: [&str; 10] = [
+    "particles.species",
     "contact.restitution",
     "contact.wall.k_n",
     "contact.wall.k_s",
@@ -256,6 +258,9 @@ enum Kind {
     Str,
     /// An array of `[n, amplitude, phase]` rows of numbers (`drive.harmonics`).
     Rows,
+    /// An array of tables, each a species (`[[particles.species]]`: `name`, `count`,
+    /// `density`, `radius` as a number or a `{mean, std, min, max}` table).
+    Species,
 }
 
 impl Kind {
@@ -267,6 +272,7 @@ impl Kind {
             Kind::Bool => "true or false",
             Kind::Str => "a string",
             Kind::Rows => "an array of [n, amplitude, phase] rows",
+            Kind::Species => "an array of [[particles.species]] tables",
         }
     }
 }
@@ -332,6 +338,58 @@ fn leaf_paths_at(
 }
 
 /// `prefix.k`, or `k` at the top level.
+/// The shape of one `[[particles.species]]` table: its keys known and of the right type. `Err`
+/// holds the offending leaf below the table (`.count`, `.radius.mean`, or `""` for the table
+/// itself), its value and the reason.
+fn species_shape(t: &toml::Value) -> Result<(), (String, &toml::Value, String)> {
+    let number = |v: &toml::Value| v.is_float() || v.is_integer();
+    let Some(table) = t.as_table() else {
+        return Err((String::new(), t, "expected a table".into()));
+    };
+    for (k, v) in table {
+        let ok = match k.as_str() {
+            "name" => v.is_str(),
+            "count" => v.is_integer(),
+            "density" => number(v),
+            "radius" => match v.as_table() {
+                Some(r) => {
+                    for (rk, rv) in r {
+                        if !["mean", "std", "min", "max"].contains(&rk.as_str()) {
+                            return Err((
+                                format!(".radius.{rk}"),
+                                rv,
+                                "unknown key; known here: mean, std, min, max".into(),
+                            ));
+                        }
+                        if !number(rv) {
+                            return Err((format!(".radius.{rk}"), rv, "expected a number".into()));
+                        }
+                    }
+                    true
+                }
+                None => number(v),
+            },
+            _ => {
+                return Err((
+                    format!(".{k}"),
+                    v,
+                    "unknown key; known here: name, count, density, radius".into(),
+                ))
+            }
+        };
+        if !ok {
+            let what = match k.as_str() {
+                "name" => "a string",
+                "count" => "an integer",
+                "radius" => "a number (cm) or a {mean, std, min, max} table",
+                _ => "a number",
+            };
+            return Err((format!(".{k}"), v, format!("expected {what}")));
+        }
+    }
+    Ok(())
+}
+
 fn join(prefix: &str, k: &str) -> String {
     if prefix.is_empty() {
         k.to_string()
@@ -376,6 +434,8 @@ fn schema_children(table: &str) -> Vec<String> {
         let child = join(table, rest.split('.').next().unwrap_or(rest));
         let shown = if is_schema_table(&child) {
             format!("{child} (a table)")
+        } else if matches!(schema_leaf(&child), Some((Kind::Species, _))) {
+            format!("{child} (tables)")
         } else {
             child
         };
@@ -393,6 +453,7 @@ fn expected_table(table: &str) -> String {
         .iter()
         .map(|c| {
             let c = c.strip_suffix(" (a table)").unwrap_or(c);
+            let c = c.strip_suffix(" (tables)").unwrap_or(c);
             c.rsplit('.').next().unwrap_or(c).to_string()
         })
         .collect();
@@ -637,6 +698,18 @@ impl Sourced {
                             })
                         })
                     }),
+                    Kind::Species => match v.as_array() {
+                        Some(tables) => {
+                            for (i, t) in tables.iter().enumerate() {
+                                if let Err((leaf, value, reason)) = species_shape(t) {
+                                    let at = format!("{key}[{}]{leaf}", i + 1);
+                                    return Err(bad(&at, value, reason));
+                                }
+                            }
+                            true
+                        }
+                        None => false,
+                    },
                 };
                 if !ok {
                     let not = if v.is_table() { ", not a table" } else { "" };
@@ -813,6 +886,25 @@ struct RawParticles {
     #[serde(default)]
     radius: RawRadius,
     initial: Option<String>,
+    species: Option<Vec<RawSpecies>>,
+}
+
+/// One `[[particles.species]]` table as given.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSpecies {
+    name: Option<String>,
+    count: Option<i64>,
+    density: Option<f64>,
+    radius: Option<RawSpeciesRadius>,
+}
+
+/// A species' `radius`: one radius (cm), or a distribution like `[particles.radius]`.
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum RawSpeciesRadius {
+    One(f64),
+    Dist(RawRadius),
 }
 
 /// `[particles.radius]` as given.
@@ -1295,9 +1387,8 @@ impl Scene {
     /// The largest stable step of the scene's law and integrator
     /// ([`crate::scene::preflight::DtLimit`]).
     pub fn dt_limit(&self) -> DtLimit {
-        DtLimit::of(
-            self.particles.density,
-            &self.particles.radius,
+        DtLimit::for_particles(
+            &self.particles,
             &self.law,
             &self.wall_law,
             self.run.integrator,
@@ -1354,7 +1445,18 @@ impl Scene {
         let c = Check { src: &src };
         let p = raw.particles;
         let initial_path = p.initial.clone().unwrap_or_default();
-        let (count, density, radius, initial) = if initial_path.is_empty() {
+        let mut species = Vec::new();
+        let (count, density, radius, initial) = if let Some(raw) = p.species {
+            if !initial_path.is_empty() {
+                return Err(c.bad(
+                    "particles.species",
+                    "not used with particles.initial (its file gives the disks): remove one",
+                ));
+            }
+            species = read_species(&c, raw)?;
+            let (density, radius) = pooled(&species);
+            (species.iter().map(|s| s.count).sum(), density, radius, None)
+        } else if initial_path.is_empty() {
             let rd = p.radius;
             let count = c.int("particles.count", p.count, 1, MAX_PARTICLES)? as usize;
             let density = c.positive("particles.density", p.density)?;
@@ -1386,6 +1488,15 @@ impl Scene {
                 Some(std::sync::Arc::new(state)),
             )
         };
+        // The disks as validated; `initial` and `species` are the checks' views of them.
+        let parts = Particles {
+            count,
+            density,
+            radius,
+            species: std::mem::take(&mut species),
+            initial,
+        };
+        let (initial, species) = (&parts.initial, &parts.species);
         let max = radius.max;
         let k = raw.contact;
         let law_name = c.string("contact.law", k.law)?;
@@ -1418,11 +1529,20 @@ impl Scene {
         // only when needed, after the interval is known to hold mass.
         let seed = c.int("run.seed", raw.run.seed, 0, i64::MAX as u64)?;
         let draw_mean_mass = || -> Result<f64, ConfigError> {
-            Ok(match &initial {
+            Ok(match initial {
                 Some(state) => {
                     let n = state.len().max(1) as f64;
                     density * std::f64::consts::PI * state.radius.iter().map(|a| a * a).sum::<f64>()
                         / n
+                }
+                None if !species.is_empty() => {
+                    // The disks the run draws (the seed's first million), each of its
+                    // species' density.
+                    let (radii, rho) =
+                        parts.draw(&mut crate::model::rng::Rng::new(seed), MEAN_DISK_DRAWS);
+                    let pi = std::f64::consts::PI;
+                    let sum: f64 = radii.iter().zip(&rho).map(|(a, r)| r * pi * a * a).sum();
+                    sum / radii.len().max(1) as f64
                 }
                 None => {
                     radius
@@ -1623,22 +1743,41 @@ impl Scene {
         if let Err((key, reason)) = mem.check(machine) {
             return Err(c.bad(key, reason));
         }
-        if initial.is_none() {
+        if initial.is_none() && species.is_empty() {
             if let Err(reason) = radius.check_mass(count) {
                 return Err(c.bad("particles.radius.mean", reason));
             }
         }
-        // The smallest and largest disks must have a usable mass (1/m and 1/I enter the step).
-        for (a, which) in [(radius.smallest(), "smallest"), (max, "largest")] {
-            let m = density * std::f64::consts::PI * a * a;
-            let inv_inertia = 2.0 / (m * a * a);
-            if !(m.is_finite() && m > 0.0 && inv_inertia.is_finite()) {
-                return Err(c.bad(
-                    "particles.density",
-                    format!(
-                        "the {which} disk (a = {a:e} cm) has mass {m:e} g and 1/I = {inv_inertia:e} 1/(g cm^2): not positive finite numbers"
-                    ),
-                ));
+        // The smallest and largest disks of each kind must have a usable mass (1/m and 1/I
+        // enter the step).
+        let kinds: Vec<(f64, RadiusDist, String)> = if species.is_empty() {
+            vec![(density, radius, "particles.density".into())]
+        } else {
+            species
+                .iter()
+                .enumerate()
+                .map(|(i, s)| {
+                    let key = format!("particles.species[{}].density", i + 1);
+                    (s.density, s.radius, key)
+                })
+                .collect()
+        };
+        for (rho, r, key) in &kinds {
+            for (a, which) in [(r.smallest(), "smallest"), (r.max, "largest")] {
+                let m = rho * std::f64::consts::PI * a * a;
+                let inv_inertia = 2.0 / (m * a * a);
+                if !(m.is_finite() && m > 0.0 && inv_inertia.is_finite()) {
+                    let mut e = c.bad(
+                        key,
+                        format!(
+                            "the {which} disk (a = {a:e} cm) has mass {m:e} g and 1/I = {inv_inertia:e} 1/(g cm^2): not positive finite numbers"
+                        ),
+                    );
+                    if !species.is_empty() {
+                        e.value = format!("{rho}");
+                    }
+                    return Err(e);
+                }
             }
         }
         let h = raw.theory;
@@ -1730,7 +1869,7 @@ impl Scene {
             ));
         }
 
-        let limit = DtLimit::of(density, &radius, &law, &wall_law, run.integrator, impact);
+        let limit = DtLimit::for_particles(&parts, &law, &wall_law, run.integrator, impact);
         if !ran && (limit.dt_max.is_nan() || run.dt > limit.dt_max) {
             return Err(c.bad("run.dt", limit.refusal(run.dt)));
         }
@@ -1782,12 +1921,7 @@ impl Scene {
         let effective_toml = toml::to_string(&table).unwrap_or_else(|_| text.to_string());
 
         Ok(Scene {
-            particles: Particles {
-                count,
-                density,
-                radius,
-                initial,
-            },
+            particles: parts,
             contact,
             law,
             wall,
@@ -1859,6 +1993,205 @@ impl Scene {
         }
         self
     }
+}
+
+/// Keys the species replace: refused beside `[[particles.species]]`.
+const REPLACED_BY_SPECIES: [&str; 6] = [
+    "particles.count",
+    "particles.density",
+    "particles.radius.mean",
+    "particles.radius.std",
+    "particles.radius.min",
+    "particles.radius.max",
+];
+
+/// The species of `[[particles.species]]`, validated: each a count ≥ 1, a positive density and
+/// radius (a number, or a distribution with mass inside its interval), a name fit for an HDF5
+/// dataset and unlike the others'. Refused beside the keys they replace; each error names the
+/// table (numbered from 1) and its key, `particles.species[2].density`.
+fn read_species(c: &Check, raw: Vec<RawSpecies>) -> Result<Vec<Species>, ConfigError> {
+    const KEY: &str = "particles.species";
+    if let Some(key) = REPLACED_BY_SPECIES
+        .iter()
+        .find(|k| c.src.lookup(k).is_some())
+    {
+        return Err(c.bad(
+            key,
+            format!("not used with [[{KEY}]] (each species gives its own): remove it"),
+        ));
+    }
+    if raw.is_empty() {
+        return Err(c.bad(KEY, "needs at least one [[particles.species]] table"));
+    }
+    let bad = |key: String, value: String, reason: String| ConfigError {
+        origin: c.src.origin(KEY),
+        key,
+        value,
+        reason,
+    };
+    let number = |key: String, v: Option<f64>| -> Result<f64, ConfigError> {
+        match v {
+            None => Err(bad(
+                key,
+                "<missing>".into(),
+                "required key is missing".into(),
+            )),
+            Some(x) if !(x.is_finite() && x > 0.0) => Err(bad(
+                key,
+                format!("{x}"),
+                "must be a finite number > 0".into(),
+            )),
+            Some(x) => Ok(x),
+        }
+    };
+    let mut out: Vec<Species> = Vec::with_capacity(raw.len());
+    let mut total: u64 = 0;
+    for (i, s) in raw.into_iter().enumerate() {
+        let at = |leaf: &str| format!("{KEY}[{}].{leaf}", i + 1);
+        let count = match s.count {
+            None => {
+                return Err(bad(
+                    at("count"),
+                    "<missing>".into(),
+                    "required key is missing".into(),
+                ))
+            }
+            Some(n) if n < 1 || n as u64 > MAX_PARTICLES => {
+                return Err(bad(
+                    at("count"),
+                    n.to_string(),
+                    format!("must be an integer in [1, {MAX_PARTICLES}]"),
+                ))
+            }
+            Some(n) => n as usize,
+        };
+        total += count as u64;
+        if total > MAX_PARTICLES {
+            return Err(bad(
+                at("count"),
+                count.to_string(),
+                format!("the species hold {total} disks in all, more than {MAX_PARTICLES}"),
+            ));
+        }
+        let density = number(at("density"), s.density)?;
+        let radius = match s.radius {
+            None => {
+                return Err(bad(
+                    at("radius"),
+                    "<missing>".into(),
+                    "required key is missing".into(),
+                ))
+            }
+            Some(RawSpeciesRadius::One(a)) => {
+                let a = number(at("radius"), Some(a))?;
+                RadiusDist {
+                    mean: a,
+                    std: 0.0,
+                    min: a,
+                    max: a,
+                }
+            }
+            Some(RawSpeciesRadius::Dist(r)) => {
+                let mean = number(at("radius.mean"), r.mean)?;
+                let std = match r.std {
+                    None => {
+                        return Err(bad(
+                            at("radius.std"),
+                            "<missing>".into(),
+                            "required key is missing".into(),
+                        ))
+                    }
+                    Some(x) if !(x.is_finite() && x >= 0.0) => {
+                        return Err(bad(
+                            at("radius.std"),
+                            format!("{x}"),
+                            "must be a finite number >= 0".into(),
+                        ))
+                    }
+                    Some(x) => x,
+                };
+                let min = number(at("radius.min"), r.min)?;
+                let max = number(at("radius.max"), r.max)?;
+                if min > max {
+                    return Err(bad(
+                        at("radius.min"),
+                        format!("{min}"),
+                        format!("must not exceed radius.max = {max}"),
+                    ));
+                }
+                let d = RadiusDist {
+                    mean,
+                    std,
+                    min,
+                    max,
+                };
+                d.check_mass(count)
+                    .map_err(|reason| bad(at("radius.mean"), format!("{mean}"), reason))?;
+                d
+            }
+        };
+        let name = match s.name {
+            None => format!("species{}", i + 1),
+            Some(n) => {
+                let fit = !n.is_empty()
+                    && n != "."
+                    && n != ".."
+                    && n.chars().all(|ch| ch.is_ascii_graphic() && ch != '/');
+                if !fit {
+                    return Err(bad(
+                        at("name"),
+                        format!("{n:?}"),
+                        "must be a non-empty name of printable ASCII without '/' (it names /series/y_species/<name>)".into(),
+                    ));
+                }
+                if out.iter().any(|o| o.name == n) {
+                    return Err(bad(
+                        at("name"),
+                        format!("{n:?}"),
+                        "another species has this name".into(),
+                    ));
+                }
+                n
+            }
+        };
+        out.push(Species {
+            name,
+            count,
+            density,
+            radius,
+        });
+    }
+    Ok(out)
+}
+
+/// The whole bed of a mixture as one kind of disk, for what looks at the bed as a whole (the
+/// insertion band, the impact speed, the memory estimate, the field grid's height): the
+/// count-weighted mean radius and spread (⟨a²⟩ = mean² + std² per species), the smallest and
+/// largest bounds, and the density of the bed's area, Σ n ρ ⟨a²⟩ / Σ n ⟨a²⟩ (so N ρ π ⟨a²⟩ is
+/// the bed's mass). The step's limit and the masses use each species' own values.
+fn pooled(species: &[Species]) -> (f64, RadiusDist) {
+    let n: f64 = species.iter().map(|s| s.count as f64).sum();
+    let a2 = |s: &Species| s.radius.mean * s.radius.mean + s.radius.std * s.radius.std;
+    let mean = species
+        .iter()
+        .map(|s| s.count as f64 * s.radius.mean)
+        .sum::<f64>()
+        / n;
+    let mean_a2 = species.iter().map(|s| s.count as f64 * a2(s)).sum::<f64>() / n;
+    let mass = species
+        .iter()
+        .map(|s| s.count as f64 * s.density * a2(s))
+        .sum::<f64>();
+    let radius = RadiusDist {
+        mean,
+        std: (mean_a2 - mean * mean).max(0.0).sqrt(),
+        min: species
+            .iter()
+            .map(|s| s.radius.smallest())
+            .fold(f64::INFINITY, f64::min),
+        max: species.iter().map(|s| s.radius.max).fold(0.0, f64::max),
+    };
+    (mass / (n * mean_a2), radius)
 }
 
 /// Keys an initial state replaces: refused beside `particles.initial`.

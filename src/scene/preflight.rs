@@ -384,6 +384,31 @@ impl DtLimit {
         }
     }
 
+    /// The limit of the lightest kind of disk ([`DtLimit::of`] for the one kind, the least over
+    /// the species of a mixture; a NaN limit wins, so that it is refused).
+    pub fn for_particles(
+        p: &super::sections::Particles,
+        law: &Law,
+        wall: &Law,
+        integrator: Integrator,
+        impact: f64,
+    ) -> DtLimit {
+        if p.species.is_empty() {
+            return DtLimit::of(p.density, &p.radius, law, wall, integrator, impact);
+        }
+        p.kinds()
+            .iter()
+            .map(|(rho, r)| DtLimit::of(*rho, r, law, wall, integrator, impact))
+            .reduce(|a, b| {
+                if a.dt_max.is_nan() || a.dt_max <= b.dt_max {
+                    a
+                } else {
+                    b
+                }
+            })
+            .expect("a mixture has at least one species")
+    }
+
     /// Why `dt` (s) is refused.
     pub fn refusal(&self, dt: f64) -> String {
         let name = match self.integrator {

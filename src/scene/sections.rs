@@ -22,19 +22,96 @@ pub struct RadiusDist {
     pub max: f64,
 }
 
+/// One kind of disk of a mixture (`[[particles.species]]`): its own count, density and radii.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Species {
+    /// Name, as in `/series/y_species/<name>` (`name`; default `species<k>`, k from 1).
+    pub name: String,
+    /// Number of disks of this species.
+    pub count: usize,
+    /// Areal density, g/cm².
+    pub density: f64,
+    /// Radius distribution, cm (a single `radius` is one of zero spread).
+    pub radius: RadiusDist,
+}
+
 /// `[particles]`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Particles {
-    /// Number of disks N.
+    /// Number of disks N (of all species).
     pub count: usize,
-    /// Areal density, g/cm² (disk mass m = density·π·a²).
+    /// Areal density, g/cm² (disk mass m = density·π·a²). With species, the density of the
+    /// whole bed's area: Σ n ρ ⟨a²⟩ / Σ n ⟨a²⟩ over the species, so that N ρ π ⟨a²⟩ is still the
+    /// bed's mass; each disk's mass uses its species' own density.
     pub density: f64,
     /// Radius distribution; with an initial state, the state's radii (mean, population standard
-    /// deviation, smallest, largest), which the preflight checks then use.
+    /// deviation, smallest, largest), which the preflight checks then use; with species, the
+    /// pooled distribution (count-weighted mean and spread, the smallest and largest bounds).
     pub radius: RadiusDist,
+    /// The species of a mixture, in the order given (`[[particles.species]]`); empty for one
+    /// kind of disk given by `count`, `density` and `radius`. The disks are numbered species
+    /// by species ([`Particles::species_of`]).
+    pub species: Vec<Species>,
     /// The state the run starts from instead of the insertion (`particles.initial`): disks,
     /// radii and velocities as read (shared: a sweep clones its scene per point).
     pub initial: Option<std::sync::Arc<super::initial::State>>,
+}
+
+impl Particles {
+    /// The species of the disk created `id`-th (`engine` particle number as created,
+    /// `Particles::id`): the disks are created species by species, in the order given. 0 without
+    /// species.
+    pub fn species_of(&self, id: u32) -> usize {
+        let mut end = 0u64;
+        for (k, s) in self.species.iter().enumerate() {
+            end += s.count as u64;
+            if u64::from(id) < end {
+                return k;
+            }
+        }
+        self.species.len().saturating_sub(1)
+    }
+
+    /// The radii (cm) and densities (g/cm²) of the first `limit` disks the seed's generator
+    /// `rng` draws (all of them for `limit` ≥ N): the one kind's radii in turn, or each species'
+    /// `count` in the order given. The insertion and `check` draw the same disks.
+    pub fn draw(&self, rng: &mut crate::model::rng::Rng, limit: usize) -> (Vec<f64>, Vec<f64>) {
+        let one = |rng: &mut crate::model::rng::Rng, r: &RadiusDist, n: usize| -> Vec<f64> {
+            (0..n)
+                .map(|_| rng.truncated_normal(r.mean, r.std, r.min, r.max))
+                .collect()
+        };
+        if self.species.is_empty() {
+            let n = self.count.min(limit);
+            return (one(rng, &self.radius, n), vec![self.density; n]);
+        }
+        let (mut radii, mut density) = (Vec::new(), Vec::new());
+        for s in &self.species {
+            let n = s.count.min(limit - radii.len());
+            radii.extend(one(rng, &s.radius, n));
+            density.extend(std::iter::repeat_n(s.density, n));
+        }
+        (radii, density)
+    }
+
+    /// Each kind of disk as (density g/cm², radii cm): the species, or the one kind.
+    pub fn kinds(&self) -> Vec<(f64, RadiusDist)> {
+        if self.species.is_empty() {
+            vec![(self.density, self.radius)]
+        } else {
+            self.species.iter().map(|s| (s.density, s.radius)).collect()
+        }
+    }
+
+    /// The lightest disk the scene can have: (density g/cm², radius cm) of the smallest disk of
+    /// the kind whose smallest disk has the least mass.
+    pub fn lightest(&self) -> (f64, f64) {
+        self.kinds()
+            .into_iter()
+            .map(|(rho, r)| (rho, r.smallest()))
+            .min_by(|a, b| (a.0 * a.1 * a.1).total_cmp(&(b.0 * b.1 * b.1)))
+            .unwrap_or((self.density, self.radius.smallest()))
+    }
 }
 
 /// `[box]`.

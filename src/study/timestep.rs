@@ -71,6 +71,27 @@ impl Choice {
 /// The scene's smallest and mean disks (radius, cm; the scene's density).
 fn disks(scene: &Scene) -> [(&'static str, Disk); 2] {
     let density = scene.particles.density;
+    if !scene.particles.species.is_empty() {
+        // A mixture: its lightest disk (with its species' density), and the mean disk of the
+        // bed's area density.
+        let (rho, min) = scene.particles.lightest();
+        return [
+            (
+                "smallest disks",
+                Disk {
+                    radius: min,
+                    density: rho,
+                },
+            ),
+            (
+                "mean disks",
+                Disk {
+                    radius: scene.particles.radius.mean,
+                    density,
+                },
+            ),
+        ];
+    }
     let (min, mean) = match &scene.particles.initial {
         Some(state) => {
             let r = &state.radius;
@@ -224,6 +245,7 @@ fn key(scene: &Scene) -> Vec<u64> {
     k.extend([r.mean, r.std, r.min, r.max].map(f64::to_bits));
     for (_, d) in disks(scene) {
         k.push(d.radius.to_bits());
+        k.push(d.density.to_bits());
     }
     k
 }

@@ -81,6 +81,9 @@ pub struct RunAnalysis {
     /// A large intruder's way up through the snapshots (a disk at least twice any other's
     /// radius, `output.snapshot_every`); none when the snapshots cannot be read.
     pub intruder: Option<super::intruder::Intruder>,
+    /// A mixture's species: (name, mean, fluctuation) of each one's centre-of-mass height
+    /// above the plate, cm (`/series/y_species/<name>`); empty for one kind.
+    pub species: Vec<(String, f64, f64)>,
     /// Kinetic theory for this scene.
     pub theory: Theory,
     /// How the theory's γ and e_w were chosen, for the report.
@@ -281,6 +284,14 @@ impl RunAnalysis {
             .ok()
             .and_then(|frames| super::intruder::follow(&frames, f).ok().flatten());
         Ok(RunAnalysis {
+            species: s
+                .y_species
+                .iter()
+                .map(|(name, y)| {
+                    let (m, sd) = crate::run::observe::mean_std(y);
+                    (name.clone(), m, sd)
+                })
+                .collect(),
             compaction,
             intruder,
             complete: run.complete,
@@ -453,6 +464,13 @@ impl RunAnalysis {
             format!("{}, {}", unit(tm, "cm^2/s^2"), unit(ts, "cm^2/s^2")),
             "-".into(),
         );
+        for (name, m, sd) in &self.species {
+            row(
+                &format!("height of species {name}, dh"),
+                format!("{}, {}", unit(*m, "cm"), unit(*sd, "cm")),
+                "- (one kind of disk in the theory)".into(),
+            );
+        }
         if let Some(c) = &self.compaction {
             let last = c.phi.len() - 1;
             row(
@@ -690,6 +708,10 @@ impl RunAnalysis {
         );
         if let Some(c) = &self.compaction {
             sc("compaction_log_slope", c.log_slope, "1");
+        }
+        for (name, m, sd) in &self.species {
+            sc(&format!("y_species_{name}_mean"), *m, "cm");
+            sc(&format!("y_species_{name}_std"), *sd, "cm");
         }
         if let Some(c) = self.intruder.as_ref().and_then(|b| b.surfaced) {
             sc("intruder_surfaced_cycles", c, "1");
