@@ -115,6 +115,10 @@ fn species_are_read_with_the_bed_they_make() {
         s.impact_speed(),
     );
     assert_eq!(s.dt_limit().dt_max, light.dt_max);
+    // With run.dt = "auto" the placeholder step is half the lightest disk's limit.
+    let auto = scene(&["run.dt=\"auto\""]).unwrap();
+    let margin = grainbox::scene::config::AUTO_STABILITY_MARGIN;
+    assert_eq!(auto.run.dt, margin * light.dt_max);
     // Unnamed species are numbered from 1.
     let text = MIXTURE.replace("name = \"light\"\n", "");
     let s = Scene::from_toml(&text, Origin::Default, &[]).unwrap();

@@ -1678,7 +1678,7 @@ impl Scene {
         if run.dt_rule == DtRule::Auto {
             // Until the step is chosen (study::timestep), the checks below see the most it can
             // be: the chosen step never exceeds half the stability limit.
-            let limit = DtLimit::of(density, &radius, &law, &wall_law, run.integrator, impact);
+            let limit = DtLimit::for_particles(&parts, &law, &wall_law, run.integrator, impact);
             if limit.dt_max.is_nan() {
                 return Err(c.bad("run.dt", limit.refusal(f64::NAN)));
             }
