@@ -412,5 +412,30 @@ fn run_file_holds_the_species_heights() {
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(text.contains("height of species heavy, dh"), "{text}");
+    let figs = dir.join("figs");
+    let o = bin()
+        .arg("plot")
+        .arg(&out)
+        .arg("--out-dir")
+        .arg(&figs)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(figs.join("species.png").is_file());
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The per-cycle means of a species' height: a series that steps by 1 cm each cycle, with a
+/// zero-mean wiggle inside the cycle, gives each cycle's level.
+#[test]
+fn species_heights_are_averaged_per_cycle() {
+    let y: Vec<f64> = (0..40)
+        .map(|k| (k / 10) as f64 + if k % 2 == 0 { 0.1 } else { -0.1 })
+        .collect();
+    let h = grainbox::study::analysis::run::SpeciesHeight::of("a", &y, 10);
+    assert_eq!(h.per_cycle.len(), 4);
+    for (c, m) in h.per_cycle.iter().enumerate() {
+        assert!((m - c as f64).abs() < 1e-12, "{c}: {m}");
+    }
+    assert!((h.mean - 1.5).abs() < 1e-12);
 }

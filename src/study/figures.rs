@@ -1039,6 +1039,47 @@ pub fn plot_run(
             },
         );
     }
+    if !a.species.is_empty() {
+        // Means over an even number of cycles (a bed that period-doubles alternates from one
+        // cycle to the next), about 50 points in all.
+        let cycles = a.species[0].per_cycle.len();
+        let window = (cycles / 50).max(2).next_multiple_of(2);
+        let curves: Vec<_> = a
+            .species
+            .iter()
+            .enumerate()
+            .map(|(k, h)| {
+                let pts = h
+                    .per_cycle
+                    .chunks_exact(window.min(cycles).max(1))
+                    .enumerate()
+                    .map(|(b, y)| {
+                        let mid = (b as f64 + 0.5) * y.len() as f64;
+                        (mid, y.iter().sum::<f64>() / y.len() as f64)
+                    })
+                    .collect();
+                curve(h.name.as_str(), pts, COLORS[k % COLORS.len()], Style::Line)
+            })
+            .collect();
+        line_figure(
+            &out.join("species.png"),
+            &format!("Height of each species ({tag}), means over {window} cycles"),
+            "measured drive cycles",
+            "centre of mass above the bottom plate (cm)",
+            &curves,
+            Axes::LinLin,
+            None,
+            None,
+        )?;
+        add(
+            "species.png",
+            "species",
+            format!(
+                "each species' centre-of-mass height above the plate, means over {window} \
+                 cycles: segregation shows as the curves parting"
+            ),
+        );
+    }
     if let Some(c) = &a.compaction {
         let measured = c
             .taps

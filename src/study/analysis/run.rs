@@ -43,6 +43,35 @@ pub struct FieldAnalysis {
     pub temperature_mean: Vec<f64>,
 }
 
+/// One species' centre-of-mass height above the plate (`/series/y_species/<name>`), cm.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SpeciesHeight {
+    /// The species' name.
+    pub name: String,
+    /// Mean over the samples, cm.
+    pub mean: f64,
+    /// Fluctuation √(⟨h²⟩ − ⟨h⟩²), cm.
+    pub std: f64,
+    /// Mean over each whole drive cycle, cm (the period-doubled bed alternates within it).
+    pub per_cycle: Vec<f64>,
+}
+
+impl SpeciesHeight {
+    /// The statistics of the series `y` (cm) sampled `per_cycle` times a cycle.
+    pub fn of(name: &str, y: &[f64], per_cycle: usize) -> SpeciesHeight {
+        let (mean, std) = crate::run::observe::mean_std(y);
+        SpeciesHeight {
+            name: name.to_string(),
+            mean,
+            std,
+            per_cycle: y
+                .chunks_exact(per_cycle.max(1))
+                .map(|c| c.iter().sum::<f64>() / c.len() as f64)
+                .collect(),
+        }
+    }
+}
+
 /// Everything `analyze` reports about one file.
 #[derive(Debug, Clone)]
 pub struct RunAnalysis {
@@ -81,9 +110,8 @@ pub struct RunAnalysis {
     /// A large intruder's way up through the snapshots (a disk at least twice any other's
     /// radius, `output.snapshot_every`); none when the snapshots cannot be read.
     pub intruder: Option<super::intruder::Intruder>,
-    /// A mixture's species: (name, mean, fluctuation) of each one's centre-of-mass height
-    /// above the plate, cm (`/series/y_species/<name>`); empty for one kind.
-    pub species: Vec<(String, f64, f64)>,
+    /// A mixture's species' heights (`/series/y_species/<name>`); empty for one kind.
+    pub species: Vec<SpeciesHeight>,
     /// Kinetic theory for this scene.
     pub theory: Theory,
     /// How the theory's γ and e_w were chosen, for the report.
@@ -287,10 +315,7 @@ impl RunAnalysis {
             species: s
                 .y_species
                 .iter()
-                .map(|(name, y)| {
-                    let (m, sd) = crate::run::observe::mean_std(y);
-                    (name.clone(), m, sd)
-                })
+                .map(|(name, y)| SpeciesHeight::of(name, y, spc as usize))
                 .collect(),
             compaction,
             intruder,
@@ -464,10 +489,10 @@ impl RunAnalysis {
             format!("{}, {}", unit(tm, "cm^2/s^2"), unit(ts, "cm^2/s^2")),
             "-".into(),
         );
-        for (name, m, sd) in &self.species {
+        for h in &self.species {
             row(
-                &format!("height of species {name}, dh"),
-                format!("{}, {}", unit(*m, "cm"), unit(*sd, "cm")),
+                &format!("height of species {}, dh", h.name),
+                format!("{}, {}", unit(h.mean, "cm"), unit(h.std, "cm")),
                 "- (one kind of disk in the theory)".into(),
             );
         }
@@ -709,9 +734,9 @@ impl RunAnalysis {
         if let Some(c) = &self.compaction {
             sc("compaction_log_slope", c.log_slope, "1");
         }
-        for (name, m, sd) in &self.species {
-            sc(&format!("y_species_{name}_mean"), *m, "cm");
-            sc(&format!("y_species_{name}_std"), *sd, "cm");
+        for h in &self.species {
+            sc(&format!("y_species_{}_mean", h.name), h.mean, "cm");
+            sc(&format!("y_species_{}_std", h.name), h.std, "cm");
         }
         if let Some(c) = self.intruder.as_ref().and_then(|b| b.surfaced) {
             sc("intruder_surfaced_cycles", c, "1");
