@@ -383,14 +383,14 @@ fn run_file_holds_the_species_heights() {
     let o = bin()
         .arg("run")
         .arg(&cfg)
-        .args(["--quiet", "--set", "run.measure_cycles=3", "--out"])
+        .args(["--quiet", "--set", "run.measure_cycles=4", "--out"])
         .arg(&out)
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let f = hdf5::File::open(&out).unwrap();
     let t: Vec<f64> = f.dataset("series/t").unwrap().read_raw().unwrap();
-    assert_eq!(t.len(), 300);
+    assert_eq!(t.len(), 400);
     for name in ["light", "heavy"] {
         let ds = f.dataset(&format!("series/y_species/{name}")).unwrap();
         let y: Vec<f64> = ds.read_raw().unwrap();
@@ -422,6 +422,31 @@ fn run_file_holds_the_species_heights() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(figs.join("species.png").is_file());
+    // compare: the species' heights sample by sample; a file whose heavy species moved 1 mm
+    // differs.
+    let o = bin().arg("compare").arg(&out).arg(&out).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{text}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    // The seven series, the two species' and the three fields.
+    assert!(text.contains("agree: 12 arrays"), "{text}");
+    let moved = dir.join("moved.h5");
+    std::fs::copy(&out, &moved).unwrap();
+    {
+        let f = hdf5::File::open_rw(&moved).unwrap();
+        let ds = f.dataset("series/y_species/heavy").unwrap();
+        let y: Vec<f64> = ds.read_raw().unwrap();
+        let y: Vec<f64> = y.iter().map(|h| h + 0.1).collect();
+        ds.write(&y[..]).unwrap();
+    }
+    let o = bin().arg("compare").arg(&out).arg(&moved).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{text}");
+    assert!(text.contains("y_species/heavy"), "{text}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -295,6 +295,20 @@ pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
                 opts.tolerance,
             ));
         }
+        // A mixture's species heights, when both files have the same species (the configs'
+        // difference says so when they do not).
+        let (ya, yb) = (&fa.series.y_species, &fb.series.y_species);
+        if ya.iter().map(|(n, _)| n).eq(yb.iter().map(|(n, _)| n)) {
+            for ((name, x), (_, y)) in ya.iter().zip(yb) {
+                samples.push(compare_samples(
+                    format!("series y_species/{name}"),
+                    "cm",
+                    x,
+                    y,
+                    opts.tolerance,
+                ));
+            }
+        }
         for ((name, x), (_, y)) in qa.iter().zip(&qb) {
             let u = match *name {
                 "density" => "1",
