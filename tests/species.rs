@@ -128,7 +128,7 @@ fn species_are_read_with_the_bed_they_make() {
 #[test]
 fn bad_species_are_refused_by_their_key() {
     let one = "[[particles.species]]\ncount = 10\ndensity = 0.1\nradius = 0.1\n";
-    let cases: [(String, &[&str], &str, &str); 9] = [
+    let cases: [(String, &[&str], &str, &str); 11] = [
         (
             one.into(),
             &["particles.count=5"],
@@ -177,6 +177,20 @@ fn bad_species_are_refused_by_their_key() {
             "particles.species[2].name",
             "another species",
         ),
+        // More disks than the machine holds: the species are named, not particles.count.
+        (
+            one.replace("count = 10", "count = 1000000000"),
+            &[],
+            "particles.species",
+            "GiB",
+        ),
+        // A name that a later unnamed species takes by default.
+        (
+            format!("{one}name = \"species2\"\n{one}"),
+            &[],
+            "particles.species[2].name",
+            "another species",
+        ),
         (
             one.into(),
             &["particles.initial=\"configs/brazil_nut.csv\""],
@@ -189,6 +203,12 @@ fn bad_species_are_refused_by_their_key() {
         assert!(e.contains(&format!("{key} = ")), "want {key}: {e}");
         assert!(e.contains(why), "want '{why}': {e}");
     }
+    // A wrongly typed key of a --set array is the --set's, not the file's.
+    let e = refusal(
+        one,
+        &["particles.species=[{count=1.5, density=0.1, radius=0.1}]"],
+    );
+    assert!(e.starts_with("--set: particles.species[1].count"), "{e}");
     // A radius distribution is checked like [particles.radius]'s.
     let dist = "[[particles.species]]\ncount = 10\ndensity = 0.1\nradius = { mean = 0.1, std = 0.01, min = 0.2, max = 0.1 }\n";
     let e = refusal(dist, &[]);
@@ -216,6 +236,19 @@ fn the_plate_carries_the_mixtures_weight_and_each_disk_its_density() {
             usize::from(a == 0.15),
             "disk {} (a = {a})",
             p.id[i]
+        );
+    }
+    // A bed poured under a low lid (docs/physics.md §21) keeps each disk's density.
+    let low = scene(&["box.height=8"]).unwrap();
+    assert!(protocol::poured(&low));
+    let poured = protocol::build(&low).unwrap();
+    let q = poured.particles();
+    for i in 0..q.len() {
+        let rho = if q.radius[i] == 0.1 { 0.1 } else { 0.4 };
+        let a = q.radius[i];
+        assert!(
+            (q.mass[i] / (rho * PI * a * a) - 1.0).abs() < 1e-15,
+            "poured disk {i}"
         );
     }
     let out = protocol::run(&s, sim, &mut Memory::default(), &mut Silent).unwrap();
@@ -383,7 +416,8 @@ fn run_file_holds_the_species_heights() {
     let o = bin()
         .arg("run")
         .arg(&cfg)
-        .args(["--quiet", "--set", "run.measure_cycles=4", "--out"])
+        .args(["--quiet", "--set", "run.measure_cycles=4"])
+        .args(["--set", "output.snapshot_every=2", "--out"])
         .arg(&out)
         .output()
         .unwrap();
@@ -403,6 +437,21 @@ fn run_file_holds_the_species_heights() {
             "{name}: {:?}",
             &y[..3]
         );
+    }
+    // The snapshots' H5MD species: each disk's, against its radius (a = 0.15 cm: heavy).
+    let kind: Vec<i32> = f
+        .dataset("particles/disks/species")
+        .unwrap()
+        .read_raw()
+        .unwrap();
+    let radius: Vec<f64> = f
+        .dataset("particles/disks/radius")
+        .unwrap()
+        .read_raw()
+        .unwrap();
+    assert_eq!(kind.len(), 80);
+    for (k, a) in kind.iter().zip(&radius) {
+        assert_eq!(*k, i32::from(*a == 0.15), "{k} {a}");
     }
     drop(f);
     let run = grainbox::io::runfile::RunFile::open(&out).unwrap();
@@ -447,6 +496,36 @@ fn run_file_holds_the_species_heights() {
     let text = String::from_utf8_lossy(&o.stdout);
     assert_eq!(o.status.code(), Some(1), "{text}");
     assert!(text.contains("y_species/heavy"), "{text}");
+    // A run whose heavy species is a little heavier is the same packing, statistically
+    // compared (a density draws no disk); one with another count is not.
+    let config_of = |density: &str, count: &str| {
+        let text = MIXTURE
+            .replace("density = 0.4", &format!("density = {density}"))
+            .replace("count = 20", &format!("count = {count}"));
+        let p = dir.join(format!("m_{density}_{count}.toml"));
+        std::fs::write(&p, text).unwrap();
+        let h5 = dir.join(format!("m_{density}_{count}.h5"));
+        let o = bin()
+            .arg("run")
+            .arg(&p)
+            .args(["--quiet", "--set", "run.measure_cycles=4", "--out"])
+            .arg(&h5)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        h5
+    };
+    let (base, denser, more) = (
+        config_of("0.4", "20"),
+        config_of("0.41", "20"),
+        config_of("0.4", "21"),
+    );
+    let packings = |b: &Path| {
+        let o = bin().arg("compare").arg(&base).arg(b).output().unwrap();
+        String::from_utf8_lossy(&o.stdout).contains("different packings")
+    };
+    assert!(!packings(&denser));
+    assert!(packings(&more));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -10,7 +10,9 @@
 //!   disk]` (H5MD allows elements of its own), each a time-dependent element with `step`, `time`
 //!   and `value`; `velocity` and `angular_velocity` share `position`'s `step` and `time` (hard
 //!   links, as H5MD allows);
-//! * `/particles/disks/{radius, mass, id}` `[disk]`, time-independent;
+//! * `/particles/disks/{radius, mass, id}` `[disk]`, time-independent; with
+//!   `[[particles.species]]`, `species` `[disk]` too (H5MD's integer species, 0-based in the
+//!   order of the tables; attribute `names`);
 //! * `/observables/{bottom_plate, top_plate}` (cm) and `drive_phase` (rad) `[frame]`, sharing
 //!   the same `step` and `time`.
 //!
@@ -158,6 +160,22 @@ impl Snapshots {
         let radius = fixed("radius", "cm")?;
         let mass = fixed("mass", "g")?;
         let id = disks.new_dataset::<i64>().shape([n]).create("id")?;
+        let kinds = &scene.particles.species;
+        if !kinds.is_empty() {
+            // Fixed by the scene (disks are listed by their number): written now.
+            let of: Vec<i32> = (0..n as u32)
+                .map(|k| scene.particles.species_of(k) as i32)
+                .collect();
+            let ds = disks.new_dataset::<i32>().shape([n]).create("species")?;
+            ds.write_raw(&of)?;
+            let names: Vec<&str> = kinds.iter().map(|s| s.name.as_str()).collect();
+            str_attr(
+                &ds,
+                "description",
+                "the disk's species, 0-based in the order of the [[particles.species]] tables",
+            )?;
+            str_attr(&ds, "names", &names.join(","))?;
+        }
         str_attr(
             &id,
             "description",

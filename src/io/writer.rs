@@ -173,7 +173,9 @@ impl H5Writer {
             str_attr(
                 &y,
                 "description",
-                "each species' centre-of-mass height above the bottom plate's current position                  y_b(t), one dataset per [[particles.species]] named by its name, at the times of t",
+                "each species' centre-of-mass height above the bottom plate's current position \
+                 y_b(t), one dataset per [[particles.species]] named by its name, at the times \
+                 of t",
             )?;
             for s in &scene.particles.species {
                 let ds = y

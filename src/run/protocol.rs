@@ -226,11 +226,19 @@ pub fn insert(scene: &Scene, rng: &mut Rng) -> Result<Particles, RunError> {
     Ok(Particles::disks_of(&density, radii, &xs, &ys, scene.run.dt))
 }
 
-/// The disks of an initial state (`particles.initial`), with their velocities and spins; the
-/// accelerations start at 0, as after an insertion.
+/// The disks of an initial state (`particles.initial`, or a poured bed's state), with their
+/// velocities and spins; the accelerations start at 0, as after an insertion. Row k is disk k
+/// as created, so a mixture's disks keep their species' densities.
 pub fn from_state(scene: &Scene, s: &crate::scene::initial::State) -> Particles {
     let dt = scene.run.dt;
-    let mut p = Particles::disks(scene.particles.density, s.radius.clone(), &s.x, &s.y, dt);
+    let kinds = &scene.particles;
+    let density: Vec<f64> = (0..s.len() as u32)
+        .map(|k| match kinds.species.get(kinds.species_of(k)) {
+            Some(sp) => sp.density,
+            None => kinds.density,
+        })
+        .collect();
+    let mut p = Particles::disks_of(&density, s.radius.clone(), &s.x, &s.y, dt);
     for i in 0..s.len() {
         p.set_motion(i, s.vx[i], s.vy[i], s.omega[i], 0.0, 0.0, dt);
     }

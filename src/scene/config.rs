@@ -654,7 +654,8 @@ impl Sourced {
     /// `--set KEY={...}`), else the text itself (a value no leaf recorded, such as an empty
     /// inline table `k = {}`).
     fn origin(&self, key: &str) -> Origin {
-        let mut k = key;
+        // A key inside an array of tables (`particles.species[2].count`) is the array's.
+        let mut k = key.split('[').next().unwrap_or(key);
         loop {
             if let Some(o) = self.origins.get(k) {
                 return o.clone();
@@ -1535,14 +1536,32 @@ impl Scene {
                     density * std::f64::consts::PI * state.radius.iter().map(|a| a * a).sum::<f64>()
                         / n
                 }
-                None if !species.is_empty() => {
-                    // The disks the run draws (the seed's first million), each of its
-                    // species' density.
+                None if count <= MEAN_DISK_DRAWS && !species.is_empty() => {
+                    // The disks the run draws, each of its species' density.
                     let (radii, rho) =
                         parts.draw(&mut crate::model::rng::Rng::new(seed), MEAN_DISK_DRAWS);
                     let pi = std::f64::consts::PI;
                     let sum: f64 = radii.iter().zip(&rho).map(|(a, r)| r * pi * a * a).sum();
                     sum / radii.len().max(1) as f64
+                }
+                None if !species.is_empty() => {
+                    // A bed beyond a million disks: each species' mean mass from a share of
+                    // the draws in proportion to its count, weighted by the count.
+                    let n = count as f64;
+                    species
+                        .iter()
+                        .map(|s| {
+                            let share = ((s.count as f64 / n) * MEAN_DISK_DRAWS as f64).ceil();
+                            let r = &s.radius;
+                            let m = crate::model::rng::mean_disk_mass(
+                                seed,
+                                (r.mean, r.std, r.min, r.max),
+                                (share as usize).clamp(1, s.count),
+                                s.density,
+                            );
+                            s.count as f64 / n * m
+                        })
+                        .sum()
                 }
                 None => {
                     radius
@@ -1741,6 +1760,11 @@ impl Scene {
         let mem = MemoryEstimate::of(count, &radius, run.skin, &output, &run);
         let machine = if ran { None } else { machine_memory() };
         if let Err((key, reason)) = mem.check(machine) {
+            // A mixture's disks are counted by its species.
+            let key = match key {
+                "particles.count" if !species.is_empty() => "particles.species",
+                k => k,
+            };
             return Err(c.bad(key, reason));
         }
         if initial.is_none() && species.is_empty() {
@@ -1864,7 +1888,12 @@ impl Scene {
                 "box.height",
                 format!(
                     "the bed cannot fit: {count} disks need {least:.4} cm of height even at area \
-                     fraction {DENSEST_PACKING} (raise box.height or box.width, or lower particles.count)"
+                     fraction {DENSEST_PACKING} (raise box.height or box.width, or lower {})",
+                    if species.is_empty() {
+                        "particles.count"
+                    } else {
+                        "the species' counts"
+                    }
                 ),
             ));
         }
@@ -2144,13 +2173,6 @@ fn read_species(c: &Check, raw: Vec<RawSpecies>) -> Result<Vec<Species>, ConfigE
                         "must be a non-empty name of printable ASCII without '/' (it names /series/y_species/<name>)".into(),
                     ));
                 }
-                if out.iter().any(|o| o.name == n) {
-                    return Err(bad(
-                        at("name"),
-                        format!("{n:?}"),
-                        "another species has this name".into(),
-                    ));
-                }
                 n
             }
         };
@@ -2160,6 +2182,49 @@ fn read_species(c: &Check, raw: Vec<RawSpecies>) -> Result<Vec<Species>, ConfigE
             density,
             radius,
         });
+    }
+    // Names unique, the defaults (`species<k>`) included.
+    for (i, s) in out.iter().enumerate() {
+        if out[..i].iter().any(|o| o.name == s.name) {
+            return Err(bad(
+                format!("{KEY}[{}].name", i + 1),
+                format!("{:?}", s.name),
+                "another species has this name (unnamed species are species1, species2, ...)"
+                    .into(),
+            ));
+        }
+    }
+    // The redraws of the whole bed, Σ N_s (1/p_s − 1), within the one budget.
+    let redraws: Vec<f64> = out
+        .iter()
+        .map(|s| {
+            if s.radius.std == 0.0 {
+                0.0
+            } else {
+                s.count as f64 * (1.0 / s.radius.mass_inside() - 1.0)
+            }
+        })
+        .collect();
+    let total: f64 = redraws.iter().sum();
+    if total > super::preflight::MAX_RADIUS_REDRAWS {
+        let (worst, _) = redraws
+            .iter()
+            .enumerate()
+            .fold(
+                (0, f64::NEG_INFINITY),
+                |b, (i, r)| if *r > b.1 { (i, *r) } else { b },
+            );
+        let s = &out[worst];
+        return Err(bad(
+            format!("{KEY}[{}].radius.mean", worst + 1),
+            format!("{}", s.radius.mean),
+            format!(
+                "the species' radius intervals would need {total:.2e} redraws in all (at most {:e}; \
+                 this species {:.2e}): widen its [min, max] or move its mean inside",
+                super::preflight::MAX_RADIUS_REDRAWS,
+                redraws[worst]
+            ),
+        ));
     }
     Ok(out)
 }

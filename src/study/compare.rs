@@ -410,7 +410,12 @@ pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
     let differing: Vec<&str> = config_differences
         .iter()
         .filter(|d| {
-            packing_keys.iter().any(|k| d.starts_with(k)) && !d.starts_with("particles.density")
+            // Densities and names do not move the inserted disks; counts and radii do.
+            let key = d.split(':').next().unwrap_or(d);
+            let mass_only = key == "particles.density"
+                || (key.starts_with("particles.species[")
+                    && (key.ends_with("].density") || key.ends_with("].name")));
+            packing_keys.iter().any(|k| d.starts_with(k)) && !mass_only
         })
         .map(|d| d.split(':').next().unwrap_or(d))
         .collect();
@@ -428,10 +433,22 @@ pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
 fn flatten(t: &toml::Table) -> Vec<(String, String)> {
     let mut leaves = Vec::new();
     crate::scene::config::leaf_paths("", t, &mut leaves);
-    leaves
-        .into_iter()
-        .map(|(k, v)| (k, v.to_string()))
-        .collect()
+    let mut out = Vec::new();
+    for (k, v) in leaves {
+        // An array of tables (`[[particles.species]]`) by its tables' keys, numbered from 1.
+        match v.as_array() {
+            Some(a) if !a.is_empty() && a.iter().all(toml::Value::is_table) => {
+                for (i, x) in a.iter().enumerate() {
+                    let mut sub = Vec::new();
+                    let table = x.as_table().expect("checked above");
+                    crate::scene::config::leaf_paths(&format!("{k}[{}]", i + 1), table, &mut sub);
+                    out.extend(sub.into_iter().map(|(k, v)| (k, v.to_string())));
+                }
+            }
+            _ => out.push((k, v.to_string())),
+        }
+    }
+    out
 }
 
 #[cfg(test)]

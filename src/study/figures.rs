@@ -1043,7 +1043,7 @@ pub fn plot_run(
         // Means over an even number of cycles (a bed that period-doubles alternates from one
         // cycle to the next), about 50 points in all.
         let cycles = a.species[0].per_cycle.len();
-        let window = (cycles / 50).max(2).next_multiple_of(2);
+        let window = (cycles / 50).max(2).next_multiple_of(2).min(cycles).max(1);
         let curves: Vec<_> = a
             .species
             .iter()
@@ -1051,7 +1051,7 @@ pub fn plot_run(
             .map(|(k, h)| {
                 let pts = h
                     .per_cycle
-                    .chunks_exact(window.min(cycles).max(1))
+                    .chunks_exact(window)
                     .enumerate()
                     .map(|(b, y)| {
                         let mid = (b as f64 + 0.5) * y.len() as f64;
