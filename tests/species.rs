@@ -496,6 +496,16 @@ fn run_file_holds_the_species_heights() {
     let text = String::from_utf8_lossy(&o.stdout);
     assert_eq!(o.status.code(), Some(1), "{text}");
     assert!(text.contains("y_species/heavy"), "{text}");
+    // ... and statistically: the heavy species' mean height is 0.1 cm off, many σ.
+    let o = bin()
+        .args(["compare", "--statistical"])
+        .arg(&out)
+        .arg(&moved)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{text}");
+    assert!(text.contains("mean y_species/heavy"), "{text}");
     // A run whose heavy species is a little heavier is the same packing, statistically
     // compared (a density draws no disk); one with another count is not.
     let config_of = |density: &str, count: &str| {

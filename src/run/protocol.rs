@@ -35,10 +35,12 @@ pub fn draw_radii(rng: &mut Rng, r: &RadiusDist, n: usize) -> Vec<f64> {
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
     /// Random insertion found no free place.
-    #[error("particles.count = {count}: the bed cannot be inserted: no free place for disk {index} after {tries} tries in a band {band:.3} cm tall")]
+    #[error("{}: the bed cannot be inserted: no free place for disk {index} after {tries} tries in a band {band:.3} cm tall", if *.mixture { format!("particles.species ({count} disks)") } else { format!("particles.count = {count}") })]
     Insertion {
         /// N requested.
         count: usize,
+        /// The disks are a mixture's (`[[particles.species]]`), counted by their species.
+        mixture: bool,
         /// Disk that could not be placed.
         index: usize,
         /// Attempts made for it.
@@ -217,6 +219,7 @@ pub fn insert(scene: &Scene, rng: &mut Rng) -> Result<Particles, RunError> {
         if !placed {
             return Err(RunError::Insertion {
                 count: n,
+                mixture: !scene.particles.species.is_empty(),
                 index: i,
                 tries: TRIES,
                 band,

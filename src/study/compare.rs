@@ -350,14 +350,35 @@ pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
     };
     let weights = [weight(&fa)?, weight(&fb)?];
     let mut statistics = Vec::new();
-    for name in ["y_exp", "v_y", "tau", "p_o", "p_o_inst"] {
+    // The five series' statistics, then a mixture's species heights when both files have the
+    // same species: (name, unit, A's series, B's series).
+    fn series<'a>(s: &[(&'static str, &'a [f64])], name: &str) -> &'a [f64] {
+        s.iter()
+            .find(|(n, _)| *n == name)
+            .expect("series present")
+            .1
+    }
+    let mut columns: Vec<(String, &'static str, [&[f64]; 2])> =
+        ["y_exp", "v_y", "tau", "p_o", "p_o_inst"]
+            .into_iter()
+            .map(|name| {
+                (
+                    name.to_string(),
+                    units(name),
+                    [series(&sa, name), series(&sb, name)],
+                )
+            })
+            .collect();
+    let (ya, yb) = (&fa.series.y_species, &fb.series.y_species);
+    if ya.iter().map(|(n, _)| n).eq(yb.iter().map(|(n, _)| n)) {
+        for ((n, x), (_, y)) in ya.iter().zip(yb) {
+            columns.push((format!("y_species/{n}"), "cm", [&x[..], &y[..]]));
+        }
+    }
+    for (name, unit, pair) in &columns {
+        let name = name.as_str();
         let mut est = Vec::new();
-        for (k, (s, f)) in [(&sa, &fa), (&sb, &fb)].into_iter().enumerate() {
-            let x = &s
-                .iter()
-                .find(|(n, _)| *n == name)
-                .expect("series present")
-                .1;
+        for (k, (x, f)) in [(pair[0], &fa), (pair[1], &fb)].into_iter().enumerate() {
             // Whole cycles only, the same number in every batch.
             let keep = (x.len() / spc(f) / batches) * batches * spc(f);
             // Pressures in units of M g / W: the mass is one packing's draw of the radii.
@@ -376,11 +397,7 @@ pub fn compare(a: &Path, b: &Path, opts: &Options) -> Result<Report, String> {
                 "1",
             )
         } else {
-            (
-                format!("mean {name}"),
-                format!("fluctuation {name}"),
-                units(name),
-            )
+            (format!("mean {name}"), format!("fluctuation {name}"), *unit)
         };
         for (what, j) in [(mean_label, 0usize), (fluct_label, 1)] {
             let (x, ex) = est[0][j];
