@@ -2024,6 +2024,15 @@ impl Scene {
     }
 }
 
+/// The refusal of the first of `keys` given, which `by` (how the disks are given instead)
+/// replaces: `particles.count = 5: not used with BY: remove it`.
+fn refuse_replaced(c: &Check, keys: &[&str], by: &str) -> Result<(), ConfigError> {
+    match keys.iter().find(|k| c.src.lookup(k).is_some()) {
+        Some(key) => Err(c.bad(key, format!("not used with {by}: remove it"))),
+        None => Ok(()),
+    }
+}
+
 /// Keys the species replace: refused beside `[[particles.species]]`.
 const REPLACED_BY_SPECIES: [&str; 6] = [
     "particles.count",
@@ -2040,15 +2049,11 @@ const REPLACED_BY_SPECIES: [&str; 6] = [
 /// table (numbered from 1) and its key, `particles.species[2].density`.
 fn read_species(c: &Check, raw: Vec<RawSpecies>) -> Result<Vec<Species>, ConfigError> {
     const KEY: &str = "particles.species";
-    if let Some(key) = REPLACED_BY_SPECIES
-        .iter()
-        .find(|k| c.src.lookup(k).is_some())
-    {
-        return Err(c.bad(
-            key,
-            format!("not used with [[{KEY}]] (each species gives its own): remove it"),
-        ));
-    }
+    refuse_replaced(
+        c,
+        &REPLACED_BY_SPECIES,
+        &format!("[[{KEY}]] (each species gives its own)"),
+    )?;
     if raw.is_empty() {
         return Err(c.bad(KEY, "needs at least one [[particles.species]] table"));
     }
@@ -2277,15 +2282,11 @@ fn read_initial(
     stored: Option<&str>,
 ) -> Result<super::initial::State, ConfigError> {
     const KEY: &str = "particles.initial";
-    if let Some(key) = REPLACED_BY_INITIAL
-        .iter()
-        .find(|k| c.src.lookup(k).is_some())
-    {
-        return Err(c.bad(
-            key,
-            format!("not used with {KEY} (its file gives the disks and their radii): remove it"),
-        ));
-    }
+    refuse_replaced(
+        c,
+        &REPLACED_BY_INITIAL,
+        &format!("{KEY} (its file gives the disks and their radii)"),
+    )?;
     let text = match stored {
         Some(t) => t.to_string(),
         None => std::fs::read_to_string(path)
