@@ -9,13 +9,14 @@ use grainbox::model::contact::CundallStrack;
 use grainbox::model::integrate::Integrator;
 use grainbox::run::experiment::{Body, Experiment, Setup, FAR};
 
-/// The paper's law (k_n = k_s = 10⁵ dyn/cm, γ_n = 200 1/s, μ = 0.2, truncated history).
-fn law(onset: bool) -> CundallStrack {
+/// The paper's law (k_n = k_s = 10⁵ dyn/cm, γ_n = 200 1/s, μ = 0.2, truncated history), or
+/// with friction `mu`.
+fn law(onset: bool, mu: f64) -> CundallStrack {
     CundallStrack {
         k_n: 1e5,
         k_s: 1e5,
         gamma_n: 200.0,
-        mu: 0.2,
+        mu,
         shear_truncation: true,
         onset_correction: onset,
     }
@@ -45,6 +46,9 @@ enum Case {
     /// A disk a = 0.1 cm hitting the bottom plate at (10, −20) cm/s spinning at −50 rad/s: the
     /// contact point slips at +5 cm/s, sticks early and springs back.
     Plate,
+    /// [`Case::Plate`] with μ = 10: the contact sticks from the touch until the dashpot turns
+    /// F_n attractive near the end, where the Coulomb limit μ|F_n| passes through zero.
+    StuckPlate,
 }
 
 /// The post-collision state: each disk's (v_x, v_y, ω), cm/s and rad/s, after time [`T`];
@@ -89,10 +93,17 @@ fn run_at(
                 body(5.0, 5.0, a2, [0.0, 0.0], 0.0),
             ]
         }
-        Case::Plate => vec![body(5.0, 0.1 + 0.004 + shift, 0.1, [10.0, -SPEED], -SPIN)],
+        Case::Plate | Case::StuckPlate => {
+            vec![body(5.0, 0.1 + 0.004 + shift, 0.1, [10.0, -SPEED], -SPIN)]
+        }
     };
     let radii: Vec<f64> = bodies.iter().map(|b| b.radius).collect();
-    let mut e = Experiment::new(law(onset), &bodies, setup);
+    let mu = if matches!(case, Case::StuckPlate) {
+        10.0
+    } else {
+        0.2
+    };
+    let mut e = Experiment::new(law(onset, mu), &bodies, setup);
     let steps = (T / dt).round() as u64;
     let (mut last, mut reversals) = (0.0, 0);
     for _ in 0..steps {
@@ -109,7 +120,9 @@ fn run_at(
                     (u0 - u1) * sx + (v0 - v1) * sy + radii[0] * e.spin(0) + radii[1] * e.spin(1)
                 })
             }
-            Case::Plate => (e.y(0) < radii[0]).then(|| e.velocity(0).0 + radii[0] * e.spin(0)),
+            Case::Plate | Case::StuckPlate => {
+                (e.y(0) < radii[0]).then(|| e.velocity(0).0 + radii[0] * e.spin(0))
+            }
         };
         if let Some(s) = slip {
             if s * last < 0.0 {
@@ -225,11 +238,12 @@ fn issue_pair_at_the_papers_dt() {
 }
 
 /// Truth: the dt → 0 limit. The stick–slip pair with the onset correction: Gear-5 converges to
-/// Verlet's limit (errors falling at least as dt^0.9 over the ladder — the contact's events
-/// within a step leave both integrators first order, docs/physics.md §5.1; measured slopes
-/// 1.05 in v and 1.12 in ω, Verlet 1.09 and 0.87), within 5·10⁻⁴ of the scales at the paper's
-/// dt and no worse there than Verlet (measured 6.8·10⁻³ cm/s and 7.6·10⁻³ rad/s against
-/// 6.8·10⁻³ and 8.6·10⁻³).
+/// Verlet's limit (errors falling at least as dt^1.5 over the ladder; measured slopes 1.69 in
+/// v and 1.74 in ω, Verlet 1.31 and 1.02; 1.05 and 1.12 before the history restarted where
+/// the Coulomb limit passes zero, docs/physics.md §5.1, which also lists why this ladder stays
+/// below second order: its touch falls on a force evaluation), within 5·10⁻⁴ of the scales at
+/// the paper's dt and no worse there than Verlet (measured 6.76·10⁻³ cm/s and 7.43·10⁻³ rad/s
+/// against 6.80·10⁻³ and 8.99·10⁻³).
 #[test]
 fn stick_slip_pair_converges() {
     let l = ladder(Case::Pair, true, "pair");
@@ -241,15 +255,17 @@ fn stick_slip_pair_converges() {
     );
     let speed: Vec<f64> = l.gear.iter().map(|e| e.0).collect();
     let spin: Vec<f64> = l.gear.iter().map(|e| e.1).collect();
-    assert!(slope(&DTS, &speed) > 0.9 && slope(&DTS, &spin) > 0.9);
+    assert!(slope(&DTS, &speed) > 1.5 && slope(&DTS, &spin) > 1.5);
 }
 
 /// Truth: the dt → 0 limit. The stick–slip disk–plate collision with the onset correction:
-/// Gear-5 converges (measured slope 1.72, Verlet 1.25; demanded 1.2, and the error at the
-/// smallest dt below 1/100 of the largest's), over the ladder as close to the limit as Verlet
-/// (geometric means of the errors within a factor 1.5; measured 0.36 in both). At the paper's
-/// dt Gear-5 is 3.2·10⁻³ rad/s off, Verlet 2.2·10⁻² (without the shear history's onset
-/// weighting, docs/physics.md §5.1, both were 0.17–0.19 rad/s off).
+/// Gear-5 converges at second order (measured slope 2.07 in v and ω, Verlet 1.16; demanded
+/// 1.9, and the error at the smallest dt below 1/100 of the largest's), over the ladder at
+/// least as close to the limit as Verlet (geometric means of the errors within a factor 1.5
+/// of Verlet's). Before the history restarted where the Coulomb limit passes zero
+/// (docs/physics.md §5.1) the slope was 1.72. At the paper's dt Gear-5 is 1.0·10⁻² rad/s
+/// off, Verlet 2.7·10⁻² (without the shear history's onset weighting both were 0.17–0.19
+/// rad/s off).
 #[test]
 fn stick_slip_plate_converges() {
     let l = ladder(Case::Plate, true, "plate");
@@ -257,7 +273,7 @@ fn stick_slip_plate_converges() {
         let pick = |e: &(f64, f64)| if k == 0 { e.0 } else { e.1 };
         let g: Vec<f64> = l.gear.iter().map(pick).collect();
         let v: Vec<f64> = l.verlet.iter().map(pick).collect();
-        assert!(slope(&DTS, &g) > 1.2, "order {} ({k})", slope(&DTS, &g));
+        assert!(slope(&DTS, &g) > 1.9, "order {} ({k})", slope(&DTS, &g));
         assert!(g[g.len() - 1] < g[0] / 100.0, "{g:?}");
         let ratio = geomean(g.iter().copied()) / geomean(v.iter().copied());
         assert!(ratio < 1.5, "Gear-5 / Verlet {ratio} ({k})");
@@ -268,11 +284,13 @@ fn stick_slip_plate_converges() {
 /// Truth: the dt → 0 limit at the same touch phase. The worst error over eight phases of the
 /// touch within a step ((k + ½)/8 of a step's travel further away), both stick–slip cases,
 /// both integrators, with the onset correction: within 10⁻³ of the speed and spin scales at
-/// the paper's dt (measured, Gear-5: pair 4.8·10⁻⁴, plate 9.5·10⁻⁴ of the spin scale; without
-/// the shear history's onset weighting 9.9·10⁻⁴ and 4.3·10⁻³), and falling with dt (error at
-/// 6.25·10⁻⁷ s below 1/20 of that at 2·10⁻⁵ s; measured 1/100 and 1/30). The order over phases
-/// is about one (slopes 0.99–1.46): a contact that stays stuck leaves a first-order error this
-/// weighting does not remove (docs/physics.md §5.1).
+/// the paper's dt (measured, Gear-5: pair 4.8·10⁻⁴, plate 1.6·10⁻⁴ of the spin scale; 4.8·10⁻⁴
+/// and 9.5·10⁻⁴ before the history restarted where the Coulomb limit passes zero, 9.9·10⁻⁴ and
+/// 4.3·10⁻³ without the shear history's onset weighting, docs/physics.md §5.1), and falling
+/// with dt (error at 6.25·10⁻⁷ s below 1/20 of that at 2·10⁻⁵ s, both integrators; for Gear-5
+/// below 1/25 of that at the paper's dt, a slope above 1.5: measured 1/44 and 1/34, slopes 1.82
+/// and 1.70, where they were 1.04 and 1.12 before the restart). Verlet's dashpot keeps a
+/// first-order error (measured 1/13 and 1/9 from the paper's dt).
 #[test]
 fn stick_slip_worst_over_touch_phases() {
     for case in [Case::Pair, Case::Plate] {
@@ -295,6 +313,40 @@ fn stick_slip_worst_over_touch_phases() {
             );
             assert!(worst[1] < 1e-3, "{integrator:?} {worst:?}");
             assert!(worst[2] < worst[0] / 20.0, "{integrator:?} {worst:?}");
+            if integrator == Integrator::Gear5 {
+                assert!(worst[2] < worst[1] / 25.0, "{worst:?}");
+            }
         }
     }
+}
+
+/// Truth: the dt → 0 limit at the same touch phase. A contact that sticks to its end
+/// ([`Case::StuckPlate`], μ = 10), with the onset correction: where the dashpot turns F_n
+/// attractive, the Coulomb limit passes through zero and the history restarts there
+/// (`CundallStrack`'s onset variant, docs/physics.md §5.1). Sampled once a step, the zero
+/// was missed and the spring kept the last sampled limit, μ k_n v_n dt/k_s: the spin left
+/// 3.8 % off at the paper's dt and fell as dt (Gear-5, worst over these phases, of the spin
+/// scale: 3.8·10⁻², 1.7·10⁻², 8.5·10⁻³ at 5·10⁻⁶, 2.5·10⁻⁶, 1.25·10⁻⁶ s; slope 1.08).
+/// Demanded: within 10⁻² at the paper's dt and a slope above 1.5 (measured with the restart:
+/// 7.2·10⁻³, 7.7·10⁻⁴, 3.5·10⁻⁴; slope 2.2).
+#[test]
+fn a_contact_stuck_to_its_end_restarts_where_the_limit_passes_zero() {
+    let dts = [PAPER_DT, 2.5e-6, 1.25e-6];
+    let worst: Vec<f64> = dts
+        .iter()
+        .map(|&dt| {
+            (0..8)
+                .map(|k| {
+                    let shift = (k as f64 + 0.5) / 8.0 * dt * SPEED;
+                    let case = Case::StuckPlate;
+                    let r = run_at(case, Integrator::VelocityVerlet, true, DT_REF, shift).0;
+                    let (v, w) = errors(&run_at(case, Integrator::Gear5, true, dt, shift).0, &r);
+                    (v / SPEED).max(w / SPIN)
+                })
+                .fold(0.0, f64::max)
+        })
+        .collect();
+    eprintln!("stuck plate, Gear-5: worst over 8 touch phases at {dts:?} s: {worst:?}");
+    assert!(worst[0] < 1e-2, "{worst:?}");
+    assert!(slope(&dts, &worst) > 1.5, "order {}", slope(&dts, &worst));
 }

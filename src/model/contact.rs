@@ -121,6 +121,27 @@ impl CundallStrack {
         self.force_step::<ONSET>(overlap, v_n * dt, slip * dt, m_e, shear, self.gamma_n / dt)
     }
 
+    /// The history and slip the step starts from, with the onset correction: where the dashpot
+    /// turns F_n attractive before a separation, the Coulomb limit μ|F_n| passes through zero
+    /// while the disks still touch, and the continuous law truncates δs to zero at that
+    /// instant; the slip after it starts a new history. Sampled once a step, the zero is
+    /// missed and δs keeps the last sampled limit, an error of order μ k_n v_n dt in the force
+    /// that lasts to the separation: first order, and the largest error of a contact that
+    /// sticks to its end (docs/physics.md §5.1). Near the zero F_n changes at −k_n v_n (the
+    /// dashpot's change is m_e times the pair's own acceleration, F_n/m_e → 0 there), so F_n
+    /// crossed zero within this step when F_n < 0 < F_n + k_n d_n (F_n = `raw`, dyn, without
+    /// the onset weighting), a fraction −F_n/(k_n d_n) of the step before the evaluation: δs
+    /// restarts from zero with that fraction of the slip `d_s`. Otherwise `(shear, d_s)`.
+    #[inline(always)]
+    fn after_zero(&self, raw: f64, d_n: f64, d_s: f64, shear: f64) -> (f64, f64) {
+        let rise = self.k_n * d_n;
+        if raw < 0.0 && raw + rise > 0.0 {
+            (0.0, -raw / rise * d_s)
+        } else {
+            (shear, d_s)
+        }
+    }
+
     /// [`CundallStrack::force_as`] per step (as [`CundallStrack::normal_force_step`]): `d_n` =
     /// v_n dt and `d_s` = slip × dt (cm, this step's normal approach and slip), `damp` = γ_n/dt.
     #[inline(always)]
@@ -134,6 +155,18 @@ impl CundallStrack {
         damp: f64,
     ) -> ContactForce {
         let f_n = self.normal_force_step::<ONSET>(overlap, d_n, m_e, damp);
+        let reach = d_n.abs();
+        // F_n without the onset weighting (the same as f_n off the steps at either end).
+        let raw = if ONSET && overlap < reach {
+            self.k_n * overlap - damp * m_e * d_n
+        } else {
+            f_n
+        };
+        let (shear, d_s) = if ONSET {
+            self.after_zero(raw, d_n, d_s, shear)
+        } else {
+            (shear, d_s)
+        };
         // With the onset correction, the step at either end of a contact (docs/physics.md §5.1):
         // a contact that began τ dt before the evaluation has slipped for τ of the step, so its
         // history starts at τ d_s; one that ends τ dt after it stands for (½ + τ) dt of a stuck
@@ -141,7 +174,6 @@ impl CundallStrack {
         // weighted through the corrected F_n already; stuck or sliding is decided on the
         // uncorrected F_n). A branch, rare and well predicted, written inline: as a cold call the
         // onset variant took 3.8 % more instructions, as selects on every contact 2.2 % more.
-        let reach = d_n.abs();
         let cap = self.mu * f_n.abs();
         let (shear, f_s) = if ONSET && overlap < reach {
             let tau = overlap / reach;
@@ -152,7 +184,6 @@ impl CundallStrack {
                 shear + d_s
             };
             let spring = self.k_s * shear;
-            let raw = self.k_n * overlap - damp * m_e * d_n;
             let weight = if touching { 1.0 } else { 0.5 + tau };
             if spring.abs() < self.mu * raw.abs() {
                 (shear, -weight * spring)
