@@ -49,6 +49,9 @@ enum Case {
     /// [`Case::Plate`] with μ = 10: the contact sticks from the touch until the dashpot turns
     /// F_n attractive near the end, where the Coulomb limit μ|F_n| passes through zero.
     StuckPlate,
+    /// [`Case::Pair`] without friction (μ = 0): the normal force alone, on an oblique (curved)
+    /// approach.
+    SmoothPair,
 }
 
 /// The post-collision state: each disk's (v_x, v_y, ω), cm/s and rad/s, after time [`T`];
@@ -83,7 +86,7 @@ fn run_at(
         ay: 0.0,
     };
     let bodies = match case {
-        Case::Pair => {
+        Case::Pair | Case::SmoothPair => {
             let (a1, a2): (f64, f64) = (0.1, 0.08);
             let b = 0.5 * (a1 + a2);
             // Disk 1 starts 0.004 cm (2·10⁻⁴ s) short of the touch along x.
@@ -98,10 +101,10 @@ fn run_at(
         }
     };
     let radii: Vec<f64> = bodies.iter().map(|b| b.radius).collect();
-    let mu = if matches!(case, Case::StuckPlate) {
-        10.0
-    } else {
-        0.2
+    let mu = match case {
+        Case::StuckPlate => 10.0,
+        Case::SmoothPair => 0.0,
+        Case::Pair | Case::Plate => 0.2,
     };
     let mut e = Experiment::new(law(onset, mu), &bodies, setup);
     let steps = (T / dt).round() as u64;
@@ -110,7 +113,7 @@ fn run_at(
         e.step();
         // The slip rate at the contact point while touching (docs/physics.md §3, §7).
         let slip = match case {
-            Case::Pair => {
+            Case::Pair | Case::SmoothPair => {
                 let (dx, dy) = (e.dx(0, 1), e.y(0) - e.y(1));
                 let d = (dx * dx + dy * dy).sqrt();
                 let (sx, sy) = (dy / d, -dx / d);
@@ -237,13 +240,16 @@ fn issue_pair_at_the_papers_dt() {
     );
 }
 
-/// Truth: the dt → 0 limit. The stick–slip pair with the onset correction: Gear-5 converges to
-/// Verlet's limit (errors falling at least as dt^1.5 over the ladder; measured slopes 1.69 in
-/// v and 1.74 in ω, Verlet 1.31 and 1.02; 1.05 and 1.12 before the history restarted where
-/// the Coulomb limit passes zero, docs/physics.md §5.1, which also lists why this ladder stays
-/// below second order: its touch falls on a force evaluation), within 5·10⁻⁴ of the scales at
-/// the paper's dt and no worse there than Verlet (measured 6.76·10⁻³ cm/s and 7.43·10⁻³ rad/s
-/// against 6.80·10⁻³ and 8.99·10⁻³).
+/// Truth: the dt → 0 limit. The stick–slip pair with the onset correction: Gear-5 converges at
+/// second order where the error is asymptotic (errors falling at least as dt^1.9 over the
+/// ladder's three smallest steps, 2.5·10⁻⁶…6.25·10⁻⁷ s; measured 2.11 in v and ω), within
+/// 5·10⁻⁴ of the scales at the paper's dt and no worse there than Verlet (measured 7.96·10⁻⁴
+/// cm/s and 2.33·10⁻² rad/s against 9.12·10⁻⁴ and 2.49·10⁻²). Above 2.5·10⁻⁶ s the spin's
+/// error is not yet asymptotic (3.8·10⁻² rad/s at 10⁻⁵ s, 1.8·10⁻³ at 2·10⁻⁵ s through a
+/// cancellation), so the whole ladder's slope is 0.62. This ladder's touch falls on a force
+/// evaluation (its approach lasts a whole number of each step); before the law knew a
+/// contact's first step from its history (docs/physics.md §5.1) that touch was missed and
+/// the ladder's slopes were 1.69 in v and 1.74 in ω, with a first-order error on that touch.
 #[test]
 fn stick_slip_pair_converges() {
     let l = ladder(Case::Pair, true, "pair");
@@ -253,9 +259,31 @@ fn stick_slip_pair_converges() {
         g.0 <= 1.01 * v.0 && g.1 <= 1.01 * v.1,
         "Gear-5 {g:?}, Verlet {v:?}"
     );
-    let speed: Vec<f64> = l.gear.iter().map(|e| e.0).collect();
-    let spin: Vec<f64> = l.gear.iter().map(|e| e.1).collect();
-    assert!(slope(&DTS, &speed) > 1.5 && slope(&DTS, &spin) > 1.5);
+    let fine = &DTS[3..];
+    let speed: Vec<f64> = l.gear[3..].iter().map(|e| e.0).collect();
+    let spin: Vec<f64> = l.gear[3..].iter().map(|e| e.1).collect();
+    let (s_v, s_w) = (slope(fine, &speed), slope(fine, &spin));
+    assert!(s_v > 1.9 && s_w > 1.9, "slopes {s_v} {s_w}");
+}
+
+/// Truth: the dt → 0 limit. A touch that falls on a force evaluation, without friction (the
+/// pair's oblique approach, [`Case::SmoothPair`]): the evaluation at the touch sees the disks
+/// apart, the next sees δ a little above |v_n| dt (the approach's curvature), and the onset
+/// correction must still take that step for the contact's first. It knows from the history
+/// (+0 while apart, docs/physics.md §5.1): Gear-5's speeds within 2·10⁻⁶ of the scale at the
+/// paper's dt and half of it (measured 5.5·10⁻⁷ and 7.7·10⁻⁸; 3.3·10⁻⁴ and 1.4·10⁻⁴, first
+/// order, when the step was recognised by δ < |v_n| dt alone).
+#[test]
+fn a_touch_on_an_evaluation_is_a_first_step() {
+    let (reference, _) = run(Case::SmoothPair, Integrator::VelocityVerlet, true, DT_REF);
+    for dt in [PAPER_DT, PAPER_DT / 2.0] {
+        let (v, w) = errors(
+            &run(Case::SmoothPair, Integrator::Gear5, true, dt).0,
+            &reference,
+        );
+        eprintln!("smooth pair, touch on an evaluation, dt {dt:e}: |Δv| {v:.3e} cm/s");
+        assert!(v < 2e-6 * SPEED && w == 0.0, "dt {dt}: {v} {w}");
+    }
 }
 
 /// Truth: the dt → 0 limit. The stick–slip disk–plate collision with the onset correction:

@@ -119,8 +119,10 @@ impl<'a> PairView<'a> {
         let sum = pi.a + aj;
         let d2 = dx * dx + dy * dy;
         if d2 >= sum * sum {
-            if FRICTION {
-                if LEDGER {
+            // (The onset variant keeps the mark of a pair apart without friction too, +0: its
+            // next touch is known as one, `CundallStrack::force_step`.)
+            if FRICTION || ONSET {
+                if FRICTION && LEDGER {
                     // The spring's energy leaves the model with the contact: dissipated.
                     ledger.friction += law.shear_energy(0.0, pi.a * aj / sum, *shear);
                 }
@@ -160,8 +162,16 @@ impl<'a> PairView<'a> {
             }
             Some((f_x, f_y, f.f_s))
         } else {
-            // eq. (fn), as with friction
-            let f_n = law.normal_force_step::<ONSET>(c.overlap, c.r_e, c.d_n, m_e, self.damp);
+            // eq. (fn), as with friction; the onset variant through the whole law, for the mark
+            // its history keeps of a contact's first step (no slip, so no shear force).
+            let f_n = if ONSET {
+                let f =
+                    law.force_step::<ONSET>(c.overlap, c.r_e, c.d_n, 0.0, m_e, *shear, self.damp);
+                *shear = f.shear;
+                f.f_n
+            } else {
+                law.normal_force_step::<ONSET>(c.overlap, c.r_e, c.d_n, m_e, self.damp)
+            };
             if LEDGER {
                 let g = (c.overlap, c.r_e);
                 ledger.add_contact(law, g, m_e, v_n, 0.0, 0.0, 0.0, 0.0, self.dt);

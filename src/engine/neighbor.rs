@@ -359,12 +359,13 @@ impl Neighbors {
         count(x, y, &self.x_ref, &self.y_ref, width, rest * rest) >= 2
     }
 
-    /// The contact table: every listed pair with a non-zero δs, sorted by (i, j).
+    /// The contact table: every listed pair with a δs other than +0 (a pair apart; −0 is a
+    /// touching contact without history, `CundallStrack::force_step`), sorted by (i, j).
     pub fn contacts(&self) -> Vec<Contact> {
         let mut out = Vec::new();
         for i in 0..self.start.len().saturating_sub(1) {
             for k in self.start[i] as usize..self.start[i + 1] as usize {
-                if self.shear[k] != 0.0 {
+                if self.shear[k].to_bits() != 0 {
                     out.push(Contact {
                         i: i as u32,
                         j: self.nbr[k],
@@ -404,8 +405,10 @@ impl Neighbors {
                         while o < end && old_nbr[o] < j {
                             o += 1; // the pair left the skin: it cannot still be in contact
                         }
-                        // (A zero δs, of either sign, is no contact: +0, as the contact table.)
-                        out[k - base] = if o < end && old_nbr[o] == j && old_shear[o] != 0.0 {
+                        // (+0 is no contact, as in the contact table; −0 is a touching contact
+                        // without history, which the onset correction tells from a pair apart.)
+                        out[k - base] = if o < end && old_nbr[o] == j && old_shear[o].to_bits() != 0
+                        {
                             old_shear[o]
                         } else {
                             0.0
@@ -712,7 +715,8 @@ mod tests {
     }
 
     /// A rebuild carries every δs from the old rows, serial or on two threads, exactly as the
-    /// merge of the contact table does (the path taken after a renumbering).
+    /// merge of the contact table does (the path taken after a renumbering), the sign of a zero
+    /// included.
     #[test]
     fn rebuild_carries_shear_as_the_contact_table() {
         let mut r = Rng::new(5);
@@ -756,9 +760,18 @@ mod tests {
         let carried = serial.shear.iter().filter(|s| **s != 0.0).count();
         assert!(carried > 500, "too few contacts carried: {carried}");
         assert!(serial.nbr != nb.nbr, "the moves should change the table");
-        for s in &serial.shear {
-            assert!(s.to_bits() != (-0.0f64).to_bits(), "a -0 δs was carried");
-        }
+        // −0 is a touching contact without history (the onset correction's mark), +0 a pair
+        // apart: both signs survive as they were.
+        let negative = |v: &[f64]| {
+            v.iter()
+                .filter(|s| s.to_bits() == (-0.0f64).to_bits())
+                .count()
+        };
+        assert!(
+            negative(&serial.shear) > 50,
+            "−0 histories were not carried"
+        );
+        assert!(nb.contacts().len() > negative(&nb.shear) + 500);
         assert_eq!(serial, merged);
         assert_eq!(two, merged);
     }

@@ -54,7 +54,9 @@ impl CundallStrack {
 
     /// [`CundallStrack::normal_force_as`] per step: `d_n` = v_n dt is the normal approach in
     /// this step (cm), `damp` = γ_n/dt (1/s²). The pair loop keeps the Gear first orders (rate ×
-    /// dt) as they are, which saves it the conversions to velocities and back.
+    /// dt) as they are, which saves it the conversions to velocities and back. Without the
+    /// contact's history, the onset variant takes an approaching contact with δ < |v_n| dt for
+    /// one in its first step ([`CundallStrack::force_step`] knows from the history).
     #[inline(always)]
     pub fn normal_force_step<const ONSET: bool>(
         &self,
@@ -64,20 +66,31 @@ impl CundallStrack {
         damp: f64,
     ) -> f64 {
         debug_assert_eq!(ONSET, self.onset_correction);
-        // eq. (fn): linear spring plus dashpot on the normal relative velocity (γ_n m_e v_n =
-        // γ_n/dt · m_e · v_n dt), unclipped.
-        let reach = d_n.abs();
-        if ONSET && overlap < reach {
+        let tau = if ONSET {
+            onset_fraction(overlap, d_n, overlap < d_n.abs())
+        } else {
+            None
+        };
+        self.normal_with(overlap, d_n, m_e, damp, tau)
+    }
+
+    /// eq. (fn): linear spring plus dashpot on the normal relative velocity (γ_n m_e v_n =
+    /// γ_n/dt · m_e · v_n dt), unclipped; on a step at either end of a contact (`tau`, from
+    /// [`onset_fraction`]) with the onset correction's weighting.
+    #[inline(always)]
+    fn normal_with(&self, overlap: f64, d_n: f64, m_e: f64, damp: f64, tau: Option<f64>) -> f64 {
+        match tau {
             // The contact began (or ends) within this step, τ dt from the force evaluation: the
             // evaluation stands for (½ + τ) dt of dashpot, and the spring's kink at the touch
             // misses k_n |v_n| dt (τ − ½)²/2 (BENCHMARKS.md, "Run time against error", finding
             // 5: the first-order restitution error at dt = 5e-6 s drops from 8e-4 to below 1e-6
             // with Gear-5, to ~1e-5 with velocity Verlet).
-            let tau = overlap / reach;
-            self.k_n * overlap + 0.5 * self.k_n * reach * (tau - 0.5) * (tau - 0.5)
-                - (0.5 + tau) * damp * m_e * d_n
-        } else {
-            self.k_n * overlap - damp * m_e * d_n
+            Some(tau) => {
+                let reach = d_n.abs();
+                self.k_n * overlap + 0.5 * self.k_n * reach * (tau - 0.5) * (tau - 0.5)
+                    - (0.5 + tau) * damp * m_e * d_n
+            }
+            None => self.k_n * overlap - damp * m_e * d_n,
         }
     }
 
@@ -144,6 +157,8 @@ impl CundallStrack {
 
     /// [`CundallStrack::force_as`] per step (as [`CundallStrack::normal_force_step`]): `d_n` =
     /// v_n dt and `d_s` = slip × dt (cm, this step's normal approach and slip), `damp` = γ_n/dt.
+    /// With the onset correction a `shear` of +0 means the pair was apart at the last
+    /// evaluation, and the history returned is never +0 (a zero history is −0).
     #[inline(always)]
     pub fn force_step<const ONSET: bool>(
         &self,
@@ -154,55 +169,128 @@ impl CundallStrack {
         shear: f64,
         damp: f64,
     ) -> ContactForce {
-        let f_n = self.normal_force_step::<ONSET>(overlap, d_n, m_e, damp);
-        let reach = d_n.abs();
-        // F_n without the onset weighting (the same as f_n off the steps at either end).
-        let raw = if ONSET && overlap < reach {
-            self.k_n * overlap - damp * m_e * d_n
-        } else {
-            f_n
-        };
-        let (shear, d_s) = if ONSET {
-            self.after_zero(raw, d_n, d_s, shear)
-        } else {
-            (shear, d_s)
-        };
-        // With the onset correction, the step at either end of a contact (docs/physics.md §5.1):
-        // a contact that began τ dt before the evaluation has slipped for τ of the step, so its
-        // history starts at τ d_s; one that ends τ dt after it stands for (½ + τ) dt of a stuck
-        // spring's force, which drops to zero at the separation (a sliding contact's μ|F_n| is
-        // weighted through the corrected F_n already; stuck or sliding is decided on the
-        // uncorrected F_n). A branch, rare and well predicted, written inline: as a cold call the
-        // onset variant took 3.8 % more instructions, as selects on every contact 2.2 % more.
-        let cap = self.mu * f_n.abs();
-        let (shear, f_s) = if ONSET && overlap < reach {
-            let tau = overlap / reach;
-            let touching = d_n < 0.0;
-            let shear = if touching {
-                shear + tau * d_s
-            } else {
-                shear + d_s
+        if !ONSET {
+            let f_n = self.normal_with(overlap, d_n, m_e, damp, None);
+            let (cap, f_s, shear) = self.sheared(f_n, shear, d_s);
+            return ContactForce {
+                f_n,
+                f_s,
+                shear: self.truncated(shear, cap),
             };
-            let spring = self.k_s * shear;
-            let weight = if touching { 1.0 } else { 0.5 + tau };
-            if spring.abs() < self.mu * raw.abs() {
-                (shear, -weight * spring)
-            } else {
-                (shear, -clamp(spring, cap))
+        }
+        // With the onset correction a history of +0 marks a pair that did not touch at the last
+        // evaluation (the engine forgets δs as +0 when a pair is apart, and a touching contact
+        // keeps −0 for a zero history, `marked`): an approaching contact's first step is known
+        // from it, not guessed from δ < |v_n| dt, which misses a touch that fell on the last
+        // evaluation (the approach's curvature then makes δ exceed |v_n| dt; docs/physics.md
+        // §5.1). One test, rare and well predicted, in front of the contact's inside.
+        let first = shear.to_bits() == 0;
+        if overlap < d_n.abs() || (first && d_n < 0.0) {
+            if let Some(tau) = onset_fraction(overlap, d_n, first) {
+                return self.at_an_end(overlap, d_n, d_s, m_e, shear, damp, tau);
             }
-        } else {
-            // δs is the total shear displacement of the contact: add this step's slip.
-            let shear = shear + d_s;
-            // eq. (fs): F_s = −sign(δs) min(k_s|δs|, μ|F_n|), written as a clamp (no branches:
-            // whether a contact sticks or slides is unpredictable, a mispredicted one costs more).
-            (shear, -clamp(self.k_s * shear, cap))
-        };
-        // Sliding: the spring stretches no further than the Coulomb limit μ|F_n|/k_s
-        // (Cundall–Strack). Without truncation the divisor is 0, the limit ∞ (or NaN for
-        // cap = 0), which the clamp passes δs through unchanged: one path, no test per contact.
-        let divisor = if self.shear_truncation { self.k_s } else { 0.0 };
-        let shear = clamp(shear, cap / divisor);
+        }
+        let f_n = self.normal_with(overlap, d_n, m_e, damp, None);
+        let (shear, d_s) = self.after_zero(f_n, d_n, d_s, shear);
+        let (cap, f_s, shear) = self.sheared(f_n, shear, d_s);
+        let shear = marked(self.truncated(shear, cap));
         ContactForce { f_n, f_s, shear }
+    }
+
+    /// Inside a contact: the Coulomb limit μ|F_n| (dyn), the shear force (dyn) and δs (cm, not
+    /// yet truncated) after this step's slip `d_s`.
+    #[inline(always)]
+    fn sheared(&self, f_n: f64, shear: f64, d_s: f64) -> (f64, f64, f64) {
+        let cap = self.mu * f_n.abs();
+        // δs is the total shear displacement of the contact: add this step's slip.
+        let shear = shear + d_s;
+        // eq. (fs): F_s = −sign(δs) min(k_s|δs|, μ|F_n|), written as a clamp (no branches:
+        // whether a contact sticks or slides is unpredictable, a mispredicted one costs more).
+        (cap, -clamp(self.k_s * shear, cap), shear)
+    }
+
+    /// [`CundallStrack::force_step`]'s onset variant on the step at either end of a contact,
+    /// τ = `tau` of the step in contact (docs/physics.md §5.1): a contact that began τ dt before
+    /// the evaluation has slipped for τ of the step, so its history starts at τ d_s; one that
+    /// ends τ dt after it stands for (½ + τ) dt of a stuck spring's force, which drops to zero
+    /// at the separation (a sliding contact's μ|F_n| is weighted through the corrected F_n
+    /// already; stuck or sliding is decided on the uncorrected F_n). Inlined: as a cold call
+    /// the onset variant took 3.8 % more instructions, as selects on every contact 2.2 % more.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn at_an_end(
+        &self,
+        overlap: f64,
+        d_n: f64,
+        d_s: f64,
+        m_e: f64,
+        shear: f64,
+        damp: f64,
+        tau: f64,
+    ) -> ContactForce {
+        let f_n = self.normal_with(overlap, d_n, m_e, damp, Some(tau));
+        // F_n without the onset weighting.
+        let raw = self.normal_with(overlap, d_n, m_e, damp, None);
+        let (shear, d_s) = self.after_zero(raw, d_n, d_s, shear);
+        let cap = self.mu * f_n.abs();
+        let touching = d_n < 0.0;
+        let shear = if touching {
+            shear + tau * d_s
+        } else {
+            shear + d_s
+        };
+        let spring = self.k_s * shear;
+        let weight = if touching { 1.0 } else { 0.5 + tau };
+        let f_s = if spring.abs() < self.mu * raw.abs() {
+            -weight * spring
+        } else {
+            -clamp(spring, cap)
+        };
+        let shear = marked(self.truncated(shear, cap));
+        ContactForce { f_n, f_s, shear }
+    }
+
+    /// Sliding: the spring stretches no further than the Coulomb limit μ|F_n|/k_s
+    /// (Cundall–Strack). Without truncation the divisor is 0, the limit ∞ (or NaN for cap = 0),
+    /// which the clamp passes δs through unchanged: one path, no test per contact.
+    #[inline(always)]
+    fn truncated(&self, shear: f64, cap: f64) -> f64 {
+        let divisor = if self.shear_truncation { self.k_s } else { 0.0 };
+        clamp(shear, cap / divisor)
+    }
+}
+
+/// A touching contact's history with the onset correction: never +0 (the mark of a pair apart),
+/// a zero history kept as −0.
+#[inline(always)]
+fn marked(shear: f64) -> f64 {
+    if shear == 0.0 {
+        -0.0
+    } else {
+        shear
+    }
+}
+
+/// With the onset correction, the fraction τ of this step that a contact at one of its ends
+/// spends touching, or `None` inside a contact: an approaching contact on its `first` step
+/// touched τ = δ/(|v_n| dt) of the step before the evaluation, at most the whole step (a touch
+/// within the last step that the approach's curvature or acceleration makes look older); a
+/// separating one with δ < |v_n| dt parts τ dt after it.
+#[inline(always)]
+fn onset_fraction(overlap: f64, d_n: f64, first: bool) -> Option<f64> {
+    let reach = d_n.abs();
+    if d_n < 0.0 {
+        first.then(|| {
+            if overlap < reach {
+                overlap / reach
+            } else {
+                1.0
+            }
+        })
+    } else if overlap < reach {
+        Some(overlap / reach)
+    } else {
+        None
     }
 }
 

@@ -63,7 +63,9 @@ pub trait ContactLaw: Copy + Send + Sync {
     /// Forces of one contact and its new shear history, from the overlap (cm), this step's
     /// normal approach `d_n` = v_n dt and slip `d_s` = (ds/dt) dt (cm), the effective mass `m_e`
     /// (g), the history `shear` carried from the last step and `damp` ([`ContactLaw::damp`]);
-    /// `r_e` the effective radius (cm).
+    /// `r_e` the effective radius (cm). The engine forgets a pair's history as +0 when it finds
+    /// the pair apart and keeps every other value as the law returned it, the sign of a zero
+    /// included (an onset variant may mark a touching contact's zero history as −0).
     #[allow(clippy::too_many_arguments)]
     fn force_step<const ONSET: bool>(
         &self,
