@@ -771,7 +771,9 @@ mod tests {
             negative(&serial.shear) > 50,
             "−0 histories were not carried"
         );
-        assert!(nb.contacts().len() > negative(&nb.shear) + 500);
+        let marked = nb.shear.iter().filter(|s| s.to_bits() != 0).count();
+        assert!(marked > negative(&nb.shear) + 500);
+        assert_eq!(nb.contacts().len(), marked, "the contact table drops −0");
         assert_eq!(serial, merged);
         assert_eq!(two, merged);
     }

@@ -183,16 +183,44 @@ impl CundallStrack {
         // keeps −0 for a zero history, `marked`): an approaching contact's first step is known
         // from it, not guessed from δ < |v_n| dt, which misses a touch that fell on the last
         // evaluation (the approach's curvature then makes δ exceed |v_n| dt; docs/physics.md
-        // §5.1). One test, rare and well predicted, in front of the contact's inside.
+        // §5.1).
         let first = shear.to_bits() == 0;
-        if overlap < d_n.abs() || (first && d_n < 0.0) {
-            if let Some(tau) = onset_fraction(overlap, d_n, first) {
-                return self.at_an_end(overlap, d_n, d_s, m_e, shear, damp, tau);
+        let tau = onset_fraction(overlap, d_n, first);
+        let f_n = self.normal_with(overlap, d_n, m_e, damp, tau);
+        // F_n without the onset weighting (the same as f_n off the steps at either end).
+        let raw = if tau.is_some() {
+            self.normal_with(overlap, d_n, m_e, damp, None)
+        } else {
+            f_n
+        };
+        let (shear, d_s) = self.after_zero(raw, d_n, d_s, shear);
+        let (cap, f_s, shear) = match tau {
+            // The step at either end of a contact, τ of it in contact (docs/physics.md §5.1): a
+            // contact that began τ dt before the evaluation has slipped for τ of the step, so
+            // its history starts at τ d_s; one that ends τ dt after it stands for (½ + τ) dt of
+            // a stuck spring's force, which drops to zero at the separation (a sliding contact's
+            // μ|F_n| is weighted through the corrected F_n already; stuck or sliding is decided
+            // on the uncorrected F_n). Inline: as a cold call the onset variant took 3.8 % more
+            // instructions, as selects on every contact 2.2 % more.
+            Some(tau) => {
+                let cap = self.mu * f_n.abs();
+                let touching = d_n < 0.0;
+                let shear = if touching {
+                    shear + tau * d_s
+                } else {
+                    shear + d_s
+                };
+                let spring = self.k_s * shear;
+                let weight = if touching { 1.0 } else { 0.5 + tau };
+                let f_s = if spring.abs() < self.mu * raw.abs() {
+                    -weight * spring
+                } else {
+                    -clamp(spring, cap)
+                };
+                (cap, f_s, shear)
             }
-        }
-        let f_n = self.normal_with(overlap, d_n, m_e, damp, None);
-        let (shear, d_s) = self.after_zero(f_n, d_n, d_s, shear);
-        let (cap, f_s, shear) = self.sheared(f_n, shear, d_s);
+            None => self.sheared(f_n, shear, d_s),
+        };
         let shear = marked(self.truncated(shear, cap));
         ContactForce { f_n, f_s, shear }
     }
@@ -207,47 +235,6 @@ impl CundallStrack {
         // eq. (fs): F_s = −sign(δs) min(k_s|δs|, μ|F_n|), written as a clamp (no branches:
         // whether a contact sticks or slides is unpredictable, a mispredicted one costs more).
         (cap, -clamp(self.k_s * shear, cap), shear)
-    }
-
-    /// [`CundallStrack::force_step`]'s onset variant on the step at either end of a contact,
-    /// τ = `tau` of the step in contact (docs/physics.md §5.1): a contact that began τ dt before
-    /// the evaluation has slipped for τ of the step, so its history starts at τ d_s; one that
-    /// ends τ dt after it stands for (½ + τ) dt of a stuck spring's force, which drops to zero
-    /// at the separation (a sliding contact's μ|F_n| is weighted through the corrected F_n
-    /// already; stuck or sliding is decided on the uncorrected F_n). Inlined: as a cold call
-    /// the onset variant took 3.8 % more instructions, as selects on every contact 2.2 % more.
-    #[allow(clippy::too_many_arguments)]
-    #[inline(always)]
-    fn at_an_end(
-        &self,
-        overlap: f64,
-        d_n: f64,
-        d_s: f64,
-        m_e: f64,
-        shear: f64,
-        damp: f64,
-        tau: f64,
-    ) -> ContactForce {
-        let f_n = self.normal_with(overlap, d_n, m_e, damp, Some(tau));
-        // F_n without the onset weighting.
-        let raw = self.normal_with(overlap, d_n, m_e, damp, None);
-        let (shear, d_s) = self.after_zero(raw, d_n, d_s, shear);
-        let cap = self.mu * f_n.abs();
-        let touching = d_n < 0.0;
-        let shear = if touching {
-            shear + tau * d_s
-        } else {
-            shear + d_s
-        };
-        let spring = self.k_s * shear;
-        let weight = if touching { 1.0 } else { 0.5 + tau };
-        let f_s = if spring.abs() < self.mu * raw.abs() {
-            -weight * spring
-        } else {
-            -clamp(spring, cap)
-        };
-        let shear = marked(self.truncated(shear, cap));
-        ContactForce { f_n, f_s, shear }
     }
 
     /// Sliding: the spring stretches no further than the Coulomb limit μ|F_n|/k_s
